@@ -1,0 +1,23 @@
+"""Shared fixtures of the test suite."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from wmr_ocp import load_scenario
+from wmr_ocp.config import RobotParams
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ROOT / "models"
+
+
+@pytest.fixture(scope="session")
+def robot() -> RobotParams:
+    return load_scenario(MODELS / "case1.toml").robot
+
+
+@pytest.fixture(scope="session")
+def case1():
+    return load_scenario(MODELS / "case1.toml")

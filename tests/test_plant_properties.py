@@ -1,0 +1,86 @@
+"""Property-based checks of the plant over random states, torques and modes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from wmr_ocp import hilare
+from wmr_ocp.config import MODES, RobotParams
+from wmr_ocp.friction import FrictionMap, Patch
+from wmr_ocp.plant import ROLLING, SLIDING, Segment, simulate
+
+P = RobotParams()
+GROUND = FrictionMap(0.7, 0.6, (Patch("ice", 1.0, 2.0, 0.05, 0.02),))
+speed = st.floats(-3.0, 3.0, allow_nan=False)
+
+
+@st.composite
+def states(draw):
+    x, y = draw(st.floats(-3, 3)), draw(st.floats(-3, 3))
+    th = draw(st.floats(-math.pi, math.pi))
+    vx, vy, om = draw(speed), draw(speed), draw(st.floats(-1.5, 1.5))
+    w1, w2 = draw(speed), draw(speed)
+    # Put some wheels on the rolling manifold, so both regimes are exercised.
+    roll = draw(st.sampled_from(["none", "one", "two", "both"]))
+    if roll != "none":
+        vy = 0.0
+    if roll in ("one", "both"):
+        w1 = -(vx + P.L * om) / P.r
+    if roll in ("two", "both"):
+        w2 = -(vx - P.L * om) / P.r
+    return [x, y, th, vx, vy, om, w1, w2]
+
+
+@st.composite
+def schedules(draw, zero_drive=False):
+    n = draw(st.integers(1, 4))
+    segs, t = [], 0.0
+    for _ in range(n):
+        h = draw(st.floats(0.02, 0.15))
+        mode = draw(st.sampled_from(("pp", "bb") if zero_drive else MODES))
+        u1 = 0.0 if zero_drive else draw(st.floats(-40, 40))
+        u2 = 0.0 if zero_drive else draw(st.floats(-40, 40))
+        segs.append(Segment(t, t + h, mode, u1, u2))
+        t += h
+    return segs
+
+
+def _check_regimes(res):
+    N = P.N_load
+    for k in range(len(res.t)):
+        z, F = res.z[k], res.forces[k]
+        s = hilare.slip_velocities(z, P)
+        mu_s, _ = GROUND.mu_at(z[0], z[1])
+        for i in (0, 1):
+            f = math.hypot(F[2 * i], F[2 * i + 1])
+            if res.regime[k, i] == ROLLING:
+                assert math.hypot(s[2 * i], s[2 * i + 1]) < 1e-7
+                # Samples on a patch edge may carry either side's coefficient.
+                assert f <= max(mu_s, 0.7) * N * (1 + 1e-7)
+            else:
+                assert res.regime[k, i] == SLIDING
+                assert f <= 0.6 * N * (1 + 1e-9)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(z0=states(), segs=schedules())
+def test_no_nan_and_regimes_consistent(z0, segs):
+    res = simulate(P, GROUND, z0, segs)
+    assert np.all(np.isfinite(res.z)) and np.all(np.isfinite(res.forces))
+    assert res.t[-1] == segs[-1].t1
+    _check_regimes(res)
+    assert res.energy.relative_residual < 1e-6
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(z0=states(), segs=schedules(zero_drive=True))
+def test_no_energy_gain_without_drive_torque(z0, segs):
+    res = simulate(P, GROUND, z0, segs)
+    ke = np.array([hilare.kinetic_energy(z, P) for z in res.z])
+    assert np.all(np.diff(ke) <= 1e-9 * max(ke[0], 1e-9) + 1e-12)
+    assert sum(res.energy.spent) == 0.0
+    assert res.energy.relative_residual < 1e-6

@@ -1,0 +1,195 @@
+"""Figures. Every function takes stored data (tables, configuration) and returns
+``(fig, axes)``; nothing here touches a live simulator or controller.
+
+Matplotlib is imported lazily, with the Agg backend, so importing wmr_ocp never needs a
+display.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .config import MODES
+from .friction import FrictionMap
+
+MODE_COLORS = {"pp": "#4c72b0", "pb": "#55a868", "bp": "#c44e52", "bb": "#8172b2"}
+
+
+def _plt():
+    import matplotlib
+
+    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def draw_friction_map(ax, friction: FrictionMap | None, label: bool = True) -> None:
+    """Shade the patches of a friction map on a plane axis."""
+    if friction is None:
+        return
+    from matplotlib.patches import Annulus, Circle
+
+    for patch in friction.patches:
+        kw = {"facecolor": "#a6cee3", "edgecolor": "#1f78b4", "alpha": 0.5, "zorder": 0}
+        if patch.r1 > 0:
+            shape = Annulus(patch.center, patch.r2, patch.r2 - patch.r1, **kw)
+        else:
+            shape = Circle(patch.center, patch.r2, **kw)
+        ax.add_patch(shape)
+        if label:
+            ax.annotate(
+                f"{patch.name}\nμs={patch.mu_s:g}, μd={patch.mu_d:g}",
+                (patch.center[0] + patch.r2 * 0.71, patch.center[1] - patch.r2 * 0.71),
+                fontsize=7,
+                color="#1f78b4",
+            )
+
+
+def plot_path(
+    ax,
+    df: pd.DataFrame,
+    friction: FrictionMap | None = None,
+    heading_every: float = 0.5,
+    target=(0.0, 0.0),
+    markers: dict | None = None,
+) -> None:
+    """The path in the plane with heading marks, patches, start, end and target."""
+    draw_friction_map(ax, friction)
+    ax.plot(df["x"], df["y"], color="k", lw=1.5, label="path")
+    t = df["t"].to_numpy()
+    if len(t):
+        marks = np.searchsorted(t, np.arange(t[0], t[-1] + 1e-9, heading_every))
+        marks = np.unique(np.clip(marks, 0, len(t) - 1))
+        th = df["theta"].to_numpy()[marks]
+        ax.quiver(
+            df["x"].to_numpy()[marks],
+            df["y"].to_numpy()[marks],
+            np.cos(th),
+            np.sin(th),
+            angles="xy",
+            scale_units="xy",
+            scale=3.0,
+            width=0.004,
+            color="#dd8452",
+            label=f"heading every {heading_every:g} s",
+        )
+        ax.plot(df["x"].iloc[0], df["y"].iloc[0], "o", color="g", label="start")
+        ax.plot(df["x"].iloc[-1], df["y"].iloc[-1], "s", color="r", label="end")
+    ax.plot(*target, "*", color="gold", ms=12, mec="k", label="target")
+    for name, (x, y) in (markers or {}).items():
+        ax.plot(x, y, "D", color="m", ms=7, label=name)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+
+
+def shade_modes(ax, t: np.ndarray, mode: np.ndarray) -> None:
+    """Colour the background of a time axis by the controlled mode."""
+    if len(t) == 0:
+        return
+    start = 0
+    for k in range(1, len(t) + 1):
+        if k == len(t) or mode[k] != mode[start]:
+            ax.axvspan(
+                t[start],
+                t[min(k, len(t) - 1)],
+                color=MODE_COLORS.get(mode[start], "0.8"),
+                alpha=0.15,
+                lw=0,
+            )
+            start = k
+
+
+def plot_regimes(ax, df: pd.DataFrame) -> None:
+    """Regime (rolling/sliding) of each wheel against time, over the mode shading."""
+    t = df["t"].to_numpy()
+    shade_modes(ax, t, df["mode"].to_numpy())
+    for i, off in ((1, 0.0), (2, 1.5)):
+        sliding = (df[f"regime{i}"] == "sliding").to_numpy().astype(float)
+        ax.step(t, off + sliding, where="post", lw=1.5, label=f"wheel {i}")
+    ax.set_yticks([0, 1, 1.5, 2.5], ["w1 roll", "w1 slide", "w2 roll", "w2 slide"], fontsize=7)
+    from matplotlib.patches import Patch as LegendPatch
+
+    handles = [LegendPatch(color=MODE_COLORS[m], alpha=0.4, label=m) for m in MODES]
+    ax.legend(
+        handles=handles, fontsize=7, ncol=4, loc="upper right", title="mode", title_fontsize=7
+    )
+    ax.set_xlabel("t [s]")
+
+
+def mark_events(ax, events: pd.DataFrame | None, kinds=("surface", "environment")) -> None:
+    """Vertical lines at environment events (patch entered, left, detected)."""
+    if events is None or events.empty:
+        return
+    for _, e in events.iterrows():
+        if e["kind"] in kinds:
+            ax.axvline(e["t"], color="m", ls="--", lw=0.8)
+
+
+def plot_simulation(
+    df: pd.DataFrame,
+    events: pd.DataFrame | None = None,
+    friction: FrictionMap | None = None,
+    title: str = "",
+):
+    """Overview of a plant run: path, states, torques and regimes.
+
+    Parameters
+    ----------
+    df
+        Trajectory table (as in ``trajectory.csv``).
+    events
+        Event table (as in ``events.csv``); environment events get vertical lines.
+    friction
+        The ground, to draw its patches.
+    title
+        Figure title.
+
+    Returns
+    -------
+    (fig, axes) where ``axes`` is a dict keyed by panel name.
+    """
+    plt = _plt()
+    fig = plt.figure(figsize=(13, 9), constrained_layout=True)
+    gs = fig.add_gridspec(4, 2, width_ratios=[1.1, 1.4])
+    ax = {"path": fig.add_subplot(gs[:, 0])}
+    ax["pose"] = fig.add_subplot(gs[0, 1])
+    ax["velocity"] = fig.add_subplot(gs[1, 1], sharex=ax["pose"])
+    ax["torque"] = fig.add_subplot(gs[2, 1], sharex=ax["pose"])
+    ax["regime"] = fig.add_subplot(gs[3, 1], sharex=ax["pose"])
+    plot_path(ax["path"], df, friction)
+    t = df["t"]
+    for name in ("x", "y", "theta"):
+        ax["pose"].plot(t, df[name], label=name)
+    ax["pose"].set_ylabel("pose [m, rad]")
+    for name in ("vx", "vy", "omega", "w1", "w2"):
+        ax["velocity"].plot(t, df[name], label=name, ls="--" if name[0] == "w" else "-")
+    ax["velocity"].set_ylabel("velocities")
+    ax["torque"].plot(t, df["u1"], label="u1")
+    ax["torque"].plot(t, df["u2"], label="u2")
+    ax["torque"].set_ylabel("torque [N m]")
+    plot_regimes(ax["regime"], df)
+    for k in ("pose", "velocity", "torque"):
+        ax[k].grid(alpha=0.3)
+        ax[k].legend(fontsize=7, ncol=5, loc="upper right")
+        mark_events(ax[k], events)
+    mark_events(ax["regime"], events)
+    if title:
+        fig.suptitle(title)
+    return fig, ax
+
+
+def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
+    """Save and close a figure."""
+    plt = _plt()
+    path = Path(path)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
