@@ -265,3 +265,73 @@ def test_brake_and_saturation(robot):
     # The smooth brake of the controller is close to the exact law.
     for w in np.linspace(-6, 6, 41):
         assert abs(hilare.smooth_brake_torque(w, p, 1.0) - hilare.brake_torque(w, p)) <= 0.5
+
+
+# Regression cases found by random search: a joint stick of both wheels where one wheel
+# alone cannot roll; a slip that passes zero inside one integrator step; a lateral force
+# shared at the cone edge.
+REGRESSION = [
+    (
+        [
+            2.6972852056554704,
+            -0.4950895466129275,
+            -2.9796431416187588,
+            -2.9142521150116263,
+            0.0,
+            1.4407339279964138,
+            0.36837954675380313,
+            0.6723717792831811,
+        ],
+        [Segment(0, 0.099, "pp")],
+    ),
+    (
+        [
+            -2.841872521542724,
+            -1.9369564656883975,
+            0.6970352922934557,
+            -2.1247687561560977,
+            0.0,
+            1.1497550569402248,
+            0.24375342480396822,
+            2.3319035218285205,
+        ],
+        [Segment(0, 0.0401777679, "pp"), Segment(0.0401777679, 0.2330023546, "bb")],
+    ),
+    (
+        [
+            2.600477300293,
+            -1.2812442033673213,
+            2.2878732658734915,
+            -2.456340765560795,
+            0.0,
+            1.2752588109072738,
+            0.29527048866338035,
+            1.2638890001205132,
+        ],
+        [
+            Segment(0, 0.05384610074750974, "pp", 24.26978935533245, -3.9871729618467384),
+            Segment(
+                0.05384610074750974,
+                0.0903968095702048,
+                "pp",
+                -4.860027471512389,
+                16.704335976249368,
+            ),
+            Segment(
+                0.0903968095702048, 0.238861921341196, "bp", -19.66189358015378, -38.569105658967764
+            ),
+        ],
+    ),
+]
+
+
+@pytest.mark.parametrize(("z0", "segs"), REGRESSION)
+def test_hard_contact_cases_settle(robot, z0, segs):
+    ice = FrictionMap(0.7, 0.6, (Patch("ice", 1.0, 2.0, 0.05, 0.02),))
+    res = simulate(robot, ice, z0, segs)
+    assert res.t[-1] == segs[-1].t1 and np.all(np.isfinite(res.z))
+    assert res.energy.relative_residual < 1e-6
+    s = slips(res, robot)
+    for i in (0, 1):
+        rolling = res.regime[:, i] == ROLLING
+        assert np.abs(s[rolling, 2 * i : 2 * i + 2]).max(initial=0.0) < 1e-9

@@ -66,7 +66,7 @@ def _check_regimes(res):
                 assert f <= 0.6 * N * (1 + 1e-9)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(z0=states(), segs=schedules())
 def test_no_nan_and_regimes_consistent(z0, segs):
     res = simulate(P, GROUND, z0, segs)
@@ -76,7 +76,7 @@ def test_no_nan_and_regimes_consistent(z0, segs):
     assert res.energy.relative_residual < 1e-6
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(z0=states(), segs=schedules(zero_drive=True))
 def test_no_energy_gain_without_drive_torque(z0, segs):
     res = simulate(P, GROUND, z0, segs)

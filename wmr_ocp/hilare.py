@@ -143,6 +143,7 @@ def rolling_forces(
     rolling: tuple[bool, bool],
     sliding_forces: Sequence[float],
     stabilize: float = 0.0,
+    cones: tuple[float, float] | None = None,
 ) -> tuple[float, float, float, float]:
     """Contact forces, with the constraint forces of the rolling wheels solved for.
 
@@ -154,7 +155,10 @@ def rolling_forces(
     When both wheels roll the two lateral constraints are the same equation ``vy = 0``,
     so only the sum ``F1y + F2y`` is determined. **This project splits it equally between
     the wheels** (also the minimum-norm choice); it decides which wheel reaches its
-    friction cone first in a turn.
+    friction cone first in a turn. Static friction is indeterminate, though: when
+    ``cones = (mu_s1 N, mu_s2 N)`` is given and the equal split would overload one wheel
+    while the other has room, the excess goes to the other wheel (the contact holds if any
+    split holds it). Only when no split fits both cones does a wheel break away.
 
     Parameters
     ----------
@@ -177,7 +181,10 @@ def rolling_forces(
         det = bxx * bxx - bx12 * bx12
         F1x = (bxx * b1 - bx12 * b2) / det
         F2x = (bxx * b2 - bx12 * b1) / det
-        F1y = F2y = 0.5 * (-k * s[1] - a[1]) / by
+        Fy = (-k * s[1] - a[1]) / by
+        F1y = F2y = 0.5 * Fy
+        if cones is not None:
+            F1y, F2y = _split_lateral(Fy, F1x, F2x, cones)
     elif r1:
         F1x = (-k * s[0] - a[0] - bx12 * F2x) / bxx
         F1y = (-k * s[1] - a[1] - by * F2y) / by
@@ -185,6 +192,20 @@ def rolling_forces(
         F2x = (-k * s[2] - a[2] - bx12 * F1x) / bxx
         F2y = (-k * s[3] - a[3] - by * F1y) / by
     return F1x, F1y, F2x, F2y
+
+
+def _split_lateral(Fy: float, F1x: float, F2x: float, cones: tuple[float, float]):
+    """Equal split of the lateral force, shifted towards the wheel with room if needed."""
+    cap1 = math.sqrt(max(cones[0] ** 2 - F1x * F1x, 0.0))
+    cap2 = math.sqrt(max(cones[1] ** 2 - F2x * F2x, 0.0))
+    half = 0.5 * Fy
+    a = abs(half)
+    if (a <= cap1 and a <= cap2) or abs(Fy) > cap1 + cap2:
+        return half, half  # the equal split holds, or no split does
+    sign = 1.0 if Fy >= 0 else -1.0
+    if a > cap1:
+        return sign * cap1, Fy - sign * cap1
+    return Fy - sign * cap2, sign * cap2
 
 
 def rolling_impulse(z: Sequence, p: RobotParams, rolling: tuple[bool, bool]) -> list[float]:

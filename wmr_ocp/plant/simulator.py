@@ -50,6 +50,9 @@ class PlantOptions:
         Spacing of the logged samples [s]; event instants are always logged too.
     max_events : int
         Events allowed in one segment before the run is stopped as Zeno-like.
+    max_rhs_calls : int
+        Right-hand side evaluations allowed in one sub-interval before the run is stopped
+        as stalled (a guard: a healthy 0.1 s interval takes a few hundred).
     """
 
     rtol: float = 1e-10
@@ -58,6 +61,7 @@ class PlantOptions:
     stabilize: float = 10.0
     sample_dt: float = 0.01
     max_events: int = 200
+    max_rhs_calls: int = 200_000
 
 
 # Ledger entries integrated alongside the state, per wheel.
@@ -110,6 +114,7 @@ class HybridPlant:
         self.events: list[RegimeEvent] = []
         self.surface_events: list[SurfaceEvent] = []
         self._samples: list[tuple] = []
+        self._stall_dt = 1e-7
         self._mu = self._mu_now(self.z)
         self._surface = self._surface_names(self.z)
         s = hilare.slip_velocities(self.z, robot)
@@ -174,7 +179,8 @@ class HybridPlant:
                     s[2 * i] + eta * dx, s[2 * i + 1] + eta * dy, mu[i][1], N
                 )
         if rolling[0] or rolling[1]:
-            F = hilare.rolling_forces(z, u, p, rolling, F, self.opt.stabilize)
+            cones = (mu[0][0] * N, mu[1][0] * N)
+            F = hilare.rolling_forces(z, u, p, rolling, F, self.opt.stabilize, cones)
         return tuple(F)
 
     # -----------------------------------------------------------------------------------
@@ -221,50 +227,106 @@ class HybridPlant:
         """
         p = self.p
         N = p.N_load
+        broke: set[int] = set()
         for _ in range(8):
             u = self._torques(self.z, seg)
             F = self._forces(self.z, u, self.regime, self._mu)
             # Rolling -> sliding: the constraint force leaves the static cone.
-            excess = [
-                math.hypot(F[2 * i], F[2 * i + 1]) - self._mu[i][0] * N
-                if self.regime[i] == ROLLING
-                else -math.inf
-                for i in (0, 1)
-            ]
-            if at_cone is not None and self.regime[at_cone] == ROLLING:
-                excess[at_cone] = max(excess[at_cone], 1.0)
+            excess = [-m for m in self._cone_margins(F, self.regime)]
+            if at_cone is not None:
+                for i in (0, 1):
+                    if self.regime[i] == ROLLING and (at_cone == i or at_cone == -1):
+                        excess[i] = max(excess[i], 1.0)
             at_cone = None
             i = int(np.argmax(excess))
+            if self.regime == [ROLLING, ROLLING] and excess[0] > 1e-12 * N:
+                # No split of the lateral force holds both: the wheel that the equal split
+                # overloads more goes first.
+                half = 0.5 * (F[1] + F[3])
+                i = int(
+                    np.argmax([math.hypot(F[2 * k], half) - self._mu[k][0] * N for k in (0, 1)])
+                )
             if excess[i] > 1e-12 * N:
                 self._log_regime(i, SLIDING, log)
                 # No return to rolling in zero time (paper II-B): the stop event is armed
                 # again once the new slip has grown past 10 slip_tol.
                 self.armed[i] = False
                 self.breakaway[i] = self._breakaway_direction(i, seg, F)
+                broke.add(i)
+                self._stall_dt = 1e-7
                 continue
-            # Sliding -> rolling: slip at zero, and the needed force fits the cone.
+            # Sliding -> rolling: slip at zero, and the needed force fits the cone. Wheels
+            # at zero slip are tried together first, then one at a time, since a wheel
+            # that cannot roll alone may roll beside the other (the contact problem is
+            # joint). A wheel that broke away in this instant is not tried again.
             s = hilare.slip_velocities(self.z, p)
-            changed = False
-            for i in (0, 1):
-                if self.regime[i] != SLIDING or not self.armed[i]:
-                    continue
-                # The stop event is located at slip_tol; the margin absorbs its round-off.
-                if math.hypot(s[2 * i], s[2 * i + 1]) > 2.0 * self.opt.slip_tol:
-                    continue
+            tol = 2.0 * self.opt.slip_tol  # the stop event sits at slip_tol
+            cands = [
+                i
+                for i in (0, 1)
+                if self.regime[i] == SLIDING and math.hypot(s[2 * i], s[2 * i + 1]) <= tol
+            ]
+            subsets = ([cands] if len(cands) > 1 else []) + [[i] for i in cands if i not in broke]
+            accepted = None
+            for subset in subsets:
                 trial = list(self.regime)
-                trial[i] = ROLLING
+                for i in subset:
+                    trial[i] = ROLLING
                 Ft = self._forces(self.z, u, trial, self._mu)
-                if math.hypot(Ft[2 * i], Ft[2 * i + 1]) <= self._mu[i][0] * N:
-                    self._stick(trial)
-                    self._log_regime(i, ROLLING, log)
-                    self.breakaway[i] = (0.0, 0.0)
-                    changed = True
+                # A wheel that broke away at the cone edge in this instant must find real
+                # room, not round-off, before it rolls again.
+                need = 1e-9 * N if broke.intersection(subset) else 0.0
+                if min(self._cone_margins(Ft, trial)) >= need:
+                    accepted = (subset, trial)
                     break
-                # The cone cannot hold it: it keeps sliding through zero slip.
-                self.armed[i] = False
-            if not changed:
+            if accepted is None:
+                # The cone cannot hold them: they slide on through zero slip. Their stop
+                # event re-arms once the slip has grown again.
+                for i in cands:
+                    self.armed[i] = False
+                self._refresh_breakaway(seg)
                 return
+            subset, trial = accepted
+            self._stick(trial)
+            for i in subset:
+                self._log_regime(i, ROLLING, log)
+                self.breakaway[i] = (0.0, 0.0)
+                self.armed[i] = True
+            self._stall_dt = 1e-7
         raise WmrOcpError(f"t = {self.t:.6f}: regime logic did not settle (chattering contact)")
+
+    def _cone_margins(self, F, regime) -> list[float]:
+        """How far each rolling wheel is inside its static friction cone (>= 0 holds).
+
+        With one wheel rolling it is ``mu_s N - |F_i|``. With both rolling the lateral
+        force may be shared in any way (see :func:`hilare.rolling_forces`), so the margin
+        is joint: the lateral room left by the forward forces, summed over both wheels,
+        minus the lateral force needed; both wheels carry that same margin.
+        """
+        N = self.p.N_load
+        cone = (self._mu[0][0] * N, self._mu[1][0] * N)
+        if regime[0] == ROLLING and regime[1] == ROLLING:
+            cap = [math.sqrt(max(cone[k] ** 2 - F[2 * k] ** 2, 0.0)) for k in (0, 1)]
+            m = min(cap[0] + cap[1] - abs(F[1] + F[3]), cone[0] - abs(F[0]), cone[1] - abs(F[2]))
+            return [m, m]
+        return [
+            cone[i] - math.hypot(F[2 * i], F[2 * i + 1]) if regime[i] == ROLLING else math.inf
+            for i in (0, 1)
+        ]
+
+    def _refresh_breakaway(self, seg: Segment) -> None:
+        """Re-derive the slip direction of sliding wheels still at zero slip, since the
+        other wheel's regime (and so the coupling) may have changed since they broke away."""
+        s = hilare.slip_velocities(self.z, self.p)
+        for i in (0, 1):
+            if (
+                self.regime[i] == SLIDING
+                and math.hypot(s[2 * i], s[2 * i + 1]) < 10 * self.opt.slip_tol
+            ):
+                d = self.breakaway[i]
+                self.breakaway[i] = self._breakaway_direction(
+                    i, seg, (-d[0], -d[1], -d[0], -d[1]) if i == 0 else (0, 0, -d[0], -d[1])
+                )
 
     def _stick(self, regime) -> None:
         """Remove the residual slip of rolling wheels by a contact impulse."""
@@ -289,7 +351,17 @@ class HybridPlant:
         deriv = hilare.state_derivative
         slip = hilare.slip_velocities
 
+        calls = [0]
+        limit = self.opt.max_rhs_calls
+
         def rhs(t, y):
+            calls[0] += 1
+            if calls[0] > limit:
+                raise WmrOcpError(
+                    f"plant integration stalled near t = {t:.9f} (more than {limit} "
+                    "evaluations in one sub-interval): a contact near zero slip that neither "
+                    "rolls nor slides; regimes " + "/".join(regime)
+                )
             z = y[:8].tolist()
             u1 = U1 if pr1 else brake(z[6], p)
             u2 = U2 if pr2 else brake(z[7], p)
@@ -320,7 +392,6 @@ class HybridPlant:
     def _event_functions(self, seg: Segment, torques_forces):
         """Terminal events of the current sub-integration, each tagged with its meaning."""
         p = self.p
-        N = p.N_load
         tol = self.opt.slip_tol
         events, tags = [], []
 
@@ -330,20 +401,37 @@ class HybridPlant:
             events.append(fn)
             tags.append(tag)
 
+        regime = list(self.regime)
+        if regime == [ROLLING, ROLLING]:
+
+            def cone(t, y):
+                _, F = torques_forces(y[:8].tolist())
+                return self._cone_margins(F, regime)[0]
+
+            make(cone, -1, ("slide", -1))  # joint: the regime logic picks the wheel
         for i in (0, 1):
             if self.regime[i] == ROLLING:
-                mus = self._mu[i][0]
+                if regime == [ROLLING, ROLLING]:
+                    continue
 
-                def cone(t, y, i=i, mus=mus):
+                def cone(t, y, i=i):
                     _, F = torques_forces(y[:8].tolist())
-                    return mus * N - math.hypot(F[2 * i], F[2 * i + 1])
+                    return self._cone_margins(F, regime)[i]
 
                 make(cone, -1, ("slide", i))
             elif self.armed[i]:
+                # The slip measured along its direction at the start of this piece: unlike
+                # |v_r|, it changes sign where the slip passes zero, so a step that jumps
+                # over the zero (Coulomb's kink) cannot hide the event. If the direction
+                # turns a lot, the event fires early; the regime logic then finds the slip
+                # not yet at zero and the integration restarts with a fresh direction.
+                s0 = hilare.slip_velocities(self.z, p)
+                n0 = math.hypot(s0[2 * i], s0[2 * i + 1]) or 1.0
+                ex, ey = s0[2 * i] / n0, s0[2 * i + 1] / n0
 
-                def stop(t, y, i=i):
+                def stop(t, y, i=i, ex=ex, ey=ey):
                     s = hilare.slip_velocities(y, p)
-                    return math.hypot(s[2 * i], s[2 * i + 1]) - tol
+                    return s[2 * i] * ex + s[2 * i + 1] * ey - tol
 
                 make(stop, -1, ("roll", i))
             else:
@@ -353,6 +441,21 @@ class HybridPlant:
                     return math.hypot(s[2 * i], s[2 * i + 1]) - 10.0 * tol
 
                 make(rearm, 1, ("rearm", i))
+
+        # A sliding wheel whose slip stays at zero (it broke away, but the other wheel's
+        # regime change may let it hold again) is checked again after a short while;
+        # the wait doubles each time nothing changes.
+        s_now = hilare.slip_velocities(self.z, p)
+        if any(
+            self.regime[i] == SLIDING and math.hypot(s_now[2 * i], s_now[2 * i + 1]) < 10 * tol
+            for i in (0, 1)
+        ):
+            t_check = self.t + self._stall_dt
+
+            def stall(t, y, t_check=t_check):
+                return t - t_check
+
+            make(stall, 1, ("stall", -1))
 
         # Patch edges, at the centre of mass or at each contact point.
         z_now = self.z
@@ -374,7 +477,9 @@ class HybridPlant:
                         else:
                             w = hilare.wheel_positions(y, p)
                             qx, qy = w[2 * k], w[2 * k + 1]
-                        return side * (math.hypot(qx - cx, qy - cy) - R)
+                        # The offset keeps a point that rests exactly on the edge from
+                        # firing at once; a real crossing moves it by far more.
+                        return side * (math.hypot(qx - cx, qy - cy) - R) + 1e-12
 
                     make(edge, -1, ("edge", k))
         return events, tags
@@ -452,6 +557,11 @@ class HybridPlant:
             self._resolve(seg)
         elif kind == "rearm":
             self.armed[i] = True
+        elif kind == "stall":
+            before = list(self.regime)
+            self._resolve(seg)
+            if self.regime == before:
+                self._stall_dt *= 2.0
         elif kind == "edge":
             old = self._surface
             self._mu = self._mu_now(self.z, nudge=1e-7)

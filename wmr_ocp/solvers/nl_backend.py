@@ -1,0 +1,75 @@
+"""Backends reached through Pyomo's own solver interfaces (.nl files), e.g. POUNCE."""
+
+from __future__ import annotations
+
+import time
+
+import pyomo.environ as pyo
+from pyomo.opt import TerminationCondition as TC
+
+from .result import SolveResult
+
+_TC = {
+    TC.optimal: "optimal",
+    TC.locallyOptimal: "optimal",
+    TC.globallyOptimal: "optimal",
+    TC.feasible: "acceptable",
+    TC.maxIterations: "iteration_limit",
+    TC.maxTimeLimit: "time_limit",
+    TC.infeasible: "infeasible",
+    TC.locallyInfeasible: "infeasible",
+}
+
+
+class PyomoBackend:
+    """A solver of ``pyomo.environ.SolverFactory`` (writes the model at every solve).
+
+    Parameters
+    ----------
+    name
+        Registry name.
+    factory_name
+        Name for ``SolverFactory`` (for example ``"pounce"``).
+    options
+        Solver options.
+    """
+
+    def __init__(self, name: str, factory_name: str, options: dict) -> None:
+        self.name = name
+        self.factory_name = factory_name
+        self.options = dict(options)
+        self.translations = 0
+
+    def solve(self, model: pyo.Block) -> SolveResult:
+        t0 = time.perf_counter()
+        solver = pyo.SolverFactory(self.factory_name)
+        try:
+            res = solver.solve(model, options=self.options, load_solutions=False)
+        except Exception as exc:  # a failed executable or a model it cannot take
+            return SolveResult(
+                self.name,
+                "error",
+                "error",
+                wall_time_s=time.perf_counter() - t0,
+                message=f"{type(exc).__name__}: {exc}",
+            )
+        self.translations += 1
+        tc = res.solver.termination_condition
+        normalized = _TC.get(tc, "error")
+        objective = float("nan")
+        if len(res.solution) > 0:
+            model.solutions.load_from(res)
+            obj = next(model.component_data_objects(pyo.Objective, active=True))
+            objective = float(pyo.value(obj))
+        wall = time.perf_counter() - t0
+        iters = getattr(res.solver, "iterations", None)
+        return SolveResult(
+            solver=self.name,
+            status=str(tc),
+            normalized=normalized,
+            objective=objective,
+            wall_time_s=wall,
+            solve_s=float(getattr(res.solver, "wallclock_time", None) or wall),
+            iterations=int(iters) if isinstance(iters, int | float) else None,
+            message=str(res.solver.message or ""),
+        )

@@ -1,0 +1,71 @@
+"""The result object every solve returns."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+
+NORMALIZED = ("optimal", "acceptable", "iteration_limit", "time_limit", "infeasible", "error")
+"""Normalized statuses; the solver's own word is kept next to it."""
+
+
+@dataclass
+class SolveResult:
+    """Outcome of one solve.
+
+    Attributes
+    ----------
+    solver : str
+        Registry name of the backend.
+    status : str
+        The solver's own status word (for example IPOPT's ``Solve_Succeeded``).
+    normalized : str
+        One of :data:`NORMALIZED`.
+    objective : float
+        Objective value at the returned point (NaN if none).
+    wall_time_s : float
+        Whole call: translation + compile + solve + loading the result.
+    translate_s, compile_s, solve_s : float
+        Parts of the wall time (translation and compile are 0 when cached).
+    iterations : int or None
+        Solver iterations, where the solver reports them.
+    message : str
+        Anything else the solver said.
+    bound : float or None
+        Best bound (MINLP solvers).
+    nodes : int or None
+        Branch-and-bound nodes (MINLP solvers).
+    metrics : dict
+        Problem-specific numbers added by the caller (for the WMR: terminal error, largest
+        state-equation defect, bang-bang share of alpha).
+    """
+
+    solver: str
+    status: str
+    normalized: str
+    objective: float = math.nan
+    wall_time_s: float = 0.0
+    translate_s: float = 0.0
+    compile_s: float = 0.0
+    solve_s: float = 0.0
+    iterations: int | None = None
+    message: str = ""
+    bound: float | None = None
+    nodes: int | None = None
+    metrics: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        """Whether the solver claims a (locally) optimal point."""
+        return self.normalized in ("optimal", "acceptable")
+
+    def to_dict(self) -> dict:
+        """Flat dict for JSON and tables (metrics merged in)."""
+        d = asdict(self)
+        metrics = d.pop("metrics")
+        d["success"] = self.success
+        return d | metrics
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, default=float)
