@@ -17,7 +17,6 @@ _TC = {
     TC.maxIterations: "iteration_limit",
     TC.maxTimeLimit: "time_limit",
     TC.infeasible: "infeasible",
-    TC.locallyInfeasible: "infeasible",
 }
 
 

@@ -163,7 +163,7 @@ class _Translator:
         return sym
 
     def leaf_param(self, q):
-        if not q.mutable:
+        if q.is_constant():  # an immutable Param: a number
             return float(pyo.value(q))
         key = id(q)
         sym = self.par_sym.get(key)
@@ -204,7 +204,7 @@ class _Translator:
         if isinstance(e, EXPR.PowExpression):
             base, expo = args
             if isinstance(expo, float) and expo == 2.0:
-                return ca.sq(base) if not isinstance(base, float) else base * base
+                return base * base
             if isinstance(expo, float) and expo == int(expo) and isinstance(base, ca.SX):
                 return ca.constpow(base, expo)
             return base**expo

@@ -1,0 +1,212 @@
+"""The Hilare robot as a declaration for the generic switched-OCP builder.
+
+This is the controller's model (paper Section IV): the same equations as the plant
+(:mod:`wmr_ocp.hilare`), with the two smoothings an NLP needs:
+
+* friction: the regularized Coulomb law ``F = -mu_d N v_r / sqrt(|v_r|^2 + eps^2)`` with
+  ``eps = friction_eps`` of the scenario (0.05 m/s by default). The controller uses the
+  dynamic coefficient, so it never plans on more traction than a sliding wheel has;
+* the brake saturation, smoothed by :func:`wmr_ocp.hilare.smooth_brake_torque`.
+
+The friction coefficient is a smooth function of position: the ground's ``mu_d`` plus,
+for every patch the controller knows or may learn of, ``active * (mu_patch - mu_ground)``
+times a smooth indicator of the annulus (tanh steps of width ``patch_edge``). All numbers
+(coefficients, radii, centres, the ``active`` flags) are mutable Params, so learning of a
+patch during MPC is a parameter change, never a rebuild.
+
+Cost: (20) with the soft terminal term (21), the weights of the scenario.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyomo.environ as pyo
+
+from . import hilare
+from .config import MODES, STATE_NAMES, Scenario
+from .friction import Patch
+from .ocp.builder import Mode, SwitchedOCP, build_model
+from .ocp.discretize import discretize, initialize_linear, interval_values, max_defect
+
+
+def patch_slots(sc: Scenario) -> list[tuple[Patch, bool]]:
+    """The patches the controller model carries: (patch with the controller's
+    coefficients, active from the start). Known patches are active; patches it may
+    detect carry the detection's estimates and start inactive."""
+    slots = [(p, True) for p in sc.controller.friction.patches]
+    plant = {p.name: p for p in sc.plant_friction.patches}
+    for d in sc.controller.detections:
+        geo = plant[d.patch]
+        slots.append((Patch(geo.name, geo.r1, geo.r2, d.mu_s, d.mu_d, geo.center), False))
+    return slots
+
+
+def hilare_ocp(sc: Scenario) -> SwitchedOCP:
+    """The WMR's embedded problem for scenario ``sc``."""
+    p = sc.robot
+    ctl = sc.controller
+    eps, beps = ctl.friction_eps, ctl.brake_eps
+    slots = patch_slots(sc)
+    w_edge = ctl.patch_edge
+
+    def declare(m):
+        m.mu_ground = pyo.Param(initialize=ctl.friction.mu_d, mutable=True)
+        m.P = pyo.Set(initialize=range(len(slots)), ordered=True)
+        m.patch_mu = pyo.Param(
+            m.P, initialize={i: s.mu_d for i, (s, _) in enumerate(slots)}, mutable=True
+        )
+        m.patch_active = pyo.Param(
+            m.P, initialize={i: float(a) for i, (_, a) in enumerate(slots)}, mutable=True
+        )
+        m.patch_r1 = pyo.Param(
+            m.P, initialize={i: s.r1 for i, (s, _) in enumerate(slots)}, mutable=True
+        )
+        m.patch_r2 = pyo.Param(
+            m.P, initialize={i: s.r2 for i, (s, _) in enumerate(slots)}, mutable=True
+        )
+        m.patch_cx = pyo.Param(
+            m.P, initialize={i: s.center[0] for i, (s, _) in enumerate(slots)}, mutable=True
+        )
+        m.patch_cy = pyo.Param(
+            m.P, initialize={i: s.center[1] for i, (s, _) in enumerate(slots)}, mutable=True
+        )
+
+        def mu_rule(m, t):
+            mu = m.mu_ground
+            for i in m.P:
+                rho = pyo.sqrt(
+                    (m.z["x", t] - m.patch_cx[i]) ** 2 + (m.z["y", t] - m.patch_cy[i]) ** 2 + 1e-12
+                )
+                inside = (
+                    0.25
+                    * (1 + pyo.tanh((rho - m.patch_r1[i]) / w_edge))
+                    * (1 + pyo.tanh((m.patch_r2[i] - rho) / w_edge))
+                )
+                mu = mu + m.patch_active[i] * (m.patch_mu[i] - m.mu_ground) * inside
+            return mu
+
+        m.mu = pyo.Expression(m.t, rule=mu_rule)
+
+        def force_rule(m, i, t):
+            z = [m.z[s, t] for s in STATE_NAMES]
+            s = hilare.slip_velocities(z, p)
+            k = i // 2
+            f = hilare.smooth_coulomb_force(
+                s[2 * k], s[2 * k + 1], m.mu[t], p.N_load, eps, sqrt=pyo.sqrt
+            )
+            return f[i % 2]
+
+        m.F = pyo.Expression(range(4), m.t, rule=force_rule)
+        m.brake = pyo.Expression(
+            [1, 2],
+            m.t,
+            rule=lambda m, i, t: hilare.smooth_brake_torque(
+                m.z[f"w{i}", t], p, beps, sqrt=pyo.sqrt
+            ),
+        )
+
+    def torque(m, mode, t, u, wheel):
+        if mode[wheel - 1] == "p":
+            return u[f"u{wheel}"]
+        return m.brake[wheel, t]
+
+    def vector_field(m, mode, t, z, u):
+        zz = [z[s] for s in STATE_NAMES]
+        F = [m.F[i, t] for i in range(4)]
+        return hilare.state_derivative(
+            zz, (torque(m, mode, t, u, 1), torque(m, mode, t, u, 2)), F, p, sin=pyo.sin, cos=pyo.cos
+        )
+
+    c = sc.cost
+
+    def running_cost(m, mode, t, z, u):
+        e = 0.0
+        if mode[0] == "p":
+            e = e + c.c1 * u["u1"] ** 2
+        if mode[1] == "p":
+            e = e + c.c2 * u["u2"] ** 2
+        return e
+
+    def path_cost(m, t, z):
+        s = hilare.slip_velocities([z[n] for n in STATE_NAMES], p)
+        return c.c3 * (s[0] ** 2 + s[1] ** 2 + s[2] ** 2 + s[3] ** 2)
+
+    lim = (-p.u_max, p.u_max)
+    modes = tuple(Mode(k, {f"u{w}": lim for w in (1, 2) if k[w - 1] == "p"}) for k in MODES)
+    target = tuple(None if n in sc.free else v for n, v in zip(STATE_NAMES, sc.z_f, strict=True))
+    return SwitchedOCP(
+        states=STATE_NAMES,
+        modes=modes,
+        vector_field=vector_field,
+        running_cost=running_cost,
+        z0=sc.z0,
+        T=sc.T,
+        target=target,
+        terminal="soft",
+        terminal_weight=c.c0,
+        path_cost=path_cost,
+        declare=declare,
+    )
+
+
+def build_wmr_model(
+    sc: Scenario, N: int | None = None, scheme: str | None = None
+) -> pyo.ConcreteModel:
+    """Declare, discretize and initialize the WMR's ESOCP for scenario ``sc``.
+
+    Parameters
+    ----------
+    sc
+        The scenario (horizon, weights, controller knowledge).
+    N, scheme
+        Grid and scheme; the scenario's by default.
+    """
+    m = build_model(hilare_ocp(sc))
+    discretize(m, sc.N if N is None else N, sc.scheme if scheme is None else scheme)
+    initialize_linear(m)
+    return m
+
+
+def metrics(m: pyo.ConcreteModel, z_f=None) -> dict:
+    """WMR numbers of a solved model: terminal error, largest defect, bang-bang share."""
+    tf = m.t.last()
+    zt = [pyo.value(m.z_target[s]) for s in m.fixed_target] if z_f is None else list(z_f)
+    zT = [pyo.value(m.z[s, tf]) for s in m.fixed_target]
+    alpha = np.column_stack([interval_values(m, m.alpha, (k,)) for k in m.K])
+    return {
+        "terminal_error": float(np.linalg.norm(np.subtract(zT, zt))),
+        "max_defect": float(max_defect(m)),
+        "bang_bang_fraction": float(np.mean(alpha.max(axis=1) >= 0.99)),
+    }
+
+
+def solution_table(m: pyo.ConcreteModel, sc: Scenario):
+    """The planned trajectory: states at the grid points and the per-interval controls."""
+    import pandas as pd
+
+    p = sc.robot
+    fe = list(m.t.get_finite_elements())
+    df = pd.DataFrame({"t": fe})
+    for s in STATE_NAMES:
+        df[s] = [pyo.value(m.z[s, t]) for t in fe]
+    alpha = {k: interval_values(m, m.alpha, (k,)) for k in MODES}
+    u1 = np.zeros(len(m.elements))
+    u2 = np.zeros(len(m.elements))
+    for j, (_, _, pts) in enumerate(m.elements):
+        t = pts[0]
+        w1, w2 = pyo.value(m.z["w1", t]), pyo.value(m.z["w2", t])
+        b1 = hilare.brake_torque(w1, p)
+        b2 = hilare.brake_torque(w2, p)
+        u1[j] = sum(
+            alpha[k][j] * (pyo.value(m.u[k, "u1", t]) if k[0] == "p" else b1) for k in MODES
+        )
+        u2[j] = sum(
+            alpha[k][j] * (pyo.value(m.u[k, "u2", t]) if k[1] == "p" else b2) for k in MODES
+        )
+    pad = lambda a: np.append(a, np.nan)  # noqa: E731  (controls live on intervals)
+    df["u1_eff"], df["u2_eff"] = pad(u1), pad(u2)
+    for k in MODES:
+        df[f"alpha_{k}"] = pad(alpha[k])
+    for k, c in m.KU:
+        df[f"{c}_{k}"] = pad(interval_values(m, m.u, (k, c)))
+    return df
