@@ -2,7 +2,8 @@
 
 Sub-commands:
 
-* ``simulate``: an open-loop run of the exact hybrid plant under a fixed mode and torques.
+* ``simulate``: an open-loop run of the exact hybrid plant under a fixed mode and torques;
+* ``solve``: the open-loop embedded problem (ESOCP) of a scenario, on a chosen solver.
 """
 
 from __future__ import annotations
@@ -69,6 +70,66 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_solve(args: argparse.Namespace) -> int:
+    from .config import SCHEMES
+    from .ocp.solve import solve_esocp
+    from .plotting import plot_plan, save_figure
+    from .solvers import solver_config
+    from .wmr_model import build_wmr_model, metrics, solution_table
+
+    sc = load_scenario(args.scenario)
+    if args.N is not None and args.N < 1:
+        raise WmrOcpError(f"--N must be an integer >= 1, got {args.N}")
+    if args.scheme is not None and args.scheme not in SCHEMES:
+        raise WmrOcpError(f"--scheme {args.scheme!r} is unknown; allowed: {', '.join(SCHEMES)}")
+    cfg = solver_config(args.solver)
+    formulation = args.formulation or sc.formulation
+    out = Path(args.out or f"out/{sc.name}-solve")
+    t0 = time.perf_counter()
+    m = build_wmr_model(sc, N=args.N, scheme=args.scheme)
+    build_s = time.perf_counter() - t0
+    backend = cfg.backend()
+
+    def stage(k, c4, res):
+        label = "hard constraints" if c4 is None else f"penalty stage {k + 1}, c4 = {c4:g}"
+        print(
+            f"  {label}: {res.status} ({res.normalized}), objective {res.objective:.6g}, "
+            f"{res.iterations} iterations, {res.wall_time_s:.2f} s"
+        )
+
+    print(f"solving {sc.name} (N = {m.N}, {m.scheme}, {formulation}) with {cfg.name} ...")
+    res, stages = solve_esocp(m, backend, formulation, sc.c4, on_stage=stage)
+    res.metrics = metrics(m)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = res.to_dict() | {
+        "scenario": sc.name,
+        "N": m.N,
+        "scheme": m.scheme,
+        "formulation": formulation,
+        "build_s": build_s,
+        "wall_time_s": res.wall_time_s,
+        "stages": [s.to_dict() for s in stages],
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    df = solution_table(m, sc)
+    df.to_csv(out / "solution.csv", index=False, float_format="%.10g")
+    if not args.no_plot:
+        fig, _ = plot_plan(
+            df,
+            sc.controller.friction,
+            title=f"{sc.name}: planned ESOCP solution ({cfg.name}, {formulation}, "
+            f"N = {m.N}, {m.scheme}); J = {res.objective:.5g}",
+        )
+        save_figure(fig, out / "plan.png")
+    print(
+        f"{res.status}: objective {res.objective:.6g}, terminal error "
+        f"{res.metrics['terminal_error']:.4f}, max defect {res.metrics['max_defect']:.2e}, "
+        f"bang-bang share {res.metrics['bang_bang_fraction']:.3f}, {res.wall_time_s:.2f} s; "
+        f"wrote {out}/"
+    )
+    return 0 if res.success else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``wmr-ocp``."""
     parser = argparse.ArgumentParser(
@@ -93,6 +154,27 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", default=None, help="output folder (default out/<scenario>-simulate)")
     sim.add_argument("--no-plot", action="store_true", help="skip the figure")
     sim.set_defaults(func=_cmd_simulate)
+
+    sol = sub.add_parser("solve", help="solve the open-loop embedded problem (ESOCP)")
+    sol.add_argument("scenario", help="scenario file, e.g. models/case1.toml")
+    sol.add_argument(
+        "--solver",
+        default="ipopt",
+        help="registry name (ipopt, bonmin, pounce) or a solvers_cfg/*.toml file",
+    )
+    sol.add_argument(
+        "--formulation",
+        choices=("hard", "penalty"),
+        default=None,
+        help="state equations as constraints or penalty continuation (default: the scenario's)",
+    )
+    sol.add_argument("--scheme", default=None, help="discretization scheme (default: scenario's)")
+    sol.add_argument(
+        "--N", type=int, default=None, help="number of intervals (default: scenario's)"
+    )
+    sol.add_argument("--out", default=None, help="output folder (default out/<scenario>-solve)")
+    sol.add_argument("--no-plot", action="store_true", help="skip the figure")
+    sol.set_defaults(func=_cmd_solve)
     return parser
 
 

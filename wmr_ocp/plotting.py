@@ -193,3 +193,49 @@ def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
+
+
+def plot_plan(df: pd.DataFrame, friction: FrictionMap | None = None, title: str = ""):
+    """An open-loop plan (as in ``solution.csv``): path, states, torques and mode weights.
+
+    Returns
+    -------
+    (fig, axes) where ``axes`` is a dict keyed by panel name.
+    """
+    plt = _plt()
+    fig = plt.figure(figsize=(13, 9), constrained_layout=True)
+    gs = fig.add_gridspec(4, 2, width_ratios=[1.1, 1.4])
+    ax = {"path": fig.add_subplot(gs[:, 0])}
+    ax["pose"] = fig.add_subplot(gs[0, 1])
+    ax["velocity"] = fig.add_subplot(gs[1, 1], sharex=ax["pose"])
+    ax["torque"] = fig.add_subplot(gs[2, 1], sharex=ax["pose"])
+    ax["alpha"] = fig.add_subplot(gs[3, 1], sharex=ax["pose"])
+    plot_path(ax["path"], df, friction, heading_every=0.5)
+    t = df["t"].to_numpy()
+    for name in ("x", "y", "theta"):
+        ax["pose"].plot(t, df[name], label=name)
+    for name in ("vx", "vy", "omega", "w1", "w2"):
+        ax["velocity"].plot(t, df[name], label=name, ls="--" if name[0] == "w" else "-")
+    ax["torque"].step(t, df["u1_eff"], where="post", label="u1 (effective)")
+    ax["torque"].step(t, df["u2_eff"], where="post", label="u2 (effective)")
+    ax["torque"].set_ylabel("torque [N m]")
+    a = np.nan_to_num(np.vstack([df[f"alpha_{k}"].to_numpy()[:-1] for k in MODES]))
+    ax["alpha"].stackplot(
+        np.repeat(t, 2)[1:-1],
+        *[np.repeat(r, 2) for r in a],
+        labels=list(MODES),
+        colors=[MODE_COLORS[k] for k in MODES],
+        alpha=0.8,
+    )
+    ax["alpha"].set_ylim(0, 1)
+    ax["alpha"].set_ylabel("mode weight α")
+    ax["alpha"].set_xlabel("t [s]")
+    ax["alpha"].legend(fontsize=7, ncol=4, loc="upper right")
+    for k in ("pose", "velocity", "torque"):
+        ax[k].grid(alpha=0.3)
+        ax[k].legend(fontsize=7, ncol=5, loc="upper right")
+    ax["pose"].set_ylabel("pose [m, rad]")
+    ax["velocity"].set_ylabel("velocities")
+    if title:
+        fig.suptitle(title)
+    return fig, ax

@@ -20,6 +20,14 @@ _TC = {
 }
 
 
+def _number(x) -> float | None:
+    """A number from a results field, or None (Pyomo uses an 'undefined' marker)."""
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return None
+
+
 class PyomoBackend:
     """A solver of ``pyomo.environ.SolverFactory`` (writes the model at every solve).
 
@@ -61,14 +69,15 @@ class PyomoBackend:
             obj = next(model.component_data_objects(pyo.Objective, active=True))
             objective = float(pyo.value(obj))
         wall = time.perf_counter() - t0
-        iters = getattr(res.solver, "iterations", None)
+        iters = _number(getattr(res.solver, "iterations", None))
+        clock = _number(getattr(res.solver, "wallclock_time", None))
         return SolveResult(
             solver=self.name,
             status=str(tc),
             normalized=normalized,
             objective=objective,
             wall_time_s=wall,
-            solve_s=float(getattr(res.solver, "wallclock_time", None) or wall),
-            iterations=int(iters) if isinstance(iters, int | float) else None,
+            solve_s=clock if clock is not None else wall,
+            iterations=int(iters) if iters is not None else None,
             message=str(res.solver.message or ""),
         )

@@ -1,0 +1,195 @@
+"""The embedded problem: structure per scheme, solves on the real solvers, bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyomo.environ as pyo
+import pytest
+
+from wmr_ocp.cli import main
+from wmr_ocp.config import MODES
+from wmr_ocp.errors import ConfigError, WmrOcpError
+from wmr_ocp.ocp import Mode, SwitchedOCP, build_model, discretize, initialize_linear
+from wmr_ocp.ocp.solve import solve_esocp
+from wmr_ocp.solvers import solver_config
+from wmr_ocp.wmr_model import build_wmr_model, hilare_ocp, metrics
+
+from .conftest import MODELS
+
+N_SMALL = 8
+
+
+def _active(c):
+    return sum(1 for d in c.values() if d.active)
+
+
+@pytest.mark.parametrize(
+    ("scheme", "ncp"),
+    [("midpoint", 1), ("radau1", 1), ("radau2", 2), ("radau3", 3), ("backward_euler", 1)],
+)
+def test_structure_per_scheme(case1, scheme, ncp):
+    m = build_wmr_model(case1, N=N_SMALL, scheme=scheme)
+    assert _active(m.ode) == 8 * N_SMALL * ncp  # one set of state equations per point
+    assert _active(m.mode_sum) == N_SMALL * ncp
+    assert len(m.elements) == N_SMALL and all(len(p) == ncp for _, _, p in m.elements)
+    n_controls = len(list(m.KU))  # pp: 2, pb: 1, bp: 1
+    assert n_controls == 4
+    if ncp > 1:  # piecewise-constant controls and weights: equalities inside intervals
+        assert _active(m.u_interpolation_constraints) == (ncp - 1) * N_SMALL * n_controls
+        assert _active(m.alpha_interpolation_constraints) == (ncp - 1) * N_SMALL * 4
+    # collocation (continuity) equations of the transformation itself
+    if scheme == "backward_euler":
+        assert _active(m.dz_disc_eq) == 8 * N_SMALL
+    else:
+        assert _active(m.dz_disc_eq) == 8 * N_SMALL * ncp
+    assert m.obj.active and not m.obj_penalty.active
+    weights = sum(w for _, w in m.quadrature)
+    assert weights == pytest.approx(case1.T)
+
+
+def test_model_is_an_editable_pyomo_dae_model(case1):
+    import pyomo.dae as dae
+
+    m = build_model(hilare_ocp(case1))
+    assert isinstance(m.t, dae.ContinuousSet) and isinstance(m.dz, dae.DerivativeVar)
+    assert set(m.K) == set(MODES) and m.alpha[MODES[0], 0].bounds == (0.0, 1.0)
+    m.y_floor = pyo.Constraint(m.t, rule=lambda m, t: m.z["x", t] >= -0.01)  # a user edit
+    discretize(m, 6)
+    assert len(m.y_floor) == len(m.t)  # expanded to every discretization point
+
+
+@pytest.fixture(scope="module")
+def ipopt():
+    return solver_config("ipopt")
+
+
+def test_case1_converges_and_user_constraint_holds(case1, ipopt):
+    m = build_model(hilare_ocp(case1))
+    m.x_floor = pyo.Constraint(m.t, rule=lambda m, t: m.z["x", t] >= -0.01)
+    discretize(m, 10)
+    initialize_linear(m)
+    res, _ = solve_esocp(m, ipopt.backend())
+    assert res.success, res.status
+    assert min(pyo.value(m.z["x", t]) for t in m.t) >= -0.01 - 1e-7
+    free = build_wmr_model(case1, N=10)
+    res_free, _ = solve_esocp(free, ipopt.backend())
+    assert res_free.success and min(pyo.value(free.z["x", t]) for t in free.t) < -0.02
+
+
+def test_penalty_continuation_defect_falls_and_matches_hard(case1):
+    m = build_wmr_model(case1, N=10)
+    backend = solver_config("ipopt").backend()
+    defects = []
+    last, stages = solve_esocp(
+        m,
+        backend,
+        "penalty",
+        case1.c4,
+        on_stage=lambda k, c4, r: defects.append(metrics(m)["max_defect"]),
+    )
+    assert all(s.success for s in stages) and len(stages) == 5
+    assert all(b < a for a, b in zip(defects, defects[1:], strict=False))
+    assert backend.translations == 1  # c4 is a Param: five stages, one translation
+    J_pen, zT_pen = last.objective, [pyo.value(m.z[s, m.t.last()]) for s in m.S]
+    hard, _ = solve_esocp(m, backend, "hard")  # from the penalty solution
+    assert hard.success
+    # Stated tolerance: the last stage (c4 = 1e4) is within 2% of the hard optimum and its
+    # final state within 0.05.
+    assert abs(J_pen - hard.objective) <= 0.02 * hard.objective
+    zT = [pyo.value(m.z[s, m.t.last()]) for s in m.S]
+    assert np.max(np.abs(np.subtract(zT, zT_pen))) < 0.05
+
+
+def test_resolve_after_param_change_reuses_the_translation(case1, ipopt):
+    m = build_wmr_model(case1, N=6)
+    backend = ipopt.backend()
+    backend.solve(m)
+    m.z0["vx"].set_value(0.5)
+    res = backend.solve(m)
+    assert res.success and backend.translations == 1 and res.translate_s == 0.0
+    assert pyo.value(m.z["vx", 0]) == pytest.approx(0.5)
+
+
+def test_pounce_solves_the_same_model(case1):
+    m = build_wmr_model(case1, N=6)
+    r_po, _ = solve_esocp(m, solver_config("pounce").backend())
+    assert r_po.success, r_po.status
+    assert metrics(m)["max_defect"] < 1e-6
+    # The problem is not convex and cold starts find different local optima. Known gap:
+    # IPOPT started from POUNCE's point still improves it (by ~5% at N = 6), so POUNCE's
+    # stopping test is looser than IPOPT's; until that is understood, only check that the
+    # two agree to 10%.
+    r_ip, _ = solve_esocp(m, solver_config("ipopt", warm_start=True).backend())
+    assert r_ip.success and r_ip.objective <= r_po.objective * (1 + 1e-9)
+    assert r_ip.objective == pytest.approx(r_po.objective, rel=0.1)
+
+
+def test_second_switched_system_with_known_optimum(ipopt):
+    """dz/dt = u (mode a, |u| <= 1) or -z (mode b); minimise the integral of z^2 from z0 = 1.
+    Driving down at full speed beats the decay (1 - t >= e^-t fails only ... never on [0,1]
+    for the cost): the optimum is mode a with u = -1, cost 1/3."""
+    ocp = SwitchedOCP(
+        states=("z",),
+        modes=(Mode("a", {"u": (-1.0, 1.0)}), Mode("b")),
+        vector_field=lambda m, k, t, z, u: [u["u"]] if k == "a" else [-z["z"]],
+        running_cost=lambda m, k, t, z, u: 0.0,
+        path_cost=lambda m, t, z: z["z"] ** 2,
+        z0=(1.0,),
+        T=1.0,
+        target=(None,),
+    )
+    m = build_model(ocp)
+    discretize(m, 20)
+    initialize_linear(m, z_end={"z": 1.0})
+    res, _ = solve_esocp(m, ipopt.backend())
+    assert res.success
+    h = 1.0 / 20
+    assert res.objective == pytest.approx(1 / 3 - h**2 / 12, rel=1e-6)  # midpoint quadrature
+    assert min(pyo.value(m.alpha["a", t]) for t in m.colloc) > 1 - 1e-3
+    assert max(pyo.value(m.u["a", "u", t]) for t in m.colloc) < -1 + 1e-3
+
+
+def test_bad_input_is_clear(case1):
+    with pytest.raises(ConfigError, match="unknown solver 'snopt'.*allowed: ipopt, bonmin, pounce"):
+        solver_config("snopt")
+    with pytest.raises(ConfigError, match="unknown option of solver 'ipopt'"):
+        solver_config("ipopt", overrides={"max_iterations": 5})
+    with pytest.raises(ConfigError, match="must be of type int"):
+        solver_config("ipopt", overrides={"max_iter": "five"})
+    with pytest.raises(WmrOcpError, match="unknown discretization scheme 'rk4'"):
+        build_wmr_model(case1, N=4, scheme="rk4")
+    with pytest.raises(WmrOcpError, match="N must be an integer >= 1"):
+        build_wmr_model(case1, N=0)
+
+
+def test_failed_solve_is_reported_not_raised(case1):
+    m = build_wmr_model(case1, N=6)
+    res, _ = solve_esocp(m, solver_config("ipopt", overrides={"max_iter": 1}).backend())
+    assert res.status == "Maximum_Iterations_Exceeded" and res.normalized == "iteration_limit"
+    assert not res.success and res.iterations == 1
+
+
+def test_cli_solve_writes_its_files(tmp_path):
+    out = tmp_path / "e"
+    code = main(["solve", str(MODELS / "case1.toml"), "--N", "8", "--out", str(out)])
+    assert code == 0
+    s = json.loads((out / "summary.json").read_text())
+    for key in (
+        "status",
+        "objective",
+        "wall_time_s",
+        "iterations",
+        "terminal_error",
+        "max_defect",
+        "bang_bang_fraction",
+    ):
+        assert key in s
+    import pandas as pd
+
+    df = pd.read_csv(out / "solution.csv")
+    assert {"t", "x", "u1_eff", "u2_eff", "alpha_pp", "alpha_bb"} <= set(df.columns)
+    assert len(df) == 9 and (out / "plan.png").exists()
+    code = main(["solve", str(MODELS / "case1.toml"), "--solver", "nope", "--out", str(out)])
+    assert code == 2

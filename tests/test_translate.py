@@ -1,0 +1,129 @@
+"""Pyomo -> CasADi translation: values and gradients against Pyomo's own evaluation."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pyomo.environ as pyo
+import pytest
+from pyomo.core.expr.calculus.derivatives import Modes, differentiate
+from pyomo.core.expr.calculus.diff_with_pyomo import DifferentiationException
+
+from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.solvers import structure_signature, translate
+
+
+def _model():
+    m = pyo.ConcreteModel()
+    m.I = pyo.RangeSet(0, 3)
+    m.x = pyo.Var(m.I, bounds=(0.2, 3.0), initialize=1.0)
+    m.y = pyo.Var(initialize=0.5)
+    m.k = pyo.Var(initialize=2.0)
+    m.k.fix()
+    m.p = pyo.Param(initialize=1.5, mutable=True)
+    m.q = pyo.Param(m.I, initialize={i: 0.1 * i for i in range(4)}, mutable=True)
+    m.e = pyo.Expression(expr=pyo.sin(m.x[0]) * m.x[1] + m.q[2])
+    x, y = m.x, m.y
+    shapes = [
+        sum(m.q[i] * x[i] for i in m.I) + 3.0,
+        x[0] * x[1] / (1 + x[2] ** 2) - x[3] ** 3,
+        pyo.cos(x[0]) + pyo.tan(0.3 * x[1]) + pyo.exp(-x[2]) + pyo.log(x[3]),
+        pyo.sqrt(x[0] + x[1]) * pyo.tanh(y) + abs(y - 0.1),
+        x[0] ** m.p + m.k * x[1] ** 0.5 - (x[2] / m.p) ** 2,
+        -m.e * pyo.atan(y) + pyo.sinh(0.5 * x[3]) - pyo.cosh(0.2 * y),
+        pyo.asin(0.2 * y) + pyo.acos(0.1 * y) + pyo.log10(x[2]) + 2 ** x[0],
+        (x[0] - x[1]) ** 2 + m.k**2 * y,
+    ]
+    m.c = pyo.ConstraintList()
+    for s in shapes[1:]:
+        m.c.add(s <= 10.0)
+    m.c.add(pyo.inequality(-1.0, x[0] - y, 2.0))
+    m.c.add(x[1] * y == m.p)
+    # a constraint a user adds after the fact
+    m.user = pyo.Constraint(expr=pyo.sqrt(x[2] ** 2 + y**2) >= m.q[1])
+    m.obj = pyo.Objective(expr=shapes[0] + shapes[-1])
+    return m
+
+
+def _pyomo_values(m, tr, xval):
+    for v, val in zip(tr.variables, xval, strict=True):
+        v.set_value(val)
+    exprs = [m.obj.expr] + [c.body for c in tr.constraints]
+    vals = np.array([pyo.value(e) for e in exprs])
+    grads, exact = [], []
+    for e in exprs:
+        try:
+            grads.append(differentiate(e, wrt_list=tr.variables, mode=Modes.reverse_numeric))
+            exact.append(True)
+        except DifferentiationException:
+            # Pyomo cannot differentiate tanh/sinh/cosh: Richardson-extrapolated central
+            # differences of Pyomo's own values stand in (accurate to ~1e-9).
+            grads.append(_richardson(e, tr.variables, xval))
+            exact.append(False)
+    return vals, np.array(grads), np.array(exact)
+
+
+def _richardson(e, variables, xval, h=1e-3):
+    g = []
+    for i, v in enumerate(variables):
+
+        def d(step, i=i, v=v):
+            v.set_value(xval[i] + step)
+            up = pyo.value(e)
+            v.set_value(xval[i] - step)
+            down = pyo.value(e)
+            v.set_value(xval[i])
+            return (up - down) / (2 * step)
+
+        g.append((4 * d(h / 2) - d(h)) / 3)
+    return g
+
+
+def test_values_and_gradients_match_pyomo():
+    m = _model()
+    tr = translate(m)
+    assert len(tr.variables) == 5 and len(tr.constraints) == len(list(m.c.values())) + 1
+    F = ca.Function(
+        "F", [tr.x, tr.p], [ca.vertcat(tr.f, tr.g), ca.jacobian(ca.vertcat(tr.f, tr.g), tr.x)]
+    )
+    rng = np.random.default_rng(3)
+    for _ in range(60):
+        xval = np.array(
+            [rng.uniform(-0.9, 0.9) if v is m.y else rng.uniform(0.3, 2.5) for v in tr.variables]
+        )
+        m.p.set_value(rng.uniform(0.5, 2.5))
+        m.q[2].set_value(rng.uniform(-1, 1))
+        m.k.set_value(rng.uniform(0.5, 3))
+        vals, grads, exact = _pyomo_values(m, tr, xval)
+        cv, cj = F(xval, tr.parameter_values())
+        cv, cj = np.array(cv).ravel(), np.array(cj)
+        assert cv == pytest.approx(vals, rel=1e-10, abs=1e-12)
+        assert cj[exact] == pytest.approx(grads[exact], rel=1e-10, abs=1e-10)
+        assert cj[~exact] == pytest.approx(grads[~exact], rel=1e-7, abs=1e-7)
+
+
+def test_bounds_params_and_structure_signature():
+    m = _model()
+    tr = translate(m)
+    lb, ub = tr.variable_bounds()
+    for v, lo, up in zip(tr.variables, lb, ub, strict=True):
+        assert (lo, up) == ((-np.inf, np.inf) if v is m.y else (0.2, 3.0))
+    m.p.set_value(2.0)
+    assert tr.constraint_bounds()[0][-2] == 2.0  # x1 * y == p: the bound follows the Param
+    assert structure_signature(m) == tr.signature
+    m.y.fix(0.3)
+    assert structure_signature(m) != tr.signature
+    m.y.unfix()
+    m.user.deactivate()
+    assert structure_signature(m) != tr.signature
+
+
+def test_unsupported_and_degenerate_models():
+    m = pyo.ConcreteModel()
+    m.x = pyo.Var()
+    with pytest.raises(WmrOcpError, match="exactly one active objective"):
+        translate(m)
+    m.o1 = pyo.Objective(expr=m.x**2)
+    m.o2 = pyo.Objective(expr=m.x)
+    with pytest.raises(WmrOcpError, match="exactly one active objective"):
+        translate(m)
