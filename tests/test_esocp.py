@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
@@ -90,7 +91,7 @@ def test_penalty_continuation_defect_falls_and_matches_hard(case1):
         on_stage=lambda k, c4, r: defects.append(metrics(m)["max_defect"]),
     )
     assert all(s.success for s in stages) and len(stages) == 5
-    assert all(b < a for a, b in zip(defects, defects[1:], strict=False))
+    assert all(b < a for a, b in itertools.pairwise(defects))
     assert backend.translations == 1  # c4 is a Param: five stages, one translation
     J_pen, zT_pen = last.objective, [pyo.value(m.z[s, m.t.last()]) for s in m.S]
     hard, _ = solve_esocp(m, backend, "hard")  # from the penalty solution
@@ -152,7 +153,9 @@ def test_second_switched_system_with_known_optimum(ipopt):
 
 
 def test_bad_input_is_clear(case1):
-    with pytest.raises(ConfigError, match="unknown solver 'snopt'.*allowed: ipopt, bonmin, pounce"):
+    with pytest.raises(
+        ConfigError, match=r"unknown solver 'snopt'.*allowed: ipopt, bonmin, pounce"
+    ):
         solver_config("snopt")
     with pytest.raises(ConfigError, match="unknown option of solver 'ipopt'"):
         solver_config("ipopt", overrides={"max_iterations": 5})
