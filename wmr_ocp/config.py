@@ -29,7 +29,7 @@ STATE_NAMES: tuple[str, ...] = ("x", "y", "theta", "vx", "vy", "omega", "w1", "w
 MODES: tuple[str, ...] = ("pp", "pb", "bp", "bb")
 """The four controlled modes; the first letter is wheel 1's drive (p: propel, b: brake)."""
 
-SCHEMES: tuple[str, ...] = ("midpoint", "radau1", "radau2", "radau3", "backward_euler")
+SCHEMES: tuple[str, ...] = ("midpoint", "legendre1", "radau1", "radau2", "radau3", "backward_euler")
 """Discretization schemes of the controller model (see :mod:`wmr_ocp.discretize`)."""
 
 FORMULATIONS: tuple[str, ...] = ("hard", "penalty")

@@ -75,7 +75,9 @@ def hilare_ocp(sc: Scenario) -> SwitchedOCP:
             mu = m.mu_ground
             for i in m.P:
                 rho = pyo.sqrt(
-                    (m.z["x", t] - m.patch_cx[i]) ** 2 + (m.z["y", t] - m.patch_cy[i]) ** 2 + 1e-12
+                    (m.zc["x", t] - m.patch_cx[i]) ** 2
+                    + (m.zc["y", t] - m.patch_cy[i]) ** 2
+                    + 1e-12
                 )
                 inside = (
                     0.25
@@ -88,7 +90,7 @@ def hilare_ocp(sc: Scenario) -> SwitchedOCP:
         m.mu = pyo.Expression(m.t, rule=mu_rule)
 
         def force_rule(m, i, t):
-            z = [m.z[s, t] for s in STATE_NAMES]
+            z = [m.zc[s, t] for s in STATE_NAMES]
             s = hilare.slip_velocities(z, p)
             k = i // 2
             f = hilare.smooth_coulomb_force(
@@ -101,7 +103,7 @@ def hilare_ocp(sc: Scenario) -> SwitchedOCP:
             [1, 2],
             m.t,
             rule=lambda m, i, t: hilare.smooth_brake_torque(
-                m.z[f"w{i}", t], p, beps, sqrt=pyo.sqrt
+                m.zc[f"w{i}", t], p, beps, sqrt=pyo.sqrt
             ),
         )
 
@@ -194,7 +196,7 @@ def solution_table(m: pyo.ConcreteModel, sc: Scenario):
     u2 = np.zeros(len(m.elements))
     for j, (_, _, pts) in enumerate(m.elements):
         t = pts[0]
-        w1, w2 = pyo.value(m.z["w1", t]), pyo.value(m.z["w2", t])
+        w1, w2 = pyo.value(m.zc["w1", t]), pyo.value(m.zc["w2", t])
         b1 = hilare.brake_torque(w1, p)
         b2 = hilare.brake_torque(w2, p)
         u1[j] = sum(

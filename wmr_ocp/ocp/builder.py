@@ -6,7 +6,8 @@ and a terminal target. :func:`build_model` turns it into an ordinary continuous-
 model of the embedded problem (paper III-C):
 
 * ``m.t``: a ``ContinuousSet`` on ``[0, T]``;
-* ``m.z[s, t]`` with ``m.dz = DerivativeVar(m.z, wrt=m.t)``;
+* ``m.z[s, t]`` with ``m.dz = DerivativeVar(m.z, wrt=m.t)``, and ``m.zc[s, t]``, the state
+  at which vector fields and costs are evaluated (``m.z`` except under the midpoint rule);
 * ``m.alpha[k, t]`` in [0, 1] with ``m.mode_sum[t]: sum_k alpha = 1``;
 * ``m.u[k, c, t]``: the controls of each mode, with their bounds;
 * ``m.ode[s, t]``: ``dz = sum_k alpha_k f_k(z, u_k)`` (the embedded dynamics (12));
@@ -116,6 +117,9 @@ def build_model(ocp: SwitchedOCP) -> pyo.ConcreteModel:
 
     m.z = pyo.Var(m.S, m.t, initialize=0.0)
     m.dz = dae.DerivativeVar(m.z, wrt=m.t)
+    # The state at which vector fields and running costs are evaluated: z itself, except
+    # under the midpoint rule, which points it at each interval's midpoint average.
+    m.zc = pyo.Expression(m.S, m.t, rule=lambda m, s, t: m.z[s, t])
     m.alpha = pyo.Var(m.K, m.t, bounds=(0.0, 1.0), initialize=1.0 / len(ocp.modes))
     m.u = pyo.Var(m.KU, m.t, bounds=lambda m, k, c, t: bounds[(k, c)], initialize=0.0)
 
@@ -135,7 +139,7 @@ def build_model(ocp: SwitchedOCP) -> pyo.ConcreteModel:
         ocp.declare(m)
 
     def zmap(m, t):
-        return {s: m.z[s, t] for s in m.S}
+        return {s: m.zc[s, t] for s in m.S}
 
     def umap(m, k, t):
         return {c: m.u[k, c, t] for (kk, c) in m.KU if kk == k}

@@ -3,8 +3,10 @@
 Pyomo's own transformations do the work (``TransformationFactory('dae.collocation')`` and
 ``'dae.finite_difference'``); this module picks them by scheme name and completes the NLP:
 
-* ``midpoint``: Gauss-Legendre collocation with one point, which is exactly the implicit
-  midpoint rule (32) of the paper (the default);
+* ``midpoint``: the implicit midpoint rule (32) of the paper (the default), by this
+  project's registered transformation ``wmr_ocp.midpoint`` (:mod:`wmr_ocp.ocp.midpoint`);
+* ``legendre1``: Pyomo's Gauss-Legendre collocation with one point: the same rule, with a
+  state variable at every midpoint (a larger NLP, kept for comparison);
 * ``radau1`` .. ``radau3``: Radau IIA collocation with 1-3 points;
 * ``backward_euler``: backward finite differences.
 
@@ -23,9 +25,10 @@ import pyomo.environ as pyo
 
 from ..config import SCHEMES
 from ..errors import WmrOcpError
+from . import midpoint as _midpoint  # noqa: F401  (registers the transformation)
 
 _COLLOCATION = {
-    "midpoint": ("LAGRANGE-LEGENDRE", 1),
+    "legendre1": ("LAGRANGE-LEGENDRE", 1),
     "radau1": ("LAGRANGE-RADAU", 1),
     "radau2": ("LAGRANGE-RADAU", 2),
     "radau3": ("LAGRANGE-RADAU", 3),
@@ -60,6 +63,8 @@ def discretize(m: pyo.ConcreteModel, N: int, scheme: str = "midpoint") -> pyo.Co
         if ncp > 1:
             tf.reduce_collocation_points(m, var=m.u, ncp=1, contset=m.t)
             tf.reduce_collocation_points(m, var=m.alpha, ncp=1, contset=m.t)
+    elif scheme == "midpoint":
+        pyo.TransformationFactory("wmr_ocp.midpoint").apply_to(m, wrt=m.t, nfe=int(N))
     else:
         pyo.TransformationFactory("dae.finite_difference").apply_to(
             m, wrt=m.t, nfe=int(N), scheme="BACKWARD"
@@ -70,7 +75,7 @@ def discretize(m: pyo.ConcreteModel, N: int, scheme: str = "midpoint") -> pyo.Co
     times = list(m.t)
     fe = list(m.t.get_finite_elements())
     boundaries = set(fe)
-    if scheme == "midpoint":
+    if scheme == "legendre1":
         colloc = [t for t in times if t not in boundaries]
     else:
         colloc = times[1:]

@@ -229,6 +229,9 @@ class HybridPlant:
         N = p.N_load
         broke: set[int] = set()
         for _ in range(8):
+            # A wheel sliding at zero slip takes its direction from the current coupling,
+            # which the last change of the other wheel's regime may have altered.
+            self._refresh_breakaway(seg)
             u = self._torques(self.z, seg)
             F = self._forces(self.z, u, self.regime, self._mu)
             # Rolling -> sliding: the constraint force leaves the static cone.
@@ -272,6 +275,9 @@ class HybridPlant:
                 trial = list(self.regime)
                 for i in subset:
                     trial[i] = ROLLING
+                saved, self.regime = self.regime, trial
+                self._refresh_breakaway(seg)  # directions of the wheels left sliding
+                self.regime = saved
                 Ft = self._forces(self.z, u, trial, self._mu)
                 # A wheel that broke away at the cone edge in this instant must find real
                 # room, not round-off, before it rolls again.
