@@ -203,3 +203,23 @@ def test_cli_solve_writes_its_files(tmp_path):
     assert len(df) == 9 and (out / "plan.png").exists()
     code = main(["solve", str(MODELS / "case1.toml"), "--solver", "nope", "--out", str(out)])
     assert code == 2
+
+
+def test_bonmin_handles_binaries_and_duals_are_loaded():
+    m = pyo.ConcreteModel()
+    m.x = pyo.Var(bounds=(0, 4), initialize=0.5)
+    m.b = pyo.Var(domain=pyo.Binary, initialize=0)
+    m.c = pyo.Constraint(expr=m.x >= 1.5 * m.b + 0.5)
+    m.o = pyo.Objective(expr=(m.x - 2.2) ** 2 - 2.0 * m.b)
+    res = solver_config("bonmin").backend().solve(m)
+    assert res.success, res.status
+    assert pyo.value(m.b) == 1 and pyo.value(m.x) == pytest.approx(2.2, abs=1e-6)
+    assert res.objective == pytest.approx(-2.0, abs=1e-8)
+    # Duals of an NLP come back into an IMPORT Suffix, with Pyomo's sign convention.
+    n = pyo.ConcreteModel()
+    n.x = pyo.Var(initialize=0.0)
+    n.c = pyo.Constraint(expr=n.x >= 1.0)
+    n.o = pyo.Objective(expr=n.x**2)
+    n.dual = pyo.Suffix(direction=pyo.Suffix.IMPORT)
+    assert solver_config("ipopt").backend().solve(n).success
+    assert pyo.value(n.x) == pytest.approx(1.0) and n.dual[n.c] == pytest.approx(2.0, rel=1e-6)
