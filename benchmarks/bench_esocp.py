@@ -33,11 +33,13 @@ from wmr_ocp.wmr_model import build_wmr_model, metrics
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def reference(sc, N: int):
+def reference(sc, N: int, order=None):
     """Hand-written midpoint NLP in CasADi.
 
-    Returns (objective, seconds, iterations, status, F) where ``F(x) -> (J, g)`` evaluates
-    the reference NLP at a point, to check that both formulations are one NLP."""
+    ``order = (perm_x, perm_g)`` lists the reference's variables and equations in another
+    order (``translation_order`` gives the one of the solver layer). Returns (objective,
+    seconds, iterations, status, F) where ``F(x) -> (J, g)`` evaluates the reference NLP
+    (natural order) at a point, to check that both formulations are one NLP."""
     t0 = time.perf_counter()
     p, c, ctl = sc.robot, sc.cost, sc.controller
     h = sc.T / N
@@ -45,7 +47,7 @@ def reference(sc, N: int):
     A = ca.SX.sym("A", 4, N)
     U1 = ca.SX.sym("U1", 2, N)  # u1 of pp, pb
     U2 = ca.SX.sym("U2", 2, N)  # u2 of pp, bp
-    g, J = [Z[:, 0] - ca.DM(sc.z0)], 0
+    g, J = [Z[:, 0]], 0  # z(0) = z0, the bounds below
     for j in range(N):
         zm = 0.5 * (Z[:, j] + Z[:, j + 1])
         z = [zm[i] for i in range(8)]
@@ -72,10 +74,13 @@ def reference(sc, N: int):
         run += A[0, j] * (c.c1 * U1[0, j] ** 2 + c.c2 * U2[0, j] ** 2)
         run += A[1, j] * c.c1 * U1[1, j] ** 2 + A[2, j] * c.c2 * U2[1, j] ** 2
         J += h * run
-        g += [Z[:, j + 1] - Z[:, j] - h * rhs, ca.sum1(A[:, j]) - 1]
+        g += [Z[:, j + 1] - Z[:, j] - h * rhs, ca.sum1(A[:, j])]
     J += c.c0 * ca.sumsqr(Z[:, N] - ca.DM(sc.z_f))
     x = ca.vertcat(ca.vec(Z), ca.vec(A), ca.vec(U1), ca.vec(U2))
-    nlp = {"x": x, "f": J, "g": ca.vertcat(*g)}
+    G = ca.vertcat(*g)
+    lbg = np.concatenate([np.array(sc.z0)] + [np.r_[np.zeros(8), 1.0] for _ in range(N)])
+    px, pg = order if order is not None else (np.arange(x.numel()), np.arange(G.numel()))
+    nlp = {"x": x[px.tolist()], "f": J, "g": G[pg.tolist()]}
     solver = ca.nlpsol(
         "ref",
         "ipopt",
@@ -90,10 +95,45 @@ def reference(sc, N: int):
     x0 = np.concatenate([z0.T.ravel(), np.full(4 * N, 0.25), np.zeros(4 * N)])
     lbx = np.concatenate([np.full(8 * (N + 1), -np.inf), np.zeros(4 * N), np.full(4 * N, -p.u_max)])
     ubx = np.concatenate([np.full(8 * (N + 1), np.inf), np.ones(4 * N), np.full(4 * N, p.u_max)])
-    sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=0, ubg=0)
+    sol = solver(x0=x0[px], lbx=lbx[px], ubx=ubx[px], lbg=lbg[pg], ubg=lbg[pg])
     st = solver.stats()
-    F = ca.Function("F", [x], [J, ca.vertcat(*g)])
+    F = ca.Function("F", [x], [J, G - lbg])
     return float(sol["f"]), time.perf_counter() - t0, st["iter_count"], st["return_status"], F
+
+
+def translation_order(sc, N: int):
+    """Where each variable and equation of the solver layer's translation sits in the
+    reference NLP, so that the reference can present IPOPT the very same matrix."""
+    from wmr_ocp.solvers import translate
+
+    m = build_wmr_model(sc, N=N)
+    tr = translate(m)
+    times = list(m.t)
+    si = {s: i for i, s in enumerate(m.S)}
+    ki = {k: i for i, k in enumerate(MODES)}
+    nz = 8 * (N + 1)
+    px = []
+    for v in tr.variables:
+        comp, idx = v.parent_component(), v.index()
+        if comp is m.z:
+            px.append(times.index(idx[1]) * 8 + si[idx[0]])
+        elif comp is m.alpha:
+            px.append(nz + (times.index(idx[1]) - 1) * 4 + ki[idx[0]])
+        else:
+            k, c, t = idx
+            j = times.index(t) - 1
+            slot = {"pp": 0, "pb": 1} if c == "u1" else {"pp": 0, "bp": 1}
+            px.append(nz + 4 * N + (0 if c == "u1" else 2 * N) + 2 * j + slot[k])
+    pg = []
+    for c in tr.constraints:
+        comp, idx = c.parent_component(), c.index()
+        if comp is m.init:
+            pg.append(si[idx])
+        elif comp is m.ode:
+            pg.append(8 + 9 * (times.index(idx[1]) - 1) + si[idx[0]])
+        else:  # mode_sum
+            pg.append(8 + 9 * (times.index(idx) - 1) + 8)
+    return np.array(px), np.array(pg)
 
 
 def as_reference_point(m) -> np.ndarray:
@@ -121,7 +161,9 @@ def pyomo_layer(
 def main() -> None:
     N = int(sys.argv[1]) if len(sys.argv) > 1 else 80
     sc = load_scenario(ROOT / "models/case1.toml")
-    J_ref, t_ref, it_ref, st_ref, F_ref = reference(sc, N)
+    order = translation_order(sc, N)
+    J_ref, t_ref, it_ref, st_ref, F_ref = reference(sc, N, order)
+    J_nat, t_nat, it_nat, _, _ = reference(sc, N)
     res, t_a, met, m = pyomo_layer(sc, N)
     print(f"case 1, N = {N}, midpoint, hard constraints, cold start")
     print(
@@ -130,8 +172,12 @@ def main() -> None:
         f"J = {res.objective:.8g}, {res.status}"
     )
     print(
-        f"(b) hand-written CasADi reference: {t_ref:.2f} s, {it_ref} iterations, "
-        f"J = {J_ref:.8g}, {st_ref}"
+        f"(b) hand-written CasADi reference, variables and equations in the translation's "
+        f"order: {t_ref:.2f} s, {it_ref} iterations, J = {J_ref:.8g}, {st_ref}"
+    )
+    print(
+        f"    the same reference in its natural order: {t_nat:.2f} s, {it_nat} iterations, "
+        f"J = {J_nat:.8g}"
     )
     print(
         f"ratio (a)/(b) = {t_a / t_ref:.2f} (target <= 1.5); objective gap "
