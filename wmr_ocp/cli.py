@@ -3,7 +3,8 @@
 Sub-commands:
 
 * ``simulate``: an open-loop run of the exact hybrid plant under a fixed mode and torques;
-* ``solve``: the open-loop embedded problem (ESOCP) of a scenario, on a chosen solver.
+* ``solve``: the open-loop embedded problem (ESOCP) of a scenario, on a chosen solver;
+* ``run``: hybrid MPC (shrinking horizon) in closed loop against the exact plant.
 """
 
 from __future__ import annotations
@@ -130,6 +131,84 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     return 0 if res.success else 1
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    import numpy as np
+    import pandas as pd
+    from tqdm import tqdm
+
+    from .config import STATE_NAMES
+    from .mpc import run_mpc
+    from .plotting import plot_closed_loop, save_figure
+    from .solvers import solver_config
+
+    sc = load_scenario(args.scenario)
+    cfg = solver_config(args.solver, warm_start=True)
+    out = Path(args.out or f"out/{sc.name}-run")
+    bar = tqdm(
+        total=sc.N if args.steps is None else min(args.steps, sc.N),
+        unit="step",
+        desc=f"{sc.name} MPC",
+        disable=args.quiet,
+    )
+
+    def progress(row):
+        bar.set_postfix_str(
+            f"t={row['t']:.1f}s solve={row['solve_time_s']:.2f}s "
+            f"{row['normalized']}{' FALLBACK' if row['fallback'] else ''}"
+        )
+        bar.update(1)
+
+    run = run_mpc(sc, cfg, out_dir=out, steps=args.steps, on_step=progress)
+    bar.close()
+    res = run.plant.result()
+    steps = pd.DataFrame(run.steps)
+    traj = res.to_frame()
+    j = np.clip(np.floor(traj["t"].to_numpy() / sc.h + 1e-9).astype(int), 0, len(steps) - 1)
+    for k in ("alpha_pp", "alpha_pb", "alpha_bp", "alpha_bb", "status", "fallback"):
+        traj[k if k.startswith("alpha") else f"solve_{k}"] = steps[k].to_numpy()[j]
+    traj.to_csv(out / "trajectory.csv", index=False, float_format="%.10g")
+    ev = res.events_frame()
+    env = pd.DataFrame(
+        [(t, "", what, name, "environment") for t, what, name in run.environment],
+        columns=ev.columns,
+    )
+    for e in res.surface_events:  # entered / left, as environment events too
+        kind = "entered" if e.to != "ground" else "left"
+        name = e.to if e.to != "ground" else e.from_
+        env.loc[len(env)] = (e.t, e.wheel, kind, name, "environment")
+    ev = pd.concat([ev, env], ignore_index=True).sort_values("t", kind="stable")
+    ev.to_csv(out / "events.csv", index=False, float_format="%.10g")
+    zf = np.array(res.final_state)
+    target = np.array(sc.z_f)
+    keep = [i for i, s in enumerate(STATE_NAMES) if s not in sc.free]
+    solve_times = steps["solve_time_s"].to_numpy()
+    summary = res.summary() | {
+        "scenario": sc.name,
+        "final_error": float(np.linalg.norm(zf[keep] - target[keep])),
+        "position_error": float(np.hypot(zf[0] - target[0], zf[1] - target[1])),
+        "wall_time_s": run.wall_time_s,
+        "simulated_time_s": float(res.t[-1] - res.t[0]),
+        "steps": len(steps),
+        "failed_steps": int(steps["fallback"].sum()),
+        "median_step_s": float(np.median(solve_times)),
+        "max_step_s": float(np.max(solve_times)),
+        "translations": run.translations,
+        "environment_events": [{"t": t, "event": w, "patch": n} for t, w, n in run.environment],
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    if not args.no_plot:
+        fig, _ = plot_closed_loop(
+            traj, ev, sc.plant_friction, title=f"{sc.name}: hybrid MPC against the exact plant"
+        )
+        save_figure(fig, out / "closed_loop.png")
+    print(
+        f"{sc.name}: final error {summary['final_error']:.4f}, position error "
+        f"{summary['position_error']:.4f}, {summary['failed_steps']} failed steps, wall "
+        f"{run.wall_time_s:.1f} s (median step {summary['median_step_s']:.3f} s); wrote {out}/"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``wmr-ocp``."""
     parser = argparse.ArgumentParser(
@@ -175,6 +254,15 @@ def build_parser() -> argparse.ArgumentParser:
     sol.add_argument("--out", default=None, help="output folder (default out/<scenario>-solve)")
     sol.add_argument("--no-plot", action="store_true", help="skip the figure")
     sol.set_defaults(func=_cmd_solve)
+
+    run = sub.add_parser("run", help="hybrid MPC in closed loop against the exact plant")
+    run.add_argument("scenario", help="scenario file, e.g. models/case1.toml")
+    run.add_argument("--solver", default="ipopt", help="registry name or solvers_cfg/*.toml")
+    run.add_argument("--steps", type=int, default=None, help="stop after this many steps")
+    run.add_argument("--out", default=None, help="output folder (default out/<scenario>-run)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--no-plot", action="store_true", help="skip the figures")
+    run.set_defaults(func=_cmd_run)
     return parser
 
 

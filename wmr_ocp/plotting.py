@@ -239,3 +239,59 @@ def plot_plan(df: pd.DataFrame, friction: FrictionMap | None = None, title: str 
     if title:
         fig.suptitle(title)
     return fig, ax
+
+
+def plot_closed_loop(
+    df: pd.DataFrame,
+    events: pd.DataFrame | None = None,
+    friction: FrictionMap | None = None,
+    title: str = "",
+):
+    """A closed-loop run in the spirit of the paper's Figs. 2-4.
+
+    Panels: (a) the path in the plane with the patches, heading marks and the detection
+    point; (b) the switching behaviour (regime of each wheel over the mode shading); (c),
+    (d) per wheel the torque, the wheel speed and the wheel's drive mode, with vertical
+    lines at the environment events.
+
+    Returns
+    -------
+    (fig, axes) where ``axes`` is a dict keyed by panel name.
+    """
+    plt = _plt()
+    fig = plt.figure(figsize=(14, 9), constrained_layout=True)
+    gs = fig.add_gridspec(3, 2, width_ratios=[1.0, 1.5])
+    ax = {"path": fig.add_subplot(gs[:, 0])}
+    ax["switching"] = fig.add_subplot(gs[0, 1])
+    ax["wheel1"] = fig.add_subplot(gs[1, 1], sharex=ax["switching"])
+    ax["wheel2"] = fig.add_subplot(gs[2, 1], sharex=ax["switching"])
+    markers = {}
+    if events is not None and not events.empty:
+        for _, e in events[events["kind"] == "environment"].iterrows():
+            k = int(np.argmin(np.abs(df["t"].to_numpy() - e["t"])))
+            markers[f"{e['to']} {e['from']} (t = {e['t']:.2f} s)"] = (
+                df["x"].iloc[k],
+                df["y"].iloc[k],
+            )
+    plot_path(ax["path"], df, friction, markers=markers)
+    plot_regimes(ax["switching"], df)
+    ax["switching"].set_title("switching behaviour: regimes over the controlled mode", fontsize=9)
+    t = df["t"].to_numpy()
+    for i in (1, 2):
+        a = ax[f"wheel{i}"]
+        a.plot(t, df[f"u{i}"], label=f"torque u{i} [N m]")
+        a.plot(t, df[f"w{i}"], label=f"wheel speed w{i} [rad/s]", ls="--")
+        braking = np.array([m[i - 1] == "b" for m in df["mode"]], dtype=float)
+        a2 = a.twinx()
+        a2.fill_between(t, 0, braking, step="post", color="#c44e52", alpha=0.15, label="brake on")
+        a2.set_ylim(0, 1.05)
+        a2.set_yticks([0, 1], ["propel", "brake"], fontsize=7)
+        a.set_ylabel(f"wheel {i}")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7, loc="upper left")
+        mark_events(a, events)
+    mark_events(ax["switching"], events)
+    ax["wheel2"].set_xlabel("t [s]")
+    if title:
+        fig.suptitle(title)
+    return fig, ax

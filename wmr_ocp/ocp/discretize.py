@@ -98,13 +98,25 @@ def discretize(m: pyo.ConcreteModel, N: int, scheme: str = "midpoint") -> pyo.Co
         w = _weights([(t - a) / (b - a) for t in pts]) * (b - a)
         quad.extend(zip(pts, w.tolist(), strict=True))
     m.quadrature = quad
-    integral = sum(w * m.running[t] for t, w in quad)
-    defect = sum(w * sum(m.defect[s, t] ** 2 for s in m.S) for t, w in quad)
+    if hasattr(m, "interval_on"):  # intervals that can be switched off (midpoint rule)
+        integral = sum(
+            w * (m.interval_on[t] * m.running[t] + (1 - m.interval_on[t]) * _rest(m, t))
+            for t, w in quad
+        )
+        defect = sum(w * m.interval_on[t] * sum(m.defect[s, t] ** 2 for s in m.S) for t, w in quad)
+    else:
+        integral = sum(w * m.running[t] for t, w in quad)
+        defect = sum(w * sum(m.defect[s, t] ** 2 for s in m.S) for t, w in quad)
     terminal = m.w_terminal * m.terminal_cost if m.ocp.terminal == "soft" else 0.0
     m.obj = pyo.Objective(expr=terminal + integral)
     m.obj_penalty = pyo.Objective(expr=terminal + integral + m.c4 * defect)
     set_formulation(m, "hard")
     return m
+
+
+def _rest(m, t):
+    """A tiny cost on the controls of a switched-off interval, so that they stay defined."""
+    return 1e-6 * sum(m.u[k, c, t] ** 2 for k, c in m.KU)
 
 
 def set_formulation(m: pyo.ConcreteModel, formulation: str) -> None:

@@ -34,13 +34,17 @@ class MidpointTransformation(Transformation):
             model, wrt=wrt, nfe=nfe, scheme="BACKWARD"
         )
         times = list(wrt)
+        # interval_on[t] = 0 switches an interval off (it keeps the state and costs nothing):
+        # a shrinking MPC horizon is then a change of Params, not of the model.
+        model.interval_on = pyo.Param(times[1:], initialize=1.0, mutable=True)
         model.dz_disc_eq.deactivate()  # dz is replaced by the difference quotient below
         for prev, t in itertools.pairwise(times):
             h = t - prev
             for s in model.S:
                 model.zc[s, t].set_value(0.5 * (model.z[s, prev] + model.z[s, t]))
                 model.ode[s, t].set_value(
-                    model.z[s, t] - model.z[s, prev] - h * model.rhs[s, t] == 0
+                    model.z[s, t] - model.z[s, prev] - h * model.interval_on[t] * model.rhs[s, t]
+                    == 0
                 )
                 model.defect[s, t].set_value(
                     (model.z[s, t] - model.z[s, prev]) / h - model.rhs[s, t]

@@ -58,12 +58,13 @@ class CasadiBackend:
         self._cache: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
         self.translations = 0  # how many translations this backend made (for tests)
 
-    def _plugin_options(self, tr: Translation) -> dict:
+    def _plugin_options(self, tr: Translation, warm: bool | None = None) -> dict:
         opts = dict(self.options)
+        warm = self.warm_start if warm is None else warm
         if self.plugin == "ipopt":
             opts.setdefault("print_level", 0)
             opts.setdefault("sb", "yes")
-            if self.warm_start:
+            if warm:
                 opts.setdefault("warm_start_init_point", "yes")
                 opts.setdefault("warm_start_bound_push", 1e-6)
                 opts.setdefault("warm_start_mult_bound_push", 1e-6)
@@ -86,7 +87,7 @@ class CasadiBackend:
         nlp = {"x": tr.x, "p": tr.p, "f": tr.f, "g": tr.g}
         solver = ca.nlpsol(f"{self.name}_nlp", self.plugin, nlp, self._plugin_options(tr))
         compile_s = time.perf_counter() - t0
-        entry = {"tr": tr, "solver": solver, "lam_x": None, "lam_g": None}
+        entry = {"tr": tr, "solver": solver, "lam_x": None, "lam_g": None, "cold": None}
         self._cache[model] = entry
         return entry, tr.seconds, compile_s
 
@@ -109,6 +110,15 @@ class CasadiBackend:
         if self.warm_start and entry["lam_x"] is not None:
             args["lam_x0"] = entry["lam_x"]
             args["lam_g0"] = entry["lam_g"]
+        elif self.warm_start:
+            # No multipliers yet: IPOPT's warm-start settings would hurt a cold start, so
+            # the first solve uses a cold solver object on the same translation.
+            if entry["cold"] is None:
+                nlp = {"x": tr.x, "p": tr.p, "f": tr.f, "g": tr.g}
+                entry["cold"] = ca.nlpsol(
+                    f"{self.name}_cold", self.plugin, nlp, self._plugin_options(tr, warm=False)
+                )
+            solver = entry["cold"]
         t0 = time.perf_counter()
         try:
             sol = solver(**args)

@@ -1,0 +1,58 @@
+"""The closed loop on a short horizon: one translation, warm starts, fallback, logs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from wmr_ocp.mpc import run_mpc
+from wmr_ocp.solvers import solver_config
+
+STEPS = 6
+
+
+def _short(case1):
+    return case1.with_(N=12, T=1.2)
+
+
+def test_loop_translates_once_and_logs_each_step(case1, tmp_path):
+    sc = _short(case1)
+    seen = []
+    run = run_mpc(
+        sc,
+        solver_config("ipopt", warm_start=True),
+        out_dir=tmp_path,
+        steps=STEPS,
+        on_step=lambda row: seen.append(len(pd.read_csv(tmp_path / "steps.csv"))),
+    )
+    assert run.translations == 1  # the model is never rebuilt or re-translated
+    assert seen == list(range(1, STEPS + 1))  # steps.csv grows as each step finishes
+    assert not any(r["fallback"] for r in run.steps)
+    its = [r["iterations"] for r in run.steps]
+    assert np.mean(its[1:]) < its[0]  # warm starts: later steps need fewer iterations
+    res = run.plant.result()
+    assert res.t[-1] == np.float64(STEPS * sc.h) or abs(res.t[-1] - STEPS * sc.h) < 1e-12
+    # The duty cycle: the time spent in each mode in step j equals alpha_k h.
+    for row in run.steps:
+        t0 = row["t"]
+        for k in ("pp", "pb", "bp", "bb"):
+            inside = (res.t > t0 + 1e-9) & (res.t < t0 + sc.h - 1e-9)
+            share = np.mean(res.mode[inside] == k) if inside.any() else 0.0
+            assert abs(share - row[f"alpha_{k}"]) < 0.25  # samples every 10 ms of 100 ms
+
+
+def test_failed_steps_fall_back_and_are_flagged(case1, tmp_path):
+    sc = _short(case1)
+    run = run_mpc(
+        sc,
+        solver_config("ipopt", warm_start=True),
+        out_dir=tmp_path,
+        steps=STEPS,
+        solver_overrides=lambda j: {"max_iter": 1} if j in (2, 3) else {},
+    )
+    flags = [r["fallback"] for r in run.steps]
+    assert flags == [False, False, True, True, False, False]
+    assert [r["normalized"] for r in run.steps][2:4] == ["iteration_limit"] * 2
+    df = pd.read_csv(tmp_path / "steps.csv")
+    assert list(df["fallback"]) == flags and len(df) == STEPS
+    assert np.all(np.isfinite(run.plant.result().z))

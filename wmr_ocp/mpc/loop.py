@@ -1,0 +1,172 @@
+"""Hybrid MPC in closed loop against the exact plant (paper IV-D), shrinking horizon.
+
+The controller model is built and translated once. Step ``j`` switches off the intervals
+before ``t_j`` (``m.interval_on``, a mutable Param: the state passes through them
+unchanged), sets the measured state as ``z0``, and re-solves warm-started from the
+previous solution, which already sits at the right absolute times. The first active
+interval's mode weights are realized on the plant by the duty cycle.
+
+A failed, limited or non-finite solve does not end the run: the step falls back to the
+last good plan's interval (all-brake at the very start) and is flagged. Every step is
+appended to ``steps.csv`` as it finishes.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyomo.environ as pyo
+
+from ..config import MODES, STATE_NAMES, Scenario
+from ..errors import WmrOcpError
+from ..ocp.discretize import set_formulation
+from ..plant import ControlPlan, HybridPlant, duty_cycle
+from ..solvers import SolverConfig
+from ..wmr_model import build_wmr_model, patch_slots
+
+STEP_COLUMNS = (
+    "step",
+    "t",
+    "status",
+    "normalized",
+    "iterations",
+    "solve_time_s",
+    "objective",
+    "fallback",
+    "alpha_pp",
+    "alpha_pb",
+    "alpha_bp",
+    "alpha_bb",
+)
+
+
+@dataclass
+class MPCRun:
+    """What a closed-loop run produced (the plant's result plus the step log)."""
+
+    plant: object
+    steps: list[dict] = field(default_factory=list)
+    environment: list[tuple[float, str, str]] = field(default_factory=list)
+    wall_time_s: float = 0.0
+    translations: int = 0
+
+
+def _interval_plan(m, t_col) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    alpha = np.array([pyo.value(m.alpha[k, t_col]) for k in MODES])
+    u1 = np.array([pyo.value(m.u[k, "u1", t_col]) if k[0] == "p" else 0.0 for k in MODES])
+    u2 = np.array([pyo.value(m.u[k, "u2", t_col]) if k[1] == "p" else 0.0 for k in MODES])
+    return alpha, u1, u2
+
+
+def run_mpc(
+    sc: Scenario,
+    solver: SolverConfig,
+    out_dir: str | Path | None = None,
+    steps: int | None = None,
+    on_step: Callable[[dict], None] | None = None,
+    solver_overrides: Callable[[int], dict] | None = None,
+) -> MPCRun:
+    """Run the shrinking-horizon MPC of scenario ``sc`` against the exact plant.
+
+    Parameters
+    ----------
+    sc
+        The scenario (horizon T, grid N, plant and controller friction, detections).
+    solver
+        Solver configuration; a warm-started CasADi backend is the intended use.
+    out_dir
+        Where ``steps.csv`` is appended step by step (nothing is written if None).
+    steps
+        Stop after this many steps (all ``N`` by default).
+    on_step
+        Called with each step's log row (progress display).
+    solver_overrides
+        For tests: ``j -> options`` to apply at step ``j`` (e.g. an iteration limit of 1).
+    """
+    if sc.scheme != "midpoint":
+        raise WmrOcpError(f"MPC needs the midpoint scheme (interval switching), got {sc.scheme!r}")
+    t_start = time.perf_counter()
+    m = build_wmr_model(sc)
+    set_formulation(m, sc.formulation)
+    backend = solver.backend()
+    plant = HybridPlant(sc.robot, sc.plant_friction, sc.z0)
+    times = list(m.t)
+    cols = [pts[0] for _, _, pts in m.elements]
+    h = sc.h
+    n_steps = sc.N if steps is None else min(steps, sc.N)
+    n_known = len(patch_slots(sc)) - len(sc.controller.detections)
+    detect = dict(enumerate(sc.controller.detections))
+    run = MPCRun(plant=plant)
+    last_good: tuple | None = None
+    writer = None
+    fh = None
+    if out_dir is not None:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        fh = open(Path(out_dir) / "steps.csv", "w", newline="")
+        writer = csv.DictWriter(fh, fieldnames=list(STEP_COLUMNS))
+        writer.writeheader()
+    try:
+        for j in range(n_steps):
+            t_j = times[j]
+            # Environment knowledge: the sensor of case 3.
+            for i, d in list(detect.items()):
+                dist = math.hypot(plant.z[0] - d.center[0], plant.z[1] - d.center[1])
+                if dist < d.radius:
+                    m.patch_active[n_known + i].set_value(1.0)
+                    run.environment.append((plant.t, "detected", d.patch))
+                    del detect[i]
+            for s, v in zip(STATE_NAMES, plant.z, strict=True):
+                m.z0[s].set_value(v)
+            for i, t in enumerate(times[1:]):
+                m.interval_on[t].set_value(0.0 if i < j else 1.0)
+            # The switched-off points carry the measured state (a consistent start).
+            for t in times[: j + 1]:
+                for s, v in zip(STATE_NAMES, plant.z, strict=True):
+                    m.z[s, t].set_value(v)
+            if solver_overrides is not None and solver_overrides(j):
+                b = SolverConfig(
+                    solver.name, solver.options | solver_overrides(j), solver.warm_start
+                ).backend()
+                res = b.solve(m)
+            else:
+                res = backend.solve(m)
+            ok = res.success and math.isfinite(res.objective)
+            if ok:
+                plan = [_interval_plan(m, cols[i]) for i in range(len(cols))]
+                last_good = (j, plan)
+                alpha, u1, u2 = plan[j]
+            elif last_good is not None:
+                alpha, u1, u2 = last_good[1][j]
+            else:
+                alpha, u1, u2 = np.array([0, 0, 0, 1.0]), np.zeros(4), np.zeros(4)
+            cp = ControlPlan(np.array([t_j, t_j + h]), alpha[None, :], u1[None, :], u2[None, :])
+            plant.advance(duty_cycle(cp))
+            row = {
+                "step": j,
+                "t": t_j,
+                "status": res.status,
+                "normalized": res.normalized,
+                "iterations": res.iterations,
+                "solve_time_s": res.wall_time_s,
+                "objective": res.objective,
+                "fallback": not ok,
+                **{f"alpha_{k}": float(a) for k, a in zip(MODES, alpha, strict=True)},
+            }
+            run.steps.append(row)
+            if writer is not None:
+                writer.writerow(row)
+                fh.flush()
+            if on_step is not None:
+                on_step(row)
+    finally:
+        if fh is not None:
+            fh.close()
+    run.wall_time_s = time.perf_counter() - t_start
+    run.translations = getattr(backend, "translations", 0)
+    return run
