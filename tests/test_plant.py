@@ -335,3 +335,12 @@ def test_hard_contact_cases_settle(robot, z0, segs):
     for i in (0, 1):
         rolling = res.regime[:, i] == ROLLING
         assert np.abs(s[rolling, 2 * i : 2 * i + 2]).max(initial=0.0) < 1e-9
+
+
+def test_long_rolling_turn_keeps_zero_slip(robot, case1):
+    # One long segment with steady torques: the slip of a rolling wheel is a linear
+    # invariant of the index-reduced law, which the integrator must keep to round-off.
+    res = simulate(robot, NOMINAL, case1.z0, constant("pp", 3.0, 3.0, 3.1))
+    s = slips(res, robot)
+    rolling = (res.regime == ROLLING).all(axis=1)
+    assert rolling[-1] and np.abs(s[rolling]).max() < 1e-9

@@ -133,6 +133,30 @@ def mark_events(ax, events: pd.DataFrame | None, kinds=("surface", "environment"
             ax.axvline(e["t"], color="m", ls="--", lw=0.8)
 
 
+def _overview(df: pd.DataFrame, friction: FrictionMap | None, last: str):
+    """Path on the left; pose, velocities, torques and ``last`` stacked on the right."""
+    plt = _plt()
+    fig = plt.figure(figsize=(13, 9), constrained_layout=True)
+    gs = fig.add_gridspec(4, 2, width_ratios=[1.1, 1.4])
+    ax = {"path": fig.add_subplot(gs[:, 0])}
+    ax["pose"] = fig.add_subplot(gs[0, 1])
+    for row, name in enumerate(("velocity", "torque", last), start=1):
+        ax[name] = fig.add_subplot(gs[row, 1], sharex=ax["pose"])
+    plot_path(ax["path"], df, friction)
+    t = df["t"]
+    for name in ("x", "y", "theta"):
+        ax["pose"].plot(t, df[name], label=name)
+    ax["pose"].set_ylabel("pose [m, rad]")
+    for name in ("vx", "vy", "omega", "w1", "w2"):
+        ax["velocity"].plot(t, df[name], label=name, ls="--" if name[0] == "w" else "-")
+    ax["velocity"].set_ylabel("velocities")
+    ax["torque"].set_ylabel("torque [N m]")
+    for k in ("pose", "velocity"):
+        ax[k].grid(alpha=0.3)
+        ax[k].legend(fontsize=7, ncol=5, loc="upper right")
+    return fig, ax
+
+
 def plot_simulation(
     df: pd.DataFrame,
     events: pd.DataFrame | None = None,
@@ -156,31 +180,15 @@ def plot_simulation(
     -------
     (fig, axes) where ``axes`` is a dict keyed by panel name.
     """
-    plt = _plt()
-    fig = plt.figure(figsize=(13, 9), constrained_layout=True)
-    gs = fig.add_gridspec(4, 2, width_ratios=[1.1, 1.4])
-    ax = {"path": fig.add_subplot(gs[:, 0])}
-    ax["pose"] = fig.add_subplot(gs[0, 1])
-    ax["velocity"] = fig.add_subplot(gs[1, 1], sharex=ax["pose"])
-    ax["torque"] = fig.add_subplot(gs[2, 1], sharex=ax["pose"])
-    ax["regime"] = fig.add_subplot(gs[3, 1], sharex=ax["pose"])
-    plot_path(ax["path"], df, friction)
+    fig, ax = _overview(df, friction, "regime")
     t = df["t"]
-    for name in ("x", "y", "theta"):
-        ax["pose"].plot(t, df[name], label=name)
-    ax["pose"].set_ylabel("pose [m, rad]")
-    for name in ("vx", "vy", "omega", "w1", "w2"):
-        ax["velocity"].plot(t, df[name], label=name, ls="--" if name[0] == "w" else "-")
-    ax["velocity"].set_ylabel("velocities")
     ax["torque"].plot(t, df["u1"], label="u1")
     ax["torque"].plot(t, df["u2"], label="u2")
-    ax["torque"].set_ylabel("torque [N m]")
+    ax["torque"].grid(alpha=0.3)
+    ax["torque"].legend(fontsize=7, ncol=5, loc="upper right")
     plot_regimes(ax["regime"], df)
-    for k in ("pose", "velocity", "torque"):
-        ax[k].grid(alpha=0.3)
-        ax[k].legend(fontsize=7, ncol=5, loc="upper right")
+    for k in ("pose", "velocity", "torque", "regime"):
         mark_events(ax[k], events)
-    mark_events(ax["regime"], events)
     if title:
         fig.suptitle(title)
     return fig, ax
@@ -202,23 +210,10 @@ def plot_plan(df: pd.DataFrame, friction: FrictionMap | None = None, title: str 
     -------
     (fig, axes) where ``axes`` is a dict keyed by panel name.
     """
-    plt = _plt()
-    fig = plt.figure(figsize=(13, 9), constrained_layout=True)
-    gs = fig.add_gridspec(4, 2, width_ratios=[1.1, 1.4])
-    ax = {"path": fig.add_subplot(gs[:, 0])}
-    ax["pose"] = fig.add_subplot(gs[0, 1])
-    ax["velocity"] = fig.add_subplot(gs[1, 1], sharex=ax["pose"])
-    ax["torque"] = fig.add_subplot(gs[2, 1], sharex=ax["pose"])
-    ax["alpha"] = fig.add_subplot(gs[3, 1], sharex=ax["pose"])
-    plot_path(ax["path"], df, friction, heading_every=0.5)
+    fig, ax = _overview(df, friction, "alpha")
     t = df["t"].to_numpy()
-    for name in ("x", "y", "theta"):
-        ax["pose"].plot(t, df[name], label=name)
-    for name in ("vx", "vy", "omega", "w1", "w2"):
-        ax["velocity"].plot(t, df[name], label=name, ls="--" if name[0] == "w" else "-")
     ax["torque"].step(t, df["u1_eff"], where="post", label="u1 (effective)")
     ax["torque"].step(t, df["u2_eff"], where="post", label="u2 (effective)")
-    ax["torque"].set_ylabel("torque [N m]")
     a = np.nan_to_num(np.vstack([df[f"alpha_{k}"].to_numpy()[:-1] for k in MODES]))
     ax["alpha"].stackplot(
         np.repeat(t, 2)[1:-1],
@@ -231,11 +226,8 @@ def plot_plan(df: pd.DataFrame, friction: FrictionMap | None = None, title: str 
     ax["alpha"].set_ylabel("mode weight α")
     ax["alpha"].set_xlabel("t [s]")
     ax["alpha"].legend(fontsize=7, ncol=4, loc="upper right")
-    for k in ("pose", "velocity", "torque"):
-        ax[k].grid(alpha=0.3)
-        ax[k].legend(fontsize=7, ncol=5, loc="upper right")
-    ax["pose"].set_ylabel("pose [m, rad]")
-    ax["velocity"].set_ylabel("velocities")
+    ax["torque"].grid(alpha=0.3)
+    ax["torque"].legend(fontsize=7, ncol=5, loc="upper right")
     if title:
         fig.suptitle(title)
     return fig, ax

@@ -45,11 +45,15 @@ class PlantOptions:
         Slip speed [m/s] at which a sliding wheel counts as having stopped slipping; the
         remainder is removed by a contact impulse (booked as friction loss).
     stabilize : float
-        Baumgarte rate [1/s] that holds the slip of a rolling wheel at round-off level.
+        Baumgarte rate [1/s] on the rolling constraints. 0 by default: with the exact
+        index-reduced law the slip is a linear invariant, which Runge-Kutta methods keep
+        to round-off, whereas a Baumgarte term is a stiff mode that long steps amplify.
     sample_dt : float
         Spacing of the logged samples [s]; event instants are always logged too.
     max_events : int
         Events allowed in one segment before the run is stopped as Zeno-like.
+    max_step : float
+        Longest integrator step [s], so that no event hides between two steps.
     max_rhs_calls : int
         Right-hand side evaluations allowed in one sub-interval before the run is stopped
         as stalled (a guard: a healthy 0.1 s interval takes a few hundred).
@@ -58,10 +62,11 @@ class PlantOptions:
     rtol: float = 1e-10
     atol: float = 1e-12
     slip_tol: float = 1e-9
-    stabilize: float = 10.0
+    stabilize: float = 0.0
     sample_dt: float = 0.01
     max_events: int = 200
     max_rhs_calls: int = 200_000
+    max_step: float = 0.02
 
 
 # Ledger entries integrated alongside the state, per wheel.
@@ -415,6 +420,17 @@ class HybridPlant:
                 return self._cone_margins(F, regime)[0]
 
             make(cone, -1, ("slide", -1))  # joint: the regime logic picks the wheel
+        s_start = hilare.slip_velocities(self.z, p)
+        for i in (0, 1):
+            # A wheel that broke away with its slip already past 10 slip_tol (e.g. from a
+            # rolling state with round-off slip) re-arms at once: its stop event needs the
+            # slip to fall through slip_tol, which cannot happen in zero time.
+            if (
+                self.regime[i] == SLIDING
+                and not self.armed[i]
+                and math.hypot(s_start[2 * i], s_start[2 * i + 1]) > 10 * tol
+            ):
+                self.armed[i] = True
         for i in (0, 1):
             if self.regime[i] == ROLLING:
                 if regime == [ROLLING, ROLLING]:
@@ -510,6 +526,14 @@ class HybridPlant:
         n_events = 0
         t_end = seg.t1
         while self.t < t_end - 1e-13:
+            # Integration error lets the slip of a rolling wheel creep away from zero over
+            # long runs; project it back (an impulse booked as friction loss) at every start.
+            s = hilare.slip_velocities(self.z, self.p)
+            if any(
+                self.regime[i] == ROLLING and math.hypot(s[2 * i], s[2 * i + 1]) > 1e-12
+                for i in (0, 1)
+            ):
+                self._stick(self.regime)
             rhs, torques_forces = self._rhs_factory(seg)
             events, tags = self._event_functions(seg, torques_forces)
             self._record(self.t, self.z, seg, torques_forces)
@@ -526,6 +550,9 @@ class HybridPlant:
                 events=events,
                 rtol=self.opt.rtol,
                 atol=self.opt.atol,
+                # Events are seen only as sign changes between steps: a long step could
+                # jump over a patch chord or a brief excursion past the cone.
+                max_step=self.opt.max_step,
             )
             if sol.status == -1:
                 raise WmrOcpError(f"plant integration failed at t = {self.t:.6f}: {sol.message}")
