@@ -31,7 +31,7 @@ def test_loop_translates_once_and_logs_each_step(case1, tmp_path):
     its = [r["iterations"] for r in run.steps]
     assert np.mean(its[1:]) < its[0]  # warm starts: later steps need fewer iterations
     res = run.plant.result()
-    assert res.t[-1] == np.float64(STEPS * sc.h) or abs(res.t[-1] - STEPS * sc.h) < 1e-12
+    assert abs(res.t[-1] - STEPS * sc.h) < 1e-12
     # The duty cycle: the time spent in each mode in step j equals alpha_k h.
     for row in run.steps:
         t0 = row["t"]
