@@ -140,22 +140,23 @@ class HybridPlant:
         x1, y1, x2, y2 = hilare.wheel_positions(z, self.p)
         return [(x1, y1), (x2, y2)]
 
+    def _nudged(self, z, nudge: float):
+        """``z`` moved along its pose velocity for ``nudge`` seconds, so that a point exactly
+        on a patch edge is read on the side it is going to."""
+        if not nudge:
+            return z
+        d = hilare.state_derivative(z, (0.0, 0.0), (0.0, 0.0, 0.0, 0.0), self.p)
+        return [z[0] + nudge * d[0], z[1] + nudge * d[1], z[2] + nudge * d[2], *z[3:]]
+
     def _mu_now(self, z, nudge: float = 0.0) -> tuple[tuple[float, float], tuple[float, float]]:
-        """(mu_s, mu_d) per wheel; ``nudge`` moves the points along the velocity by that
-        many seconds so that a point exactly on a patch edge is read on the side it goes."""
-        if nudge:
-            d = hilare.state_derivative(z, (0.0, 0.0), (0.0, 0.0, 0.0, 0.0), self.p)
-            z = [z[0] + nudge * d[0], z[1] + nudge * d[1], z[2] + nudge * d[2], *z[3:]]
-        pts = self._points(z)
+        """(mu_s, mu_d) per wheel, read at the (nudged) evaluation points."""
+        pts = self._points(self._nudged(z, nudge))
         mus = [self.friction.mu_at(x, y) for x, y in pts]
         return (mus[0], mus[-1])
 
     def _surface_names(self, z, nudge: float = 0.0) -> list[str]:
-        if nudge:
-            d = hilare.state_derivative(z, (0.0, 0.0), (0.0, 0.0, 0.0, 0.0), self.p)
-            z = [z[0] + nudge * d[0], z[1] + nudge * d[1], z[2] + nudge * d[2], *z[3:]]
         names = []
-        for x, y in self._points(z):
+        for x, y in self._points(self._nudged(z, nudge)):
             patch = self.friction.patch_at(x, y)
             names.append(patch.name if patch else "ground")
         return names
