@@ -12,6 +12,24 @@ from wmr_ocp.config import RobotParams
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 
+# The columns of trajectory.csv that scripts outside the project read (issue 2).
+PUBLIC_TRAJECTORY_COLUMNS = [
+    "t",
+    "x",
+    "y",
+    "theta",
+    "vx",
+    "vy",
+    "omega",
+    "w1",
+    "w2",
+    "u1",
+    "u2",
+    "mode",
+    "regime1",
+    "regime2",
+]
+
 
 @pytest.fixture(scope="session")
 def robot() -> RobotParams:

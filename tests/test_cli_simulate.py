@@ -11,7 +11,7 @@ import pytest
 
 from wmr_ocp.cli import main
 
-from .conftest import MODELS
+from .conftest import MODELS, PUBLIC_TRAJECTORY_COLUMNS
 
 
 def test_simulate_writes_the_public_files(tmp_path):
@@ -36,22 +36,7 @@ def test_simulate_writes_the_public_files(tmp_path):
         == 0
     )
     traj = pd.read_csv(out / "trajectory.csv")
-    assert list(traj.columns[:14]) == [
-        "t",
-        "x",
-        "y",
-        "theta",
-        "vx",
-        "vy",
-        "omega",
-        "w1",
-        "w2",
-        "u1",
-        "u2",
-        "mode",
-        "regime1",
-        "regime2",
-    ]
+    assert list(traj.columns[:14]) == PUBLIC_TRAJECTORY_COLUMNS
     assert traj["t"].diff().max() <= 0.01 + 1e-9 and traj["t"].iloc[-1] == 2.0
     assert set(traj["mode"]) == {"pp"} and set(traj["regime1"]) == {"rolling", "sliding"}
     ev = pd.read_csv(out / "events.csv")

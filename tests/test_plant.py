@@ -12,6 +12,8 @@ from wmr_ocp import hilare
 from wmr_ocp.friction import FrictionMap, Patch, uniform
 from wmr_ocp.plant import ROLLING, SLIDING, HybridPlant, Segment, constant, simulate
 
+from .conftest import PUBLIC_TRAJECTORY_COLUMNS
+
 NOMINAL = uniform(0.7, 0.6)
 
 
@@ -232,26 +234,7 @@ def test_samples_are_fine_and_include_events(robot, case1):
     for e in res.events:
         assert np.any(res.t == e.t)
     df = res.to_frame()
-    assert (
-        list(df.columns[:15])
-        == [
-            "t",
-            "x",
-            "y",
-            "theta",
-            "vx",
-            "vy",
-            "omega",
-            "w1",
-            "w2",
-            "u1",
-            "u2",
-            "mode",
-            "regime1",
-            "regime2",
-            "F1x",
-        ][:15]
-    )
+    assert list(df.columns[:14]) == PUBLIC_TRAJECTORY_COLUMNS
 
 
 def test_brake_and_saturation(robot):

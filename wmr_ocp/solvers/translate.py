@@ -16,7 +16,7 @@ again only when that signature changes.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -100,7 +100,6 @@ class Translation:
     sense: int
     signature: tuple
     seconds: float = 0.0
-    _objective: object = field(default=None, repr=False)
 
     # -- numbers read at every solve ---------------------------------------------------
     def parameter_values(self) -> np.ndarray:
@@ -282,5 +281,4 @@ def translate(model: pyo.Block) -> Translation:
         sense=sense,
         signature=sig,
         seconds=time.perf_counter() - t0,
-        _objective=obj,
     )
