@@ -56,3 +56,26 @@ def test_failed_steps_fall_back_and_are_flagged(case1, tmp_path):
     df = pd.read_csv(tmp_path / "steps.csv")
     assert list(df["fallback"]) == flags and len(df) == STEPS
     assert np.all(np.isfinite(run.plant.result().z))
+
+
+def test_receding_window_and_sum_up_rounding(case1):
+    sc = _short(case1)
+    run = run_mpc(sc, solver_config("ipopt", warm_start=True), steps=4, window=5, realization="sur")
+    assert run.translations == 1 and not any(r["fallback"] for r in run.steps)
+    for r in run.steps:  # one mode per step under sum-up rounding
+        assert sorted(r[f"alpha_{k}"] for k in ("pp", "pb", "bp", "bb")) == [0, 0, 0, 1]
+    res = run.plant.result()
+    for r in run.steps:
+        inside = (res.t > r["t"] + 1e-9) & (res.t < r["t"] + sc.h - 1e-9)
+        assert len(set(res.mode[inside])) == 1
+
+
+def test_bad_mpc_options(case1):
+    import pytest
+
+    from wmr_ocp.errors import WmrOcpError
+
+    with pytest.raises(WmrOcpError, match="window must be an integer >= 1"):
+        run_mpc(case1, solver_config("ipopt"), window=0)
+    with pytest.raises(WmrOcpError, match="realization must be"):
+        run_mpc(case1, solver_config("ipopt"), realization="pwm")

@@ -158,7 +158,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
         bar.update(1)
 
-    run = run_mpc(sc, cfg, out_dir=out, steps=args.steps, on_step=progress)
+    run = run_mpc(
+        sc,
+        cfg,
+        out_dir=out,
+        steps=args.steps,
+        on_step=progress,
+        window=args.window,
+        realization=args.realization,
+    )
     bar.close()
     res = run.plant.result()
     steps = pd.DataFrame(run.steps)
@@ -260,6 +268,18 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--solver", default="ipopt", help="registry name or solvers_cfg/*.toml")
     run.add_argument("--steps", type=int, default=None, help="stop after this many steps")
     run.add_argument("--out", default=None, help="output folder (default out/<scenario>-run)")
+    run.add_argument(
+        "--window",
+        type=int,
+        default=None,
+        help="receding window of this many intervals (default: shrink to T)",
+    )
+    run.add_argument(
+        "--realization",
+        choices=("duty_cycle", "sur"),
+        default="duty_cycle",
+        help="how fractional mode weights reach the plant (default duty_cycle)",
+    )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--no-plot", action="store_true", help="skip the figures")
     run.set_defaults(func=_cmd_run)

@@ -71,6 +71,8 @@ def run_mpc(
     steps: int | None = None,
     on_step: Callable[[dict], None] | None = None,
     solver_overrides: Callable[[int], dict] | None = None,
+    window: int | None = None,
+    realization: str = "duty_cycle",
 ) -> MPCRun:
     """Run the shrinking-horizon MPC of scenario ``sc`` against the exact plant.
 
@@ -88,7 +90,18 @@ def run_mpc(
         Called with each step's log row (progress display).
     solver_overrides
         For tests: ``j -> options`` to apply at step ``j`` (e.g. an iteration limit of 1).
+    window
+        Receding window of this many intervals, shrinking at the end (the intervals past
+        the window are switched off, so the terminal cost weighs the window's last state).
+        None: the paper's shrinking horizon to ``T``.
+    realization
+        ``"duty_cycle"`` (paper III-E: one sub-interval per active mode, ``alpha_k h``
+        long) or ``"sur"`` (sum-up rounding carried over the steps: one mode per step).
     """
+    if realization not in ("duty_cycle", "sur"):
+        raise WmrOcpError(f"realization must be 'duty_cycle' or 'sur', got {realization!r}")
+    if window is not None and (not isinstance(window, int) or window < 1):
+        raise WmrOcpError(f"window must be an integer >= 1 (intervals), got {window!r}")
     if sc.scheme != "midpoint":
         raise WmrOcpError(f"MPC needs the midpoint scheme (interval switching), got {sc.scheme!r}")
     t_start = time.perf_counter()
@@ -104,6 +117,7 @@ def run_mpc(
     detect = dict(enumerate(sc.controller.detections))
     run = MPCRun(plant=plant)
     last_good: tuple | None = None
+    sur_acc = np.zeros(len(MODES))
     writer = None
     fh = None
     if out_dir is not None:
@@ -124,7 +138,8 @@ def run_mpc(
             for s, v in zip(STATE_NAMES, plant.z, strict=True):
                 m.z0[s].set_value(v)
             for i, t in enumerate(times[1:]):
-                m.interval_on[t].set_value(0.0 if i < j else 1.0)
+                on = i >= j and (window is None or i < j + window)
+                m.interval_on[t].set_value(1.0 if on else 0.0)
             # The switched-off points carry the measured state (a consistent start).
             for t in times[: j + 1]:
                 for s, v in zip(STATE_NAMES, plant.z, strict=True):
@@ -145,6 +160,13 @@ def run_mpc(
                 alpha, u1, u2 = last_good[1][j]
             else:
                 alpha, u1, u2 = np.array([0, 0, 0, 1.0]), np.zeros(4), np.zeros(4)
+            if realization == "sur":
+                # Sum-up rounding across the steps: the accumulated deviation of the applied
+                # modes from the planned weights stays within one interval.
+                sur_acc += alpha * h
+                k = int(np.argmax(sur_acc))
+                sur_acc[k] -= h
+                alpha = np.eye(len(MODES))[k]
             cp = ControlPlan(np.array([t_j, t_j + h]), alpha[None, :], u1[None, :], u2[None, :])
             plant.advance(duty_cycle(cp))
             row = {
