@@ -138,7 +138,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from .config import STATE_NAMES
     from .mpc import run_mpc
-    from .plotting import plot_closed_loop, save_figure
+    from .plotting import animate_run, plot_closed_loop, save_figure
     from .solvers import solver_config
 
     sc = load_scenario(args.scenario)
@@ -209,6 +209,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             traj, ev, sc.plant_friction, title=f"{sc.name}: hybrid MPC against the exact plant"
         )
         save_figure(fig, out / "closed_loop.png")
+    if args.gif:
+        animate_run(traj, out / "closed_loop.gif", sc.plant_friction, L=sc.robot.L)
     print(
         f"{sc.name}: final error {summary['final_error']:.4f}, position error "
         f"{summary['position_error']:.4f}, {summary['failed_steps']} failed steps, wall "
@@ -280,6 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="duty_cycle",
         help="how fractional mode weights reach the plant (default duty_cycle)",
     )
+    run.add_argument("--gif", action="store_true", help="also write an animation (GIF)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--no-plot", action="store_true", help="skip the figures")
     run.set_defaults(func=_cmd_run)

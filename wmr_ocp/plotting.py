@@ -287,3 +287,67 @@ def plot_closed_loop(
     if title:
         fig.suptitle(title)
     return fig, ax
+
+
+def animate_run(
+    df: pd.DataFrame,
+    path: str | Path,
+    friction: FrictionMap | None = None,
+    L: float = 1.0,
+    frame_dt: float = 0.1,
+    fps: int = 10,
+) -> Path:
+    """Write a GIF of a run: the robot body and its wheels (red while sliding), the trail.
+
+    Parameters
+    ----------
+    df
+        Trajectory table (as in ``trajectory.csv``).
+    path
+        The GIF file to write.
+    friction
+        The ground, to draw its patches.
+    L
+        Half-width of the robot [m] (wheel offset from the centre of mass).
+    frame_dt, fps
+        Simulated time between frames, and frames per second of the GIF.
+    """
+    plt = _plt()
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    t = df["t"].to_numpy()
+    frames = np.unique(
+        np.searchsorted(t, np.arange(t[0], t[-1] + 1e-9, frame_dt)).clip(0, len(t) - 1)
+    )
+    x, y, th = (df[c].to_numpy() for c in ("x", "y", "theta"))
+    fig, ax = plt.subplots(figsize=(6, 6))
+    draw_friction_map(ax, friction)
+    pad = 1.5 * L
+    ax.set_xlim(min(x.min(), 0) - pad, max(x.max(), 0) + pad)
+    ax.set_ylim(min(y.min(), 0) - pad, max(y.max(), 0) + pad)
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.plot(0, 0, "*", color="gold", ms=14, mec="k")
+    (trail,) = ax.plot([], [], "k-", lw=1)
+    (body,) = ax.plot([], [], "-", color="#4c72b0", lw=3)
+    (w1,) = ax.plot([], [], "o", ms=9)
+    (w2,) = ax.plot([], [], "o", ms=9)
+    label = ax.text(0.02, 0.96, "", transform=ax.transAxes, fontsize=9, va="top")
+
+    def update(k):
+        s, c = np.sin(th[k]), np.cos(th[k])
+        p1 = (x[k] + L * s, y[k] - L * c)
+        p2 = (x[k] - L * s, y[k] + L * c)
+        trail.set_data(x[: k + 1], y[: k + 1])
+        body.set_data([p1[0], p2[0]], [p1[1], p2[1]])
+        for marker, p, i in ((w1, p1, 1), (w2, p2, 2)):
+            marker.set_data([p[0]], [p[1]])
+            marker.set_color("#c44e52" if df[f"regime{i}"].iloc[k] == "sliding" else "#55a868")
+        label.set_text(f"t = {t[k]:.1f} s   mode {df['mode'].iloc[k]}   (red wheel: sliding)")
+        return trail, body, w1, w2, label
+
+    anim = FuncAnimation(fig, update, frames=frames, blit=True)
+    path = Path(path)
+    anim.save(path, writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return path
