@@ -144,11 +144,13 @@ def run_mpc(
             for t in times[: j + 1]:
                 for s, v in zip(STATE_NAMES, plant.z, strict=True):
                     m.z[s, t].set_value(v)
-            if solver_overrides is not None and solver_overrides(j):
-                b = SolverConfig(
-                    solver.name, solver.options | solver_overrides(j), solver.warm_start
-                ).backend()
-                res = b.solve(m)
+            extra = solver_overrides(j) if solver_overrides is not None else None
+            if extra:  # a one-off backend with other options (tests force failures so)
+                res = (
+                    SolverConfig(solver.name, solver.options | extra, solver.warm_start)
+                    .backend()
+                    .solve(m)
+                )
             else:
                 res = backend.solve(m)
             ok = res.success and math.isfinite(res.objective)

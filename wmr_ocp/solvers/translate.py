@@ -147,14 +147,18 @@ class _Translator:
         self.parameters: list = []
         self.named: dict[int, ca.SX] = {}
 
+    def parameter(self, q) -> ca.SX:
+        """The CasADi parameter of a mutable Param or a fixed variable (made once)."""
+        sym = self.par_sym.get(id(q))
+        if sym is None:
+            sym = self.par_sym[id(q)] = ca.SX.sym(f"p{len(self.parameters)}")
+            self.parameters.append(q)
+        return sym
+
     def leaf_var(self, v) -> ca.SX:
-        key = id(v)
         if v.fixed:
-            sym = self.par_sym.get(key)
-            if sym is None:
-                sym = self.par_sym[key] = ca.SX.sym(f"p{len(self.parameters)}")
-                self.parameters.append(v)
-            return sym
+            return self.parameter(v)
+        key = id(v)
         sym = self.var_sym.get(key)
         if sym is None:
             sym = self.var_sym[key] = ca.SX.sym(f"x{len(self.variables)}")
@@ -164,12 +168,7 @@ class _Translator:
     def leaf_param(self, q):
         if q.is_constant():  # an immutable Param: a number
             return float(pyo.value(q))
-        key = id(q)
-        sym = self.par_sym.get(key)
-        if sym is None:
-            sym = self.par_sym[key] = ca.SX.sym(f"p{len(self.parameters)}")
-            self.parameters.append(q)
-        return sym
+        return self.parameter(q)
 
     def __call__(self, e):
         if type(e) in native_numeric_types:
