@@ -4,13 +4,15 @@ Sub-commands:
 
 * ``simulate``: an open-loop run of the exact hybrid plant under a fixed mode and torques;
 * ``solve``: the open-loop embedded problem (ESOCP) of a scenario, on a chosen solver;
-* ``run``: hybrid MPC (shrinking horizon) in closed loop against the exact plant.
+* ``run``: hybrid MPC (shrinking horizon) in closed loop against the exact plant;
+* ``study``: a declared study (``studies/*.toml``), in parallel and resumable.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -219,6 +221,67 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_study(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from .study import load_study, run_study, write_report
+
+    study = load_study(args.study)  # every error surfaces here, before any run
+    out = Path(args.out or f"out/{study.name}")
+    if args.workers is not None and args.workers < 1:
+        raise WmrOcpError(f"--workers must be >= 1, got {args.workers}")
+    workers = args.workers or min(2, os.cpu_count() or 1)
+    state = {"bar": None, "failed": 0}
+
+    def start(todo, skipped):
+        print(
+            f"study {study.name}: {todo + skipped} runs, {skipped} already stored in "
+            f"{out}/results.sqlite, {todo} to run on {workers} "
+            f"{'worker' if workers == 1 else 'workers'} ({args.executor})"
+        )
+        state["bar"] = tqdm(total=todo, unit="run", desc=study.name, disable=args.quiet)
+        state["bar"].set_postfix_str(f"running {min(workers, todo)}")
+
+    def result(row, done, todo):
+        state["failed"] += row["status"] == "error"
+        bar = state["bar"]
+        bar.set_postfix_str(
+            f"running {min(workers, todo - done)}, failed {state['failed']}; last: "
+            f"{row['method']} N={row['N']} {row['status']} {row['wall_time_s'] or 0:.1f}s"
+        )
+        bar.update(1)
+
+    try:
+        outcome = run_study(
+            study,
+            out,
+            workers=workers,
+            executor=args.executor,
+            address=args.address,
+            on_result=result,
+            on_start=start,
+            retry_failed=args.retry_failed,
+        )
+    except KeyboardInterrupt:
+        if state["bar"] is not None:
+            state["bar"].close()
+        print(
+            f"wmr-ocp: interrupted; the finished runs are in {out}/results.sqlite and are "
+            "skipped when the study is started again",
+            file=sys.stderr,
+        )
+        return 130
+    if state["bar"] is not None:
+        state["bar"].close()
+    report = write_report(study, outcome.rows, out) if not args.no_report else None
+    print(
+        f"{study.name}: {outcome.executed} runs now, {outcome.skipped} stored before, "
+        f"{outcome.failed} with status error; {outcome.wall_time_s:.1f} s wall. Wrote "
+        f"{out}/results.csv" + (f" and {report}" if report else "")
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``wmr-ocp``."""
     parser = argparse.ArgumentParser(
@@ -286,6 +349,30 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--no-plot", action="store_true", help="skip the figures")
     run.set_defaults(func=_cmd_run)
+
+    stu = sub.add_parser("study", help="run a study (studies/*.toml), parallel and resumable")
+    stu.add_argument("study", help="study file, e.g. studies/minlp_vs_embedding.toml")
+    stu.add_argument("--out", default=None, help="output folder (default out/<study>)")
+    stu.add_argument(
+        "--workers", type=int, default=None, help="parallel runs (default: up to 2 CPUs)"
+    )
+    stu.add_argument(
+        "--executor",
+        choices=("processes", "dask", "serial"),
+        default="processes",
+        help="local process pool (default), a Dask cluster, or in this process",
+    )
+    stu.add_argument(
+        "--address",
+        default=None,
+        help="Dask scheduler address (tcp://host:8786); without it a LocalCluster starts",
+    )
+    stu.add_argument(
+        "--retry-failed", action="store_true", help="run again the stored runs that failed"
+    )
+    stu.add_argument("--no-report", action="store_true", help="skip the figures and report.md")
+    stu.add_argument("--quiet", action="store_true", help="no progress bar")
+    stu.set_defaults(func=_cmd_study)
     return parser
 
 

@@ -154,6 +154,29 @@ class Table:
             out.append(float(v))
         return tuple(out)
 
+    def integers(
+        self, name: str, default: Any = _MISSING, *, ge: int | None = None
+    ) -> tuple[int, ...]:
+        """A non-empty list of integers, each optionally ``>= ge``."""
+        value = self._raw(name, default)
+        if not isinstance(value, list | tuple) or not value:
+            raise self.error(name, f"must be a non-empty list of integers, got {value!r}")
+        for i, v in enumerate(value):
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise self.error(f"{name}[{i}]", f"must be an integer, got {v!r}")
+            if ge is not None and v < ge:
+                raise self.error(f"{name}[{i}]", f"must be >= {ge}, got {v!r}")
+        return tuple(int(v) for v in value)
+
+    def booleans(self, name: str, default: Any = _MISSING) -> tuple[bool, ...]:
+        """A non-empty list of true/false values."""
+        value = self._raw(name, default)
+        if not isinstance(value, list | tuple) or not value:
+            raise self.error(name, f"must be a non-empty list of true/false, got {value!r}")
+        if not all(isinstance(v, bool) for v in value):
+            raise self.error(name, f"must hold only true or false, got {value!r}")
+        return tuple(value)
+
     def strings(
         self, name: str, default: Any = _MISSING, *, choices: Sequence[str] | None = None
     ) -> tuple[str, ...]:

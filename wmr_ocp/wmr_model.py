@@ -21,12 +21,14 @@ from __future__ import annotations
 
 import numpy as np
 import pyomo.environ as pyo
+from scipy.integrate import trapezoid
 
 from . import hilare
 from .config import MODES, STATE_NAMES, Scenario
 from .friction import Patch
 from .ocp.builder import Mode, SwitchedOCP, build_model
 from .ocp.discretize import discretize, initialize_linear, interval_values, max_defect
+from .plant.schedule import ControlPlan, Segment
 
 
 def patch_slots(sc: Scenario) -> list[tuple[Patch, bool]]:
@@ -212,3 +214,53 @@ def solution_table(m: pyo.ConcreteModel, sc: Scenario):
     for k, c in m.KU:
         df[f"{c}_{k}"] = pad(interval_values(m, m.u, (k, c)))
     return df
+
+
+def interval_controls(m: pyo.ConcreteModel, t_col) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mode weights and per-mode torques of the interval whose first collocation point is
+    ``t_col``, in the order of :data:`~wmr_ocp.config.MODES` (braking entries are 0)."""
+    alpha = np.array([pyo.value(m.alpha[k, t_col]) for k in MODES])
+    u1 = np.array([pyo.value(m.u[k, "u1", t_col]) if k[0] == "p" else 0.0 for k in MODES])
+    u2 = np.array([pyo.value(m.u[k, "u2", t_col]) if k[1] == "p" else 0.0 for k in MODES])
+    return alpha, u1, u2
+
+
+def control_plan(m: pyo.ConcreteModel) -> ControlPlan:
+    """The solved model's controls as a plan on its grid (for the duty cycle or SUR)."""
+    rows = [interval_controls(m, pts[0]) for _, _, pts in m.elements]
+    alpha, u1, u2 = (np.array([r[i] for r in rows]) for i in range(3))
+    return ControlPlan(np.array(list(m.t.get_finite_elements())), alpha, u1, u2)
+
+
+def plant_cost(sim, schedule: list[Segment], sc: Scenario) -> dict:
+    """The cost (20)-(21) of a trajectory of the exact plant under ``schedule``.
+
+    The torque term is exact: each segment holds its torques, and only a propelling wheel
+    is charged (``c1 u1^2``, ``c2 u2^2``), as in (20). The slip term ``c3 |v_r|^2`` is
+    integrated by the trapezoidal rule over the plant's samples (every ``sample_dt`` and at
+    every event, so its regime switches are resolved). The terminal term is (21).
+
+    Returns
+    -------
+    dict with ``objective`` and its parts ``control``, ``slip``, ``terminal``, plus the
+    ``terminal_error`` (2-norm over the fixed entries of the target).
+    """
+    p, c = sc.robot, sc.cost
+    control = 0.0
+    for seg in schedule:
+        dt = seg.t1 - seg.t0
+        u1 = float(np.clip(seg.u1, -p.u_max, p.u_max))
+        u2 = float(np.clip(seg.u2, -p.u_max, p.u_max))
+        control += dt * (c.c1 * u1**2 * (seg.mode[0] == "p") + c.c2 * u2**2 * (seg.mode[1] == "p"))
+    slips = np.array([hilare.slip_velocities(list(z), p) for z in sim.z])
+    slip = c.c3 * float(trapezoid(np.sum(slips**2, axis=1), sim.t))
+    keep = [i for i, s in enumerate(STATE_NAMES) if s not in sc.free]
+    err = np.asarray(sim.final_state)[keep] - np.asarray(sc.z_f)[keep]
+    terminal = c.c0 * float(err @ err)
+    return {
+        "objective": control + slip + terminal,
+        "control": control,
+        "slip": slip,
+        "terminal": terminal,
+        "terminal_error": float(np.linalg.norm(err)),
+    }

@@ -21,14 +21,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pyomo.environ as pyo
 
 from ..config import MODES, STATE_NAMES, Scenario
 from ..errors import WmrOcpError
 from ..ocp.discretize import set_formulation
 from ..plant import ControlPlan, HybridPlant, duty_cycle
 from ..solvers import SolverConfig
-from ..wmr_model import build_wmr_model, patch_slots
+from ..wmr_model import build_wmr_model, interval_controls, patch_slots
 
 STEP_COLUMNS = (
     "step",
@@ -55,13 +54,6 @@ class MPCRun:
     environment: list[tuple[float, str, str]] = field(default_factory=list)
     wall_time_s: float = 0.0
     translations: int = 0
-
-
-def _interval_plan(m, t_col) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    alpha = np.array([pyo.value(m.alpha[k, t_col]) for k in MODES])
-    u1 = np.array([pyo.value(m.u[k, "u1", t_col]) if k[0] == "p" else 0.0 for k in MODES])
-    u2 = np.array([pyo.value(m.u[k, "u2", t_col]) if k[1] == "p" else 0.0 for k in MODES])
-    return alpha, u1, u2
 
 
 def run_mpc(
@@ -155,7 +147,7 @@ def run_mpc(
                 res = backend.solve(m)
             ok = res.success and math.isfinite(res.objective)
             if ok:
-                plan = [_interval_plan(m, cols[i]) for i in range(len(cols))]
+                plan = [interval_controls(m, cols[i]) for i in range(len(cols))]
                 last_good = (j, plan)
                 alpha, u1, u2 = plan[j]
             elif last_good is not None:

@@ -111,6 +111,7 @@ def discretize(m: pyo.ConcreteModel, N: int, scheme: str = "midpoint") -> pyo.Co
     m.obj = pyo.Objective(expr=terminal + integral)
     m.obj_penalty = pyo.Objective(expr=terminal + integral + m.c4 * defect)
     set_formulation(m, "hard")
+    m.mode_domain = "embedded"
     return m
 
 
@@ -136,6 +137,27 @@ def set_formulation(m: pyo.ConcreteModel, formulation: str) -> None:
         if t in cset:
             c.activate() if active else c.deactivate()
     m.formulation = formulation
+
+
+MODE_DOMAINS = ("embedded", "minlp")
+"""``embedded``: alpha in [0, 1] (paper III-C); ``minlp``: alpha in {0, 1} (the switched
+problem itself, one active mode per interval through the mode sum)."""
+
+
+def set_mode_domain(m: pyo.ConcreteModel, domain: str) -> None:
+    """Relax the mode weights to [0, 1] (``"embedded"``) or make them binary (``"minlp"``).
+
+    The switch changes only the domain of the ``alpha`` variables that enter the NLP (those
+    at the collocation points); every constraint, bound and the cost stay as they are, so
+    the mixed-integer problem is the same discretized problem with ``alpha`` in {0, 1}.
+    """
+    if domain not in MODE_DOMAINS:
+        raise WmrOcpError(f"unknown mode domain {domain!r}; allowed: {', '.join(MODE_DOMAINS)}")
+    dom = pyo.Binary if domain == "minlp" else pyo.UnitInterval
+    for t in m.colloc:
+        for k in m.K:
+            m.alpha[k, t].domain = dom
+    m.mode_domain = domain
 
 
 def interval_values(m: pyo.ConcreteModel, var, index_prefix: tuple) -> np.ndarray:

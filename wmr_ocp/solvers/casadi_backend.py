@@ -14,6 +14,8 @@ import casadi as ca
 import numpy as np
 import pyomo.environ as pyo
 
+from ..errors import WmrOcpError
+from .output import bonmin_log_numbers, captured_output
 from .result import SolveResult
 from .translate import Translation, structure_signature, translate
 
@@ -96,6 +98,11 @@ class CasadiBackend:
         t_start = time.perf_counter()
         entry, translate_s, compile_s = self._prepare(model)
         tr: Translation = entry["tr"]
+        if self.plugin != "bonmin" and any(tr.discrete):
+            raise WmrOcpError(
+                f"{self.name} is an NLP solver and the model has {sum(tr.discrete)} discrete "
+                "variables (alpha in {0, 1}); use bonmin, bonmin_oa, scip or mindtpy"
+            )
         solver = entry["solver"]
         lbx, ubx = tr.variable_bounds()
         lbg, ubg = tr.constraint_bounds()
@@ -120,12 +127,22 @@ class CasadiBackend:
                 )
             solver = entry["cold"]
         t0 = time.perf_counter()
+        log = ""
         try:
-            sol = solver(**args)
+            if self.plugin == "bonmin":
+                # Bonmin and Cbc print to the process's stdout whatever the print level;
+                # the log is kept (it holds the node count and the bound) instead.
+                with captured_output() as cap:
+                    sol = solver(**args)
+                log = cap.text
+            else:
+                sol = solver(**args)
             error = ""
         except RuntimeError as exc:  # an evaluation error inside the solver
             sol, error = None, str(exc)
         solve_s = time.perf_counter() - t0
+        if self.plugin == "bonmin" and self.options.get("print_level", 0) > 0:
+            print(log, end="")
         stats = solver.stats()
         status = str(stats.get("return_status", "unknown"))
         table = IPOPT_STATUS if self.plugin == "ipopt" else BONMIN_STATUS
@@ -142,6 +159,7 @@ class CasadiBackend:
             else:
                 normalized, error = "error", "non-finite solution"
         iterations = stats.get("iter_count")
+        found = bonmin_log_numbers(log) if log else {}
         return SolveResult(
             solver=self.name,
             status=status,
@@ -153,7 +171,9 @@ class CasadiBackend:
             solve_s=solve_s,
             iterations=int(iterations) if iterations is not None else None,
             message=error,
-            nodes=stats.get("nodes") if isinstance(stats.get("nodes"), int) else None,
+            bound=found.get("bound"),
+            nodes=found.get("nodes"),
+            log=log,
         )
 
     @staticmethod

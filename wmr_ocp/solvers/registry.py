@@ -1,6 +1,7 @@
 """The solver registry: names mapped to backends, with validated options.
 
-A solver is chosen by its registry name (``ipopt``, ``bonmin``, ``pounce``) or by a TOML
+A solver is chosen by its registry name (NLP: ``ipopt``, ``pounce``; MINLP: ``bonmin``
+(branch and bound), ``bonmin_oa`` (outer approximation), ``scip``, ``mindtpy``) or by a TOML
 file in ``solvers_cfg/`` that names one and sets its options::
 
     solver = "ipopt"
@@ -20,9 +21,10 @@ from pathlib import Path
 from ..errors import ConfigError
 from ..tomlreader import Table, read_toml
 from .casadi_backend import CasadiBackend
+from .minlp_backends import MindtPyBackend, ScipBackend
 from .nl_backend import PyomoBackend
 
-_NUM, _INT, _STR = (int, float), (int,), (str,)
+_NUM, _INT, _STR, _BOOL = (int, float), (int,), (str,), (bool,)
 
 IPOPT_OPTIONS = {
     "tol": _NUM,
@@ -82,6 +84,32 @@ POUNCE_OPTIONS = {
     "mu_strategy": _STR,
     "acceptable_tol": _NUM,
 }
+SCIP_OPTIONS = {
+    "limits/time": _NUM,
+    "limits/gap": _NUM,
+    "limits/absgap": _NUM,
+    "limits/nodes": _INT,
+    "limits/solutions": _INT,
+    "limits/memory": _NUM,
+    "numerics/feastol": _NUM,
+    "display/verblevel": _INT,
+    "randomization/randomseedshift": _INT,
+}
+MINDTPY_OPTIONS = {
+    "strategy": _STR,
+    "mip_solver": _STR,
+    "nlp_solver": _STR,
+    "time_limit": _NUM,
+    "iteration_limit": _INT,
+    "heuristic_nonconvex": _BOOL,
+    "add_slack": _BOOL,
+    "equality_relaxation": _BOOL,
+    "init_strategy": _STR,
+    "absolute_bound_tolerance": _NUM,
+    "relative_bound_tolerance": _NUM,
+    "nlp_tol": _NUM,
+    "nlp_max_iter": _INT,
+}
 
 
 @dataclass(frozen=True)
@@ -97,8 +125,19 @@ class SolverSpec:
 REGISTRY: dict[str, SolverSpec] = {
     "ipopt": SolverSpec("casadi", "ipopt", IPOPT_OPTIONS, {"tol": 1e-8, "max_iter": 3000}),
     "bonmin": SolverSpec("casadi", "bonmin", BONMIN_OPTIONS, {"algorithm": "B-BB"}),
+    "bonmin_oa": SolverSpec("casadi", "bonmin", BONMIN_OPTIONS, {"algorithm": "B-OA"}),
+    "scip": SolverSpec("scip", "scip_persistent", SCIP_OPTIONS, {"limits/time": 120.0}),
+    "mindtpy": SolverSpec(
+        "mindtpy",
+        "mindtpy",
+        MINDTPY_OPTIONS,
+        {"strategy": "OA", "mip_solver": "appsi_highs", "nlp_solver": "ipopt", "time_limit": 120.0},
+    ),
     "pounce": SolverSpec("pyomo", "pounce", POUNCE_OPTIONS, {"tol": 1e-8, "max_iter": 3000}),
 }
+
+MINLP_SOLVERS = ("bonmin", "bonmin_oa", "scip", "mindtpy")
+"""Registry names of the solvers that take discrete variables."""
 
 
 @dataclass(frozen=True)
@@ -127,7 +166,16 @@ class SolverConfig:
         spec = REGISTRY[self.name]
         if spec.kind == "casadi":
             return CasadiBackend(self.name, spec.plugin, self.options, self.warm_start)
+        if spec.kind == "scip":
+            return ScipBackend(self.name, self.options)
+        if spec.kind == "mindtpy":
+            return MindtPyBackend(self.name, self.options)
         return PyomoBackend(self.name, spec.plugin, self.options)
+
+    @property
+    def discrete(self) -> bool:
+        """Whether the solver handles discrete variables (an MINLP solver)."""
+        return self.name in MINLP_SOLVERS
 
 
 def _check_options(name: str, options: dict, file: str, key: str = "options") -> dict:
@@ -140,7 +188,7 @@ def _check_options(name: str, options: dict, file: str, key: str = "options") ->
                 f"unknown option of solver {name!r}; allowed: {', '.join(sorted(spec.options))}",
             )
         types = spec.options[opt]
-        if isinstance(val, bool) or not isinstance(val, types):
+        if (isinstance(val, bool) and types is not _BOOL) or not isinstance(val, types):
             raise ConfigError(
                 file,
                 f"{key}.{opt}",
@@ -150,11 +198,16 @@ def _check_options(name: str, options: dict, file: str, key: str = "options") ->
 
 
 def solver_config(
-    name_or_file: str | Path, overrides: dict | None = None, warm_start: bool | None = None
+    name_or_file: str | Path,
+    overrides: dict | None = None,
+    warm_start: bool | None = None,
+    local_files: bool = True,
 ) -> SolverConfig:
     """A validated solver configuration from a registry name or a TOML file.
 
-    A bare name also reads ``solvers_cfg/<name>.toml`` when the current folder has one.
+    A bare name also reads ``solvers_cfg/<name>.toml`` when the current folder has one
+    (unless ``local_files`` is False: studies resolve a bare name to the registry's
+    defaults, so that their runs do not depend on the folder they are started from).
 
     Raises
     ------
@@ -165,7 +218,7 @@ def solver_config(
     path = Path(text)
     if text in REGISTRY and not path.suffix:
         local = Path("solvers_cfg") / f"{text}.toml"
-        if not local.is_file():
+        if not local_files or not local.is_file():
             opts = dict(REGISTRY[text].defaults) | (overrides or {})
             _check_options(text, opts, "<command line>")
             return SolverConfig(text, opts, bool(warm_start))

@@ -36,6 +36,9 @@ class SolveResult:
         Best bound (MINLP solvers).
     nodes : int or None
         Branch-and-bound nodes (MINLP solvers).
+    log : str
+        The solver's own log where it was captured (Bonmin, SCIP, MindtPy); left out of
+        :meth:`to_dict`.
     metrics : dict
         Problem-specific numbers added by the caller (for the WMR: terminal error, largest
         state-equation defect, bang-bang share of alpha).
@@ -53,6 +56,7 @@ class SolveResult:
     message: str = ""
     bound: float | None = None
     nodes: int | None = None
+    log: str = ""
     metrics: dict = field(default_factory=dict)
 
     @property
@@ -64,6 +68,7 @@ class SolveResult:
         """Flat dict for JSON and tables (metrics merged in)."""
         d = asdict(self)
         metrics = d.pop("metrics")
+        d.pop("log")
         d["success"] = self.success
         return d | metrics
 

@@ -1,0 +1,84 @@
+"""Capturing what compiled solvers print to the process's own stdout and stderr.
+
+Bonmin, Cbc and SCIP write straight to file descriptors 1 and 2, below Python's
+``sys.stdout``. To keep a study's terminal readable, and to read the numbers only a log
+holds (Bonmin's node count and best bound), the descriptors are pointed at a temporary
+file for the duration of a call.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import sys
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+
+@dataclass
+class Captured:
+    """The text written while :func:`captured_output` was active."""
+
+    text: str = ""
+
+
+@contextlib.contextmanager
+def captured_output() -> Iterator[Captured]:
+    """Redirect file descriptors 1 and 2 to a temporary file; yield its text holder.
+
+    Nested use is fine: the inner capture restores the outer one.
+    """
+    out = Captured()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as fh:
+        os.dup2(fh.fileno(), 1)
+        os.dup2(fh.fileno(), 2)
+        try:
+            yield out
+        finally:
+            with contextlib.suppress(Exception):
+                sys.stdout.flush()
+                sys.stderr.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+            fh.seek(0)
+            out.text = fh.read().decode("utf-8", errors="replace")
+
+
+_NUM = r"([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)"
+
+
+def bonmin_log_numbers(text: str) -> dict:
+    """Nodes and best bound from a Bonmin (B-BB or B-OA) log.
+
+    Bonmin's CasADi interface reports neither, but its branch and bound (Cbc) prints
+    ``Search completed - best objective X, took I iterations and K nodes`` or
+    ``Partial search - best objective X (best possible B), took I iterations and K nodes``
+    at the end of the run; a completed search has its incumbent as the bound. Without such
+    a line (pure outer approximation), the last ``OA converged ... (lower bound B )`` is
+    used. Returns ``{"bound": ..., "nodes": ...}`` with the entries it found.
+    """
+    done = re.compile(
+        rf"Search completed - best objective {_NUM}, took \d+ iterations and (\d+) nodes"
+    )
+    partial = re.compile(
+        rf"Partial search - best objective {_NUM} \(best possible {_NUM}\), "
+        r"took \d+ iterations and (\d+) nodes"
+    )
+    oa = re.compile(rf"OA\s+converged in .* found solution of value {_NUM} \(lower bound {_NUM}")
+    cbc: dict = {}
+    oa_out: dict = {}
+    for line in text.splitlines():
+        if m := done.search(line):
+            cbc = {"bound": float(m.group(1)), "nodes": int(m.group(2))}
+        elif m := partial.search(line):
+            cbc = {"bound": float(m.group(2)), "nodes": int(m.group(3))}
+        elif (m := oa.search(line)) and float(m.group(2)) < 1e49:
+            oa_out = {"bound": float(m.group(2))}
+    return cbc or oa_out

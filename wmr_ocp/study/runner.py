@@ -1,0 +1,229 @@
+"""Running a study: independent runs in parallel, each stored the moment it finishes.
+
+Executors:
+
+* ``processes`` (default): a local pool of ``workers`` processes (started by *spawn*, so
+  each worker has its own fresh solvers);
+* ``dask``: a Dask distributed cluster, the one at ``address`` or, without an address, a
+  ``LocalCluster`` of ``workers`` single-threaded worker processes;
+* ``serial``: in this process, one run after the other (for debugging).
+
+Runs whose configuration hash is already in ``DIR/results.sqlite`` are skipped, so a
+stopped study resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+
+import pandas as pd
+
+from ..errors import WmrOcpError
+from .runs import EXTRA_COLUMNS, RESULT_COLUMNS, execute_run
+from .spec import RunSpec, StudySpec
+from .store import RunStore
+
+EXECUTORS = ("processes", "dask", "serial")
+
+
+@dataclass
+class StudyOutcome:
+    """What :func:`run_study` did.
+
+    Attributes
+    ----------
+    total : int
+        Runs in the study.
+    skipped : int
+        Runs found finished in the store (not run again).
+    executed : int
+        Runs executed now.
+    failed : int
+        Runs of this study whose status is ``error`` (stored ones included).
+    wall_time_s : float
+        Wall time of this call.
+    rows : list of dict
+        Every finished run of the study, in the study's order.
+    out : Path
+        The output folder.
+    """
+
+    total: int
+    skipped: int
+    executed: int
+    failed: int
+    wall_time_s: float
+    rows: list[dict] = field(default_factory=list)
+    out: Path = Path(".")
+
+    def frame(self) -> pd.DataFrame:
+        """The rows as a tidy table (columns :data:`RESULT_COLUMNS` first)."""
+        return results_frame(self.rows)
+
+
+def results_frame(rows: list[dict]) -> pd.DataFrame:
+    """Rows as a table with the public columns first, in their fixed order."""
+    cols = [*RESULT_COLUMNS, *EXTRA_COLUMNS]
+    df = pd.DataFrame(rows)
+    for c in cols:
+        if c not in df:
+            df[c] = None
+    return df[cols + [c for c in df.columns if c not in cols]]
+
+
+def _order(runs: list[RunSpec]) -> list[RunSpec]:
+    """Longest runs first (mixed-integer, then large grids): the pool ends together."""
+    return sorted(runs, key=lambda r: (r.formulation != "minlp", -r.N))
+
+
+def run_study(
+    study: StudySpec,
+    out: str | Path,
+    workers: int | None = None,
+    executor: str = "processes",
+    address: str | None = None,
+    on_result: Callable[[dict, int, int], None] | None = None,
+    on_start: Callable[[int, int], None] | None = None,
+    retry_failed: bool = False,
+) -> StudyOutcome:
+    """Run every unfinished run of ``study``; store each at once; write ``results.csv``.
+
+    Parameters
+    ----------
+    study
+        A loaded study (:func:`~wmr_ocp.study.spec.load_study`).
+    out
+        Output folder (``results.sqlite``, ``results.csv`` and ``logs/`` go there).
+    workers
+        Parallel runs (default: the number of CPUs).
+    executor
+        One of :data:`EXECUTORS`.
+    address
+        A Dask scheduler address (``tcp://host:8786``); only with ``executor="dask"``.
+    on_result
+        Called as ``on_result(row, done, todo)`` after each run is stored (progress).
+    on_start
+        Called once as ``on_start(todo, skipped)`` before the first run.
+    retry_failed
+        Run again the stored runs whose status is ``error``.
+
+    Raises
+    ------
+    WmrOcpError
+        Bad executor settings. A run's own failure never raises: it is a row.
+    """
+    if executor not in EXECUTORS:
+        raise WmrOcpError(f"unknown executor {executor!r}; allowed: {', '.join(EXECUTORS)}")
+    if address is not None and executor != "dask":
+        raise WmrOcpError("--address is a Dask scheduler address: use it with --executor dask")
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if workers < 1:
+        raise WmrOcpError(f"workers must be >= 1, got {workers}")
+    t0 = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = study.runs()
+    logs = str(out / "logs")
+    done_rows: dict[str, dict] = {}
+    with RunStore(out / "results.sqlite") as store:
+        stored = store.finished()
+        if retry_failed:
+            bad = [h for h, r in stored.items() if r.get("status") == "error"]
+            store.delete(bad)
+            stored = store.finished()
+        todo = [r for r in runs if r.config_hash not in stored]
+        skipped = len(runs) - len(todo)
+        if on_start is not None:
+            on_start(len(todo), skipped)
+        executed = 0
+
+        def collect(row: dict) -> None:
+            nonlocal executed
+            store.put(row)
+            done_rows[row["config_hash"]] = row
+            executed += 1
+            if on_result is not None:
+                on_result(row, executed, len(todo))
+
+        try:
+            if todo:
+                payloads = [(asdict(r), logs) for r in _order(todo)]
+                if executor == "serial":
+                    for p in payloads:
+                        collect(execute_run(*p))
+                elif executor == "processes":
+                    _run_processes(payloads, workers, collect)
+                else:
+                    _run_dask(payloads, workers, address, collect)
+        finally:
+            stored = store.finished()
+            rows = [stored[r.config_hash] for r in runs if r.config_hash in stored]
+            results_frame(rows).to_csv(out / "results.csv", index=False, float_format="%.10g")
+    return StudyOutcome(
+        total=len(runs),
+        skipped=skipped,
+        executed=executed,
+        failed=sum(r.get("status") == "error" for r in rows),
+        wall_time_s=time.perf_counter() - t0,
+        rows=rows,
+        out=out,
+    )
+
+
+def _run_processes(payloads, workers: int, collect) -> None:
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+    try:
+        pending = {pool.submit(execute_run, *p) for p in payloads}
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in finished:
+                collect(f.result())
+    except BaseException:
+        # Interrupted: drop the queue and stop the workers now; what finished is stored.
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            with contextlib.suppress(Exception):
+                proc.terminate()
+        raise
+    pool.shutdown(wait=True)
+
+
+def _run_dask(payloads, workers: int, address: str | None, collect) -> None:
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise WmrOcpError(
+            "the dask executor needs Dask distributed: pip install -e '.[dask]'"
+        ) from None
+    with contextlib.ExitStack() as stack:
+        if address is None:
+            cluster = stack.enter_context(
+                LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                )
+            )
+            client = stack.enter_context(Client(cluster))
+        else:
+            try:
+                client = stack.enter_context(Client(address, timeout="20s"))
+            except OSError as exc:
+                raise WmrOcpError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+        futures = [client.submit(execute_run, *p, pure=False) for p in payloads]
+        try:
+            for fut in as_completed(futures):
+                collect(fut.result())
+        except BaseException:
+            client.cancel(futures)
+            raise

@@ -1,0 +1,278 @@
+"""One study run, from its plain-data description to one plain result row.
+
+:func:`execute_run` is what a worker process (or a Dask worker) executes. It never
+raises: a failure of any kind becomes a row with status ``error`` and the message, so a
+study always finishes and reports what went wrong.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import time
+import traceback
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import pyomo.environ as pyo
+
+from ..config import MODES, Scenario, load_scenario
+from ..ocp import set_formulation, set_mode_domain
+from ..ocp.solve import solve_esocp
+from ..plant import duty_cycle, simulate, sum_up_rounding
+from ..solvers.output import captured_output
+from ..solvers.registry import solver_config
+from ..solvers.result import SolveResult
+from ..wmr_model import build_wmr_model, control_plan, metrics, plant_cost
+from .spec import RunSpec
+
+RESULT_COLUMNS = (
+    "study",
+    "scenario",
+    "N",
+    "formulation",
+    "solver",
+    "scheme",
+    "status",
+    "objective",
+    "bound",
+    "wall_time_s",
+    "iterations",
+    "nodes",
+    "bang_bang_fraction",
+    "max_defect",
+    "config_hash",
+)
+"""The public columns of ``results.csv`` (in this order); more follow them."""
+
+EXTRA_COLUMNS = (
+    "method",
+    "state_equations",
+    "warm_start",
+    "repetition",
+    "normalized",
+    "success",
+    "terminal_error",
+    "J_E",
+    "gap",
+    "J_E_restart",
+    "reference_time_s",
+    "solve_s",
+    "message",
+    "worker",
+    "log",
+)
+"""Further columns: the method's label and axes, the normalized status, the embedded
+objective ``J_E`` a switched approximation came from and its relative gap, the time of
+that embedded solve (included in ``wall_time_s``), for MINLP runs ``J_E_restart`` (the
+embedded problem solved again from the MINLP solution) and where the run's solver log is."""
+
+
+def _embedded(run: RunSpec, sc: Scenario) -> tuple:
+    """Solve the ESOCP of the run (warm-started from a neighbouring problem if asked)."""
+    m = build_wmr_model(sc, N=run.N, scheme=run.scheme)
+    cfg = solver_config(run.solver, run.options, warm_start=run.warm_start, local_files=False)
+    backend = cfg.backend()
+    t0 = time.perf_counter()
+    if run.warm_start:
+        # The start comes from the same problem with a perturbed initial state, as in
+        # MPC, where each step starts from the solution of the previous, nearby problem.
+        nominal = {s: pyo.value(m.z0[s]) for s in m.S}
+        for s, d in run.warm_perturbation.items():
+            m.z0[s].set_value(nominal[s] + d)
+        solve_esocp(m, backend, run.state_equations, sc.c4)
+        for s, v in nominal.items():
+            m.z0[s].set_value(v)
+    prep_s = time.perf_counter() - t0
+    res, _ = solve_esocp(m, backend, run.state_equations, sc.c4)
+    res.metrics = metrics(m)
+    return m, res, backend, prep_s
+
+
+def _minlp(run: RunSpec, sc: Scenario) -> tuple[SolveResult, dict]:
+    m = build_wmr_model(sc, N=run.N, scheme=run.scheme)
+    set_formulation(m, "hard")
+    set_mode_domain(m, "minlp")
+    res = solver_config(run.solver, run.options, local_files=False).backend().solve(m)
+    extra: dict = {}
+    if math.isfinite(res.objective):
+        res.metrics = metrics(m)
+        # The embedded problem started from this switched point (IPOPT, alpha relaxed
+        # again): on a nonconvex problem this tells a local optimum of the embedded solve
+        # from a failure of J_E <= J_S. Not part of wall_time_s.
+        set_mode_domain(m, "embedded")
+        again, _ = solve_esocp(m, solver_config("ipopt", local_files=False).backend())
+        if again.success:
+            extra["J_E_restart"] = again.objective
+    return res, extra
+
+
+def _duty_cycle(run: RunSpec, sc: Scenario) -> tuple[SolveResult, dict]:
+    m, emb, _, _ = _embedded(run, sc)
+    extra = {"J_E": emb.objective, "reference_time_s": emb.wall_time_s}
+    if not emb.success:
+        return _derived_failure(emb, "embedded solve failed"), extra
+    t0 = time.perf_counter()
+    plan = control_plan(m)
+    schedule = duty_cycle(plan)
+    sim = simulate(sc.robot, sc.plant_friction, sc.z0, schedule)
+    cost = plant_cost(sim, schedule, sc)
+    wall = time.perf_counter() - t0
+    res = SolveResult(
+        solver=run.solver,
+        status="simulated",
+        normalized="optimal",
+        objective=cost["objective"],
+        wall_time_s=emb.wall_time_s + wall,
+        solve_s=wall,
+        iterations=emb.iterations,
+        message=(
+            f"duty cycle of the embedded solution on the exact plant ({len(schedule)} "
+            f"segments, {len(sim.events)} regime events); cost parts: control "
+            f"{cost['control']:.6g}, slip {cost['slip']:.6g}, terminal {cost['terminal']:.6g}"
+        ),
+    )
+    alpha = np.clip(plan.alpha, 0.0, 1.0)
+    res.metrics = {
+        "terminal_error": cost["terminal_error"],
+        "bang_bang_fraction": float(np.mean(alpha.max(axis=1) >= 0.99)),
+        "max_defect": 0.0,  # an exact simulation: no state-equation residual
+    }
+    return res, extra
+
+
+def _sur(run: RunSpec, sc: Scenario) -> tuple[SolveResult, dict]:
+    m, emb, backend, _ = _embedded(run, sc)
+    extra = {"J_E": emb.objective, "reference_time_s": emb.wall_time_s}
+    if not emb.success:
+        return _derived_failure(emb, "embedded solve failed"), extra
+    plan = control_plan(m)
+    omega = sum_up_rounding(plan.alpha, np.diff(plan.t))
+    for j, (_, _, pts) in enumerate(m.elements):
+        for t in pts:
+            for i, k in enumerate(MODES):
+                m.alpha[k, t].fix(float(omega[j, i]))
+    # The continuous controls are re-solved with the rounded modes fixed, from the
+    # embedded solution (the same backend: its translation is rebuilt because the set of
+    # fixed variables changed).
+    res, _ = solve_esocp(m, backend, run.state_equations, sc.c4)
+    res.metrics = metrics(m)
+    res.wall_time_s += emb.wall_time_s
+    res.message = (
+        f"sum-up rounding of the embedded alpha ({int(np.sum(np.abs(omega - plan.alpha) > 1e-3))}"
+        f" of {omega.size} weights moved), continuous controls re-solved. {res.message}"
+    ).strip()
+    return res, extra
+
+
+def _derived_failure(emb: SolveResult, why: str) -> SolveResult:
+    return SolveResult(
+        solver=emb.solver,
+        status=emb.status,
+        normalized="error",
+        wall_time_s=emb.wall_time_s,
+        message=f"{why}: {emb.status} {emb.message}".strip(),
+    )
+
+
+def _embedded_run(run: RunSpec, sc: Scenario) -> tuple[SolveResult, dict]:
+    _, res, _, prep_s = _embedded(run, sc)
+    extra = {"reference_time_s": prep_s} if run.warm_start else {}
+    if run.warm_start:
+        res.message = (
+            f"warm start from the problem with z0 perturbed by {run.warm_perturbation} "
+            f"(solved first, {prep_s:.2f} s, not in wall_time_s). {res.message}"
+        ).strip()
+    return res, extra
+
+
+_METHODS = {
+    "embedded": _embedded_run,
+    "minlp": _minlp,
+    "duty_cycle": _duty_cycle,
+    "sur": _sur,
+}
+
+
+def execute_run(payload: dict, log_dir: str | None = None) -> dict:
+    """Run one study run and return its result row (see :data:`RESULT_COLUMNS`).
+
+    Parameters
+    ----------
+    payload
+        A :class:`~wmr_ocp.study.spec.RunSpec` as a dict.
+    log_dir
+        Where the run's solver output is written (``<config_hash>.log``); nothing is
+        kept if None.
+    """
+    run = RunSpec(**payload)
+    row: dict = {c: None for c in (*RESULT_COLUMNS, *EXTRA_COLUMNS)}
+    row |= {
+        "study": run.study,
+        "scenario": run.scenario,
+        "N": run.N,
+        "formulation": run.formulation,
+        "solver": run.solver,
+        "scheme": run.scheme,
+        "config_hash": run.config_hash,
+        "method": run.method,
+        "state_equations": run.state_equations,
+        "warm_start": run.warm_start,
+        "repetition": run.repetition,
+        "worker": f"{socket.gethostname()}:{os.getpid()}",
+    }
+    t0 = time.perf_counter()
+    with captured_output() as cap:
+        try:
+            sc = load_scenario(run.scenario_file)
+            res, extra = _METHODS[run.formulation](run, sc)
+        except Exception as exc:  # the run fails, the study goes on
+            res = SolveResult(
+                run.solver,
+                "error",
+                "error",
+                wall_time_s=time.perf_counter() - t0,
+                message=f"{type(exc).__name__}: {exc}",
+            )
+            res.log = traceback.format_exc()
+            extra = {}
+    d = res.to_dict()
+    for k in (
+        "status",
+        "normalized",
+        "objective",
+        "bound",
+        "wall_time_s",
+        "iterations",
+        "nodes",
+        "success",
+        "solve_s",
+        "message",
+    ):
+        row[k] = d.get(k)
+    for k in ("bang_bang_fraction", "max_defect", "terminal_error"):
+        row[k] = res.metrics.get(k)
+    row |= extra
+    if row["J_E"] is not None and _finite(row["objective"]) and _finite(row["J_E"]):
+        row["gap"] = (row["objective"] - row["J_E"]) / abs(row["J_E"])
+    for k in ("objective", "bound", "J_E", "gap", "J_E_restart"):
+        if row[k] is not None and not _finite(row[k]):
+            row[k] = None
+    if log_dir is not None:
+        path = Path(log_dir) / f"{run.config_hash}.log"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(
+            f"# {run.method} ({run.formulation}, {run.solver}) N={run.N} {run.scheme}\n"
+            f"# {asdict(run)}\n{cap.text}{res.log}"
+        )
+        row["log"] = str(path)
+    return row
+
+
+def _finite(x) -> bool:
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False

@@ -1,0 +1,265 @@
+"""Study files (``studies/*.toml``): what to run, validated before anything runs.
+
+A study is a scenario, a set of axes and a list of methods; its runs are the product of
+the axes and the methods::
+
+    study = "minlp_vs_embedding"
+    scenario = "../models/case1.toml"     # relative to the study file
+    N = [4, 8, 12]                        # grid sizes
+    schemes = ["midpoint"]                # default: the scenario's scheme
+    state_equations = ["hard"]            # "hard" and/or "penalty" (continuation (26))
+    warm_start = [false]                  # false and/or true
+    repetitions = 1
+    warm_perturbation = { vx = 0.1 }      # the neighbouring problem a warm start comes from
+
+    [[method]]
+    name = "embedded"                     # a label, unique in the file
+    formulation = "embedded"              # embedded | minlp | duty_cycle | sur
+    solver = "ipopt"                      # registry name or a solvers_cfg/*.toml file
+    options = { max_iter = 3000 }         # overrides of the solver's options
+    N_max = 80                            # optional: skip this method on larger grids
+
+``embedded`` solves the ESOCP (alpha in [0, 1]); ``minlp`` solves the same discretized
+problem with alpha in {0, 1}; ``duty_cycle`` and ``sur`` build a switched trajectory from
+the embedded solution (the duty cycle simulated on the exact plant; sum-up rounding of
+alpha followed by a re-solve of the continuous controls).
+
+Every run gets a configuration hash: the run's settings, the solver's resolved options
+and the loaded scenario. A stored run with the same hash is not run again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from .. import __version__
+from ..config import SCHEMES, STATE_NAMES, Scenario, load_scenario
+from ..errors import ConfigError
+from ..solvers.registry import MINLP_SOLVERS, REGISTRY, solver_config
+from ..tomlreader import Table, read_toml
+
+METHOD_FORMULATIONS = ("embedded", "minlp", "duty_cycle", "sur")
+"""The ``formulation`` column of ``results.csv``."""
+
+NLP_SOLVERS = tuple(n for n in REGISTRY if n not in MINLP_SOLVERS)
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """One ``[[method]]`` of a study file.
+
+    Attributes
+    ----------
+    name : str
+        Label (unique in the study).
+    formulation : str
+        One of :data:`METHOD_FORMULATIONS`.
+    solver : str
+        Registry name of the solver (for ``duty_cycle`` and ``sur``: the NLP solver of the
+        embedded problem and of the re-solve).
+    options : dict
+        The solver's resolved options (registry defaults, then its file, then the study's
+        overrides).
+    N_max : int or None
+        Skip this method on grids with more intervals.
+    """
+
+    name: str
+    formulation: str
+    solver: str
+    options: dict
+    N_max: int | None = None
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a study: plain data, sent to a worker process or a Dask worker."""
+
+    study: str
+    scenario: str
+    scenario_file: str
+    method: str
+    formulation: str
+    solver: str
+    options: dict
+    N: int
+    scheme: str
+    state_equations: str
+    warm_start: bool
+    repetition: int
+    warm_perturbation: dict = field(default_factory=dict)
+    config_hash: str = ""
+
+    def key(self) -> dict:
+        """What the configuration hash is made of (everything but the file's path)."""
+        d = asdict(self)
+        d.pop("scenario_file")
+        d.pop("config_hash")
+        return d
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A validated study file."""
+
+    name: str
+    description: str
+    file: Path
+    scenario: Scenario
+    scenario_file: Path
+    N: tuple[int, ...]
+    schemes: tuple[str, ...]
+    state_equations: tuple[str, ...]
+    warm_start: tuple[bool, ...]
+    repetitions: int
+    methods: tuple[MethodSpec, ...]
+    warm_perturbation: dict
+
+    def runs(self) -> list[RunSpec]:
+        """Every run of the study, each with its configuration hash."""
+        fingerprint = repr(self.scenario)
+        out = []
+        for N in self.N:
+            for scheme in self.schemes:
+                for eq in self.state_equations:
+                    for warm in self.warm_start:
+                        for meth in self.methods:
+                            if meth.N_max is not None and N > meth.N_max:
+                                continue
+                            for rep in range(self.repetitions):
+                                run = RunSpec(
+                                    study=self.name,
+                                    scenario=self.scenario.name,
+                                    scenario_file=str(self.scenario_file),
+                                    method=meth.name,
+                                    formulation=meth.formulation,
+                                    solver=meth.solver,
+                                    options=dict(meth.options),
+                                    N=N,
+                                    scheme=scheme,
+                                    state_equations=eq,
+                                    warm_start=warm,
+                                    repetition=rep,
+                                    warm_perturbation=dict(self.warm_perturbation),
+                                )
+                                out.append(_with_hash(run, fingerprint))
+        return out
+
+
+def _with_hash(run: RunSpec, fingerprint: str) -> RunSpec:
+    text = json.dumps(
+        {"run": run.key(), "scenario": fingerprint, "version": __version__},
+        sort_keys=True,
+        default=str,
+    )
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    return RunSpec(**{**asdict(run), "config_hash": digest})
+
+
+def _method(t: Table, base: Path, eqs: tuple[str, ...], warm: tuple[bool, ...]) -> MethodSpec:
+    formulation = t.string("formulation", choices=METHOD_FORMULATIONS)
+    name = t.string("name", formulation)
+    solver_text = t.string("solver")
+    if solver_text.endswith(".toml"):
+        solver_text = str((base / solver_text).resolve())
+        if not Path(solver_text).is_file():
+            raise t.error("solver", f"solver file {t.data['solver']!r} not found")
+    elif solver_text not in REGISTRY:
+        raise t.error(
+            "solver",
+            f"unknown solver {solver_text!r}; allowed: {', '.join(REGISTRY)} or a .toml file",
+        )
+    overrides = t.table("options", required=False)
+    opts = dict(overrides.data)
+    overrides._asked |= set(opts)
+    N_max = t.integer("N_max", None, ge=1) if t.has("N_max") else None
+    t.finish()
+    # Which solver it is first (a mismatch with the formulation is the clearer error),
+    # then its options.
+    solver = solver_config(solver_text, local_files=False).name
+    if formulation == "minlp" and solver not in MINLP_SOLVERS:
+        raise t.error(
+            "solver",
+            f"{solver!r} is an NLP solver; a minlp method needs one of {', '.join(MINLP_SOLVERS)}",
+        )
+    if formulation != "minlp" and solver in MINLP_SOLVERS:
+        raise t.error(
+            "solver",
+            f"a {formulation} method solves NLPs; use one of {', '.join(NLP_SOLVERS)} "
+            f"(got the MINLP solver {solver!r})",
+        )
+    if formulation == "minlp" and ("penalty" in eqs or True in warm):
+        raise t.error(
+            "formulation",
+            "minlp methods solve the hard state equations from a cold start; the study "
+            "also asks for state_equations = 'penalty' or warm_start = true",
+        )
+    try:
+        cfg = solver_config(solver_text, opts, local_files=False)
+    except ConfigError as exc:  # said again at the study's own key
+        key = exc.key.split(".", 1)[-1]
+        raise t.error(f"options.{key}", exc.message) from None
+    return MethodSpec(name, formulation, cfg.name, dict(cfg.options), N_max)
+
+
+def load_study(path: str | Path) -> StudySpec:
+    """Load and validate a study file; nothing runs before this has passed.
+
+    Raises
+    ------
+    ConfigError
+        On an unknown key, an unknown solver or option, a bad ``N``, a missing scenario,
+        or a method that does not fit the axes. The error names the file and the key.
+    """
+    path = Path(path)
+    top = Table(read_toml(path), path)
+    name = top.string("study", path.stem)
+    description = top.string("description", "")
+    scen_text = top.string("scenario")
+    scen_path = (path.parent / scen_text).resolve()
+    if not scen_path.is_file():
+        raise top.error(
+            "scenario", f"scenario file {scen_text!r} not found (looked at {scen_path})"
+        )
+    sc = load_scenario(scen_path)
+    Ns = top.integers("N", ge=1)
+    if len(set(Ns)) != len(Ns):
+        raise top.error("N", f"lists a grid size twice: {list(Ns)}")
+    schemes = top.strings("schemes", (sc.scheme,), choices=SCHEMES)
+    eqs = top.strings("state_equations", (sc.formulation,), choices=("hard", "penalty"))
+    warm = top.booleans("warm_start", (False,))
+    reps = top.integer("repetitions", 1, ge=1)
+    pert_t = top.table("warm_perturbation", required=False)
+    pert = {}
+    for s in list(pert_t.data):
+        if s not in STATE_NAMES:
+            raise pert_t.error(s, f"unknown state; allowed: {', '.join(STATE_NAMES)}")
+        pert[s] = pert_t.number(s)
+    pert_t.finish()
+    if True in warm and not any(pert.values()):
+        pert = {"vx": 0.1}
+    methods = tuple(_method(t, path.parent, eqs, warm) for t in top.tables("method"))
+    if not methods:
+        raise top.error("method", "a study needs at least one [[method]]")
+    names = [m.name for m in methods]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise top.error("method", f"method names must be unique; repeated: {', '.join(dup)}")
+    top.finish()
+    return StudySpec(
+        name=name,
+        description=description,
+        file=path,
+        scenario=sc,
+        scenario_file=scen_path,
+        N=Ns,
+        schemes=schemes,
+        state_equations=eqs,
+        warm_start=warm,
+        repetitions=reps,
+        methods=methods,
+        warm_perturbation=pert,
+    )
