@@ -35,14 +35,22 @@ def main() -> None:
     steps = np.array([r["solve_time_s"] for r in run.steps])
     sim = float(res.t[-1] - res.t[0])
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"case 1 closed loop: {len(steps)} steps, {run.translations} translation(s), "
-          f"{sum(r['fallback'] for r in run.steps)} fallback steps")
-    print(f"wall {run.wall_time_s:.1f} s for {sim:.1f} s simulated: ratio "
-          f"{run.wall_time_s / sim:.2f} (target <= 7.5; real time is <= 1)")
-    print(f"step solve time: median {np.median(steps):.3f} s, max {steps.max():.3f} s, "
-          f"first {steps[0]:.3f} s; within 0.1 s: {np.mean(steps <= 0.1):.0%} of the steps")
-    print(f"reference, one cold open-loop solve of the same model: {t_open:.2f} s; loop / "
-          f"open-loop = {run.wall_time_s / t_open:.1f}")
+    print(
+        f"case 1 closed loop: {len(steps)} steps, {run.translations} translation(s), "
+        f"{sum(r['fallback'] for r in run.steps)} fallback steps"
+    )
+    print(
+        f"wall {run.wall_time_s:.1f} s for {sim:.1f} s simulated: ratio "
+        f"{run.wall_time_s / sim:.2f} (target <= 7.5; real time is <= 1)"
+    )
+    print(
+        f"step solve time: median {np.median(steps):.3f} s, max {steps.max():.3f} s, "
+        f"first {steps[0]:.3f} s; within 0.1 s: {np.mean(steps <= 0.1):.0%} of the steps"
+    )
+    print(
+        f"reference, one cold open-loop solve of the same model: {t_open:.2f} s; loop / "
+        f"open-loop = {run.wall_time_s / t_open:.1f}"
+    )
     print(f"peak memory {peak:.0f} MiB (target < 1024)")
 
 
