@@ -126,6 +126,7 @@ def test_pounce_solves_the_same_model(case1):
     m = build_wmr_model(case1, N=6)
     r_po, _ = solve_esocp(m, solver_config("pounce").backend())
     assert r_po.success, r_po.status
+    assert r_po.iterations is not None and r_po.iterations > 0  # read from POUNCE's log
     assert metrics(m)["max_defect"] < 1e-6
     # Known gap, not hidden: at small N, IPOPT started from POUNCE's "optimal" point still
     # improves it a lot (N = 6: 16555 -> 4908); at N = 80 the two agree to 1e-4 (see
@@ -161,7 +162,8 @@ def test_second_switched_system_with_known_optimum(ipopt):
 
 def test_bad_input_is_clear(case1):
     with pytest.raises(
-        ConfigError, match=r"unknown solver 'snopt'.*allowed: ipopt, bonmin, pounce"
+        ConfigError,
+        match=r"unknown solver 'snopt'.*allowed: ipopt, bonmin, bonmin_oa, scip, mindtpy, pounce",
     ):
         solver_config("snopt")
     with pytest.raises(ConfigError, match="unknown option of solver 'ipopt'"):

@@ -17,6 +17,7 @@ from wmr_ocp.ocp import set_mode_domain
 from wmr_ocp.ocp.solve import solve_esocp
 from wmr_ocp.plant import sum_up_rounding
 from wmr_ocp.solvers import solver_config, structure_signature
+from wmr_ocp.solvers.output import bonmin_log_numbers
 from wmr_ocp.study import RESULT_COLUMNS, load_study, run_study, write_report
 from wmr_ocp.wmr_model import build_wmr_model, metrics
 
@@ -115,6 +116,16 @@ def test_minlp_solvers_return_a_switched_solution(case1, solver):
     if solver == "scip":
         assert res.bound is not None and res.bound <= res.objective + 1e-6
         assert res.nodes is not None and res.nodes >= 1
+
+
+def test_bonmin_log_gives_nodes_and_bound():
+    done = "Cbc0001I Search completed - best objective 5787.825708339597, took 61 iterations and 3 nodes (0.04 seconds)"  # noqa: E501
+    part = "Cbc0010I Partial search - best objective 12.5 (best possible 11.25), took 9 iterations and 40 nodes (120.00 seconds)"  # noqa: E501
+    oa = "OA0008I OA  converged in 0.0096 seconds found solution of value 5787.8257 (lower bound 5787.8251 )."  # noqa: E501
+    assert bonmin_log_numbers(done) == {"bound": 5787.825708339597, "nodes": 3}
+    assert bonmin_log_numbers(f"{done}\n{part}") == {"bound": 11.25, "nodes": 40}
+    assert bonmin_log_numbers(oa) == {"bound": 5787.8251}
+    assert bonmin_log_numbers("nothing here") == {}
 
 
 # -- sum-up rounding ---------------------------------------------------------------------

@@ -385,7 +385,13 @@ def plot_study_scaling(df: pd.DataFrame, title: str = ""):
         a_j.plot(g["N"][has], g["objective"][has], "-", color=c, alpha=0.7, label=name)
         a_j.plot(g["N"][has & ok], g["objective"][has & ok], "o", color=c)
         a_j.plot(g["N"][has & ~ok], g["objective"][has & ~ok], "o", mfc="none", color=c)
-        b = g["bound"].notna().to_numpy() & (g["formulation"] == "minlp").to_numpy()
+        # Bounds at or below zero (SCIP's on large grids) carry no information on a log
+        # axis of a nonnegative cost: they are left out of the plot, not out of the table.
+        b = (
+            g["bound"].notna().to_numpy()
+            & (g["formulation"] == "minlp").to_numpy()
+            & (pd.to_numeric(g["bound"], errors="coerce") > 0).to_numpy()
+        )
         if b.any():
             a_j.plot(g["N"][b], g["bound"][b], "--", color=c, alpha=0.6, label=f"{name} bound")
     a_t.set_yscale("log")
@@ -397,7 +403,7 @@ def plot_study_scaling(df: pd.DataFrame, title: str = ""):
     a_t.set_xlabel("N (intervals)")
     a_t.set_ylabel("wall time [s]")
     a_t.set_title("solve time (hollow: not proven optimal)")
-    a_j.set_yscale("symlog", linthresh=100.0)
+    a_j.set_yscale("log")
     a_j.set_xlabel("N (intervals)")
     a_j.set_ylabel("objective J")
     a_j.set_title("objective per method (dashed: best bound)")

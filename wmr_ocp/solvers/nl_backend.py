@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import re
+import tempfile
 import time
+from pathlib import Path
 
 import pyomo.environ as pyo
 from pyomo.opt import TerminationCondition as TC
@@ -50,8 +53,17 @@ class PyomoBackend:
     def solve(self, model: pyo.Block) -> SolveResult:
         t0 = time.perf_counter()
         solver = pyo.SolverFactory(self.factory_name)
+        log = ""
         try:
-            res = solver.solve(model, options=self.options, load_solutions=False)
+            # The solver's own log is kept: it holds the iteration count, which the .sol
+            # file does not.
+            with tempfile.TemporaryDirectory() as tmp:
+                logfile = Path(tmp) / "solver.log"
+                res = solver.solve(
+                    model, options=self.options, load_solutions=False, logfile=str(logfile)
+                )
+                if logfile.is_file():
+                    log = logfile.read_text(errors="replace")
         except Exception as exc:  # a failed executable or a model it cannot take
             return SolveResult(
                 self.name,
@@ -70,6 +82,8 @@ class PyomoBackend:
             objective = float(pyo.value(obj))
         wall = time.perf_counter() - t0
         iters = _number(getattr(res.solver, "iterations", None))
+        if iters is None and (found := re.search(r"Number of Iterations\.*:\s*(\d+)", log)):
+            iters = float(found.group(1))
         clock = _number(getattr(res.solver, "wallclock_time", None))
         return SolveResult(
             solver=self.name,
@@ -80,4 +94,5 @@ class PyomoBackend:
             solve_s=clock if clock is not None else wall,
             iterations=int(iters) if iters is not None else None,
             message=str(res.solver.message or ""),
+            log=log,
         )

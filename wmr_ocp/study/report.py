@@ -81,7 +81,8 @@ def table_ii(df: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
             "embedded time [s]": t_E,
         }
         held = True
-        checked = 0
+        checked = pairs = pairs_held = 0
+        restarts: list[float] = []
         for meth in minlp_methods:
             r = g[g["method"] == meth]
             if r.empty:
@@ -128,6 +129,33 @@ def table_ii(df: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
                     )
             if r["normalized"] == "optimal":
                 checked += 1
+                if r["nodes"] is not None and float(r["nodes"]) == 0:
+                    notes.append(
+                        f"N = {N}, {meth}: the search ended at the root (0 nodes): the root "
+                        "relaxation, which is the embedded problem, came out integral "
+                        "(bang-bang alpha), so its time is that of about one NLP solve."
+                    )
+            restart = r.get("J_E_restart")
+            if restart is not None and math.isfinite(float(restart)):
+                restarts.append(float(restart))
+                pairs += 1
+                if float(restart) <= float(J_S) * (1 + REL_TOL):
+                    pairs_held += 1
+                else:
+                    notes.append(
+                        f"N = {N}, {meth}: the embedded solve started from this switched point "
+                        f"ends at {float(restart):.6g} > J_S = {float(J_S):.6g} (IPOPT left "
+                        "the point for a worse local optimum)."
+                    )
+                if float(J_S) < J_E * (1 - REL_TOL) and float(restart) <= float(J_S) * (
+                    1 + REL_TOL
+                ):
+                    notes.append(
+                        f"N = {N}, {meth}: started from its switched point, the embedded "
+                        f"solve reaches J_E = {float(restart):.6g} <= J_S = {float(J_S):.6g}: "
+                        "the relation holds for that local optimum; the cold embedded solve "
+                        "had stopped at a poorer one."
+                    )
             if r["bound"] is not None and r["solver"] == "scip":
                 b = float(r["bound"])
                 notes.append(
@@ -143,6 +171,8 @@ def table_ii(df: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
                 f"J_E = {J_E:.6g}: the re-solve, started from the rounded embedded point, "
                 "found a better local optimum than the embedded solve."
             )
+        row["J_E restarted"] = min([J_E, *restarts])
+        row["restarted J_E <= J_S"] = f"{pairs_held} of {pairs}" if pairs else "-"
         if checked:
             row["J_E <= J_S"] = "yes" if held else "NO"
         else:
@@ -159,14 +189,37 @@ def _minlp_section(df: pd.DataFrame) -> list[str]:
     if tab.empty:
         return [*out, "No grid size has a successful embedded solve.", ""]
     held = tab["J_E <= J_S"].isin(["yes", "not checked"]).sum()
+    core = [
+        "N",
+        "J_E",
+        "J_E restarted",
+        "best J_S",
+        "by",
+        "J_E <= J_S",
+        "restarted J_E <= J_S",
+        "bang-bang share",
+        "embedded time [s]",
+    ]
+    per = [c for c in tab.columns if c not in core]
     out += [
         f"`J_E <= J_S (1 + {REL_TOL:g})` held on {held} of {len(tab)} grid sizes "
         "(checked where the embedded solve and an MINLP solver both claim optimality; "
         "`J_S` is the best switched cost found: MINLP incumbents and the SUR re-solve).",
         "",
-        _table(list(tab.columns), tab.values.tolist()),
+        "The problem is nonconvex and IPOPT's optimum is local, so each MINLP solution was "
+        "also handed back to the embedded problem (alpha relaxed again, IPOPT from that "
+        "point): `J_E restarted` is the best embedded cost so found, and `restarted J_E <= "
+        "J_S` counts the MINLP solutions for which the embedded local optimum next to them "
+        "is no worse than them.",
         "",
-        "Time ratio = MINLP wall time / embedded wall time at the same N.",
+        _table(core, tab[core].values.tolist()),
+        "",
+        "### Each MINLP solver: its J_S, and its wall time over the embedded one",
+        "",
+        _table(["N", *per], tab[["N", *per]].values.tolist()),
+        "",
+        "Time ratio = MINLP wall time / embedded wall time at the same N (the MINLP solvers "
+        "run with the time limits of the study file).",
         "",
     ]
     growth = []
