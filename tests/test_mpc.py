@@ -79,3 +79,12 @@ def test_bad_mpc_options(case1):
         run_mpc(case1, solver_config("ipopt"), window=0)
     with pytest.raises(WmrOcpError, match="realization must be"):
         run_mpc(case1, solver_config("ipopt"), realization="pwm")
+
+
+def test_penalty_formulation_runs_in_the_loop(case1):
+    """The first step runs the continuation (26)-(27); later steps solve at the last c4."""
+    sc = _short(case1).with_(formulation="penalty")
+    run = run_mpc(sc, solver_config("ipopt", warm_start=True), steps=3)
+    assert run.translations == 1
+    assert not any(r["fallback"] for r in run.steps)
+    assert all(r["normalized"] == "optimal" for r in run.steps)

@@ -463,7 +463,9 @@ def plot_study_configs(df: pd.DataFrame, title: str = ""):
     fig, (a_t, a_i) = plt.subplots(1, 2, figsize=(13, 0.28 * n + 1.6), sharey=True)
     y = np.arange(n)
     ok = df["normalized"].isin(_SOLVED).to_numpy()
-    colors = [MODE_COLORS["pp"] if s == "ipopt" else MODE_COLORS["bp"] for s in df["solver"]]
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    palette = {s: cycle[i % len(cycle)] for i, s in enumerate(dict.fromkeys(df["solver"]))}
+    colors = [palette[s] for s in df["solver"]]
     for a, col in ((a_t, "wall_time_s"), (a_i, "iterations")):
         vals = pd.to_numeric(df[col], errors="coerce").fillna(0).to_numpy()
         bars = a.barh(y, vals, color=colors)
@@ -472,6 +474,9 @@ def plot_study_configs(df: pd.DataFrame, title: str = ""):
                 b.set_hatch("//")
                 b.set_alpha(0.6)
         a.grid(alpha=0.3, axis="x")
+    from matplotlib.patches import Patch as _Box
+
+    a_i.legend(handles=[_Box(color=c, label=s) for s, c in palette.items()], fontsize=8, loc="best")
     a_t.set_xscale("log")
     a_t.set_xlabel("wall time [s] (log)")
     a_i.set_xlabel("iterations")

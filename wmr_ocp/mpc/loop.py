@@ -25,6 +25,7 @@ import numpy as np
 from ..config import MODES, STATE_NAMES, Scenario
 from ..errors import WmrOcpError
 from ..ocp.discretize import set_formulation
+from ..ocp.solve import solve_esocp
 from ..plant import ControlPlan, HybridPlant, duty_cycle
 from ..solvers import SolverConfig
 from ..wmr_model import build_wmr_model, interval_controls, patch_slots
@@ -137,14 +138,15 @@ def run_mpc(
                 for s, v in zip(STATE_NAMES, plant.z, strict=True):
                     m.z[s, t].set_value(v)
             extra = solver_overrides(j) if solver_overrides is not None else None
+            be = backend
             if extra:  # a one-off backend with other options (tests force failures so)
-                res = (
-                    SolverConfig(solver.name, solver.options | extra, solver.warm_start)
-                    .backend()
-                    .solve(m)
-                )
+                be = SolverConfig(solver.name, solver.options | extra, solver.warm_start).backend()
+            if sc.formulation == "penalty" and last_good is None:
+                # Penalty continuation (26)-(27) from the cold start; later steps start
+                # next to a solution and solve at the last weight only (m.c4 keeps it).
+                res, _ = solve_esocp(m, be, "penalty", sc.c4)
             else:
-                res = backend.solve(m)
+                res = be.solve(m)
             ok = res.success and math.isfinite(res.objective)
             if ok:
                 plan = [interval_controls(m, cols[i]) for i in range(len(cols))]

@@ -86,7 +86,11 @@ def _embedded(run: RunSpec, sc: Scenario) -> tuple:
         for s, v in nominal.items():
             m.z0[s].set_value(v)
     prep_s = time.perf_counter() - t0
-    res, _ = solve_esocp(m, backend, run.state_equations, sc.c4)
+    # A warm start with the penalty formulation solves at the last weight only: the
+    # continuation exists to get from a poor start to a good one, and restarting it at
+    # c4 = 1 from a converged neighbour would first undo that neighbour's feasibility.
+    c4 = (sc.c4[-1],) if run.warm_start else sc.c4
+    res, _ = solve_esocp(m, backend, run.state_equations, c4)
     res.metrics = metrics(m)
     return m, res, backend, prep_s
 
