@@ -65,9 +65,11 @@ EXTRA_COLUMNS = (
     "log",
 )
 """Further columns: the method's label and axes, the normalized status, the embedded
-objective ``J_E`` a switched approximation came from and its relative gap, the time of
-that embedded solve (included in ``wall_time_s``), for MINLP runs ``J_E_restart`` (the
-embedded problem solved again from the MINLP solution) and where the run's solver log is."""
+objective ``J_E`` a switched approximation came from and its relative gap, for MINLP runs
+``J_E_restart`` (the embedded problem solved again from the MINLP solution, not timed),
+``reference_time_s`` (for ``duty_cycle`` and ``sur``: the embedded solve they came from,
+included in ``wall_time_s``; for a warm start: the neighbouring solve it started from, not
+included), the worker (host:pid) and the path of the run's solver log."""
 
 
 def _embedded(run: RunSpec, sc: Scenario) -> tuple:

@@ -10,19 +10,26 @@ the axes and the methods::
     state_equations = ["hard"]            # "hard" and/or "penalty" (continuation (26))
     warm_start = [false]                  # false and/or true
     repetitions = 1
-    warm_perturbation = { vx = 0.1 }      # the neighbouring problem a warm start comes from
+    warm_perturbation = { vx = 0.1 }      # the neighbouring problem a warm start comes
+                                          # from (this is the default when warm_start
+                                          # holds true and the table is absent)
 
     [[method]]
     name = "embedded"                     # a label, unique in the file
     formulation = "embedded"              # embedded | minlp | duty_cycle | sur
-    solver = "ipopt"                      # registry name or a solvers_cfg/*.toml file
+    solver = "ipopt"                      # a registry name (its defaults), or a solver
+                                          # file relative to this one, such as
+                                          # "../solvers_cfg/bonmin.toml"
     options = { max_iter = 3000 }         # overrides of the solver's options
     N_max = 80                            # optional: skip this method on larger grids
 
 ``embedded`` solves the ESOCP (alpha in [0, 1]); ``minlp`` solves the same discretized
 problem with alpha in {0, 1}; ``duty_cycle`` and ``sur`` build a switched trajectory from
 the embedded solution (the duty cycle simulated on the exact plant; sum-up rounding of
-alpha followed by a re-solve of the continuous controls).
+alpha followed by a re-solve of the continuous controls). A warm start first solves the
+neighbouring problem (initial state moved by ``warm_perturbation``), then the study's
+problem from there; with the penalty formulation that second solve is at the last ``c4``
+of the continuation only.
 
 Every run gets a configuration hash: the run's settings, the solver's resolved options
 and the loaded scenario. A stored run with the same hash is not run again.
