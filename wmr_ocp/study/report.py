@@ -61,6 +61,7 @@ def table_ii(df: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
     (table, notes)
     """
     rows, notes = [], []
+    root_only: dict[str, list[int]] = {}
     minlp_methods = list(dict.fromkeys(df.loc[df["formulation"] == "minlp", "method"]))
     for N, g in df.groupby("N"):
         emb = g[(g["formulation"] == "embedded") & g["success"].fillna(False).astype(bool)]
@@ -130,11 +131,7 @@ def table_ii(df: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
             if r["normalized"] == "optimal":
                 checked += 1
                 if r["nodes"] is not None and float(r["nodes"]) == 0:
-                    notes.append(
-                        f"N = {N}, {meth}: the search ended at the root (0 nodes): the root "
-                        "relaxation, which is the embedded problem, came out integral "
-                        "(bang-bang alpha), so its time is that of about one NLP solve."
-                    )
+                    root_only.setdefault(meth, []).append(int(N))
             restart = r.get("J_E_restart")
             if restart is not None and math.isfinite(float(restart)):
                 restarts.append(float(restart))
@@ -180,6 +177,13 @@ def table_ii(df: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
             if held and minlp_methods:
                 notes.append(f"N = {N}: no MINLP solver claimed optimality; nothing to check.")
         rows.append(row)
+    for meth, Ns in root_only.items():
+        notes.insert(
+            0,
+            f"{meth}, N = {', '.join(map(str, Ns))}: the search ended at the root (0 nodes). "
+            "The root relaxation is the embedded problem, and it came out integral "
+            "(bang-bang alpha), so the MINLP cost about one NLP solve.",
+        )
     return pd.DataFrame(rows), notes
 
 
@@ -218,8 +222,8 @@ def _minlp_section(df: pd.DataFrame) -> list[str]:
         "",
         _table(["N", *per], tab[["N", *per]].values.tolist()),
         "",
-        "Time ratio = MINLP wall time / embedded wall time at the same N (the MINLP solvers "
-        "run with the time limits of the study file).",
+        "Time ratio = MINLP wall time / embedded wall time at the same N (each MINLP solver "
+        "runs with the time limit of its configuration).",
         "",
     ]
     growth = []
