@@ -277,6 +277,38 @@ def _switched_section(df: pd.DataFrame) -> list[str]:
     ]
 
 
+def _pivot_section(df: pd.DataFrame) -> list[str]:
+    """Wall time and iterations per method / scheme (rows) and equations / start (columns)."""
+    emb = df[df["formulation"] == "embedded"].copy()
+    if emb.empty or len(emb) < 4:
+        return []
+    emb["row"] = emb["method"] + " / " + emb["scheme"] + " / N=" + emb["N"].astype(str)
+    emb["col"] = emb["state_equations"] + " / " + np.where(emb["warm_start"], "warm", "cold")
+    if emb["col"].nunique() < 2 and emb["row"].nunique() < 2:
+        return []
+    cols = sorted(emb["col"].unique())
+    rows = []
+    for r, g in emb.groupby("row", sort=False):
+        cells = []
+        for c in cols:
+            h = g[g["col"] == c]
+            if h.empty:
+                cells.append("-")
+                continue
+            flag = "" if bool(h["success"].iloc[0]) else " (!)"
+            its = _fmt(h["iterations"].iloc[0])
+            cells.append(f"{float(h['wall_time_s'].median()):.2f} s, {its} it{flag}")
+        rows.append([r, *cells])
+    return [
+        "## Time and iterations per configuration",
+        "",
+        "Median wall time and iterations; (!) marks a solve that did not claim optimality.",
+        "",
+        _table(["method / scheme / N", *cols], rows),
+        "",
+    ]
+
+
 def _config_section(df: pd.DataFrame) -> list[str]:
     rows = []
     for _, r in df.sort_values("wall_time_s").iterrows():
@@ -391,6 +423,7 @@ def write_report(study: StudySpec, rows: list[dict], out: str | Path) -> Path:
     if (df["formulation"] == "minlp").any():
         lines += _minlp_section(df)
     lines += _switched_section(df)
+    lines += _pivot_section(df)
     lines += _config_section(df)
     if figures:
         lines += ["## Figures", "", *[f"![{p.stem}]({p.name})" for p in figures], ""]
