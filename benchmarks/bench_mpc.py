@@ -3,7 +3,9 @@
 Prints the wall time, the simulated time (8 s), their ratio (target for now <= 7.5; the
 aim is real time, <= 1), the median and the largest step solve time, the share of steps
 solved within their 0.1 s, and the peak memory. As a reference measured in the same run,
-the cold open-loop solve of the same model is timed too (ratio loop / open-loop solve).
+the cold open-loop solve of the same model is timed too (ratio loop / open-loop solve),
+and the same loop without pinning the past intervals (``pin_past=False``: the NLP keeps
+its full size at every step), so that the gain of pinning is a ratio of the same run.
 
 Run: python benchmarks/bench_mpc.py
 """
@@ -52,6 +54,14 @@ def main() -> None:
         f"open-loop = {run.wall_time_s / t_open:.1f}"
     )
     print(f"peak memory {peak:.0f} MiB (target < 1024)")
+    t0 = time.perf_counter()
+    ref = run_mpc(sc, solver_config("ipopt", warm_start=True), pin_past=False)
+    t_ref = time.perf_counter() - t0
+    ref_steps = np.array([r["solve_time_s"] for r in ref.steps])
+    print(
+        f"reference loop without pinned past intervals: wall {t_ref:.1f} s, median step "
+        f"{np.median(ref_steps):.3f} s; pinned / unpinned wall = {run.wall_time_s / t_ref:.2f}"
+    )
 
 
 if __name__ == "__main__":

@@ -66,6 +66,7 @@ def run_mpc(
     solver_overrides: Callable[[int], dict] | None = None,
     window: int | None = None,
     realization: str = "duty_cycle",
+    pin_past: bool = True,
 ) -> MPCRun:
     """Run the shrinking-horizon MPC of scenario ``sc`` against the exact plant.
 
@@ -90,6 +91,9 @@ def run_mpc(
     realization
         ``"duty_cycle"`` (paper III-E: one sub-interval per active mode, ``alpha_k h``
         long) or ``"sur"`` (sum-up rounding carried over the steps: one mode per step).
+    pin_past
+        Give the variables of past intervals equal bounds, so that the solver drops them
+        (a smaller NLP every step; the translation is kept). False keeps them free.
     """
     if realization not in ("duty_cycle", "sur"):
         raise WmrOcpError(f"realization must be 'duty_cycle' or 'sur', got {realization!r}")
@@ -136,7 +140,27 @@ def run_mpc(
             # The switched-off points carry the measured state (a consistent start).
             for t in times[: j + 1]:
                 for s, v in zip(STATE_NAMES, plant.z, strict=True):
+                    if pin_past:  # bounds first, so the value never lies outside them
+                        m.z[s, t].setlb(v)
+                        m.z[s, t].setub(v)
                     m.z[s, t].set_value(v)
+            if pin_past:
+                # The past intervals' variables get equal bounds: IPOPT then treats them as
+                # parameters (fixed_variable_treatment = make_parameter), so the NLP shrinks
+                # with the horizon, while the translation (whose structure knows only
+                # fixed variables, not bounds) is kept.
+                # Their values are exact (one mode, zero torque, the measured state), so
+                # the rows left with no free variable hold exactly (0 = 0).
+                for t in cols[:j]:
+                    for n, k in enumerate(m.K):
+                        a = 1.0 if n == 0 else 0.0
+                        m.alpha[k, t].setlb(a)
+                        m.alpha[k, t].setub(a)
+                        m.alpha[k, t].set_value(a)
+                    for k, c in m.KU:
+                        m.u[k, c, t].setlb(0.0)
+                        m.u[k, c, t].setub(0.0)
+                        m.u[k, c, t].set_value(0.0)
             extra = solver_overrides(j) if solver_overrides is not None else None
             be = backend
             if extra:  # a one-off backend with other options (tests force failures so)

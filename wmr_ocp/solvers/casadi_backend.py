@@ -73,7 +73,11 @@ class CasadiBackend:
                 opts.setdefault("mu_init", 1e-4)
         else:
             opts.setdefault("print_level", 0)
-        out = {self.plugin: opts, "print_time": False}
+        # inputs_check off: CasADi's own check counts variables with equal bounds as
+        # equality constraints and warns "NLP is overconstrained" at every solve of a
+        # shrinking MPC horizon (whose past intervals are pinned that way), which IPOPT
+        # handles fine. The one check that matters, lbx <= ubx, is made in solve().
+        out = {self.plugin: opts, "print_time": False, "inputs_check": False}
         if self.plugin == "bonmin":
             out["discrete"] = tr.discrete
         return out
@@ -106,6 +110,12 @@ class CasadiBackend:
         solver = entry["solver"]
         lbx, ubx = tr.variable_bounds()
         lbg, ubg = tr.constraint_bounds()
+        crossed = np.flatnonzero(lbx > ubx)
+        if crossed.size:
+            names = ", ".join(tr.variables[i].name for i in crossed[:5])
+            raise WmrOcpError(
+                f"{crossed.size} variables have a lower bound above their upper bound: {names}"
+            )
         args = {
             "x0": np.clip(tr.variable_values(), lbx, ubx),
             "p": tr.parameter_values(),
