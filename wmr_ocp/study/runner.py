@@ -19,6 +19,7 @@ import os
 import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -185,7 +186,15 @@ def _run_processes(payloads, workers: int, collect) -> None:
         while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for f in finished:
-                collect(f.result())
+                try:
+                    row = f.result()
+                except BrokenProcessPool as exc:
+                    raise WmrOcpError(
+                        f"a worker process died ({exc}); the finished runs are stored, and "
+                        "the study resumes from them when started again (fewer --workers "
+                        "if memory ran out)"
+                    ) from None
+                collect(row)
     except BaseException:
         # Interrupted: drop the queue and stop the workers now; what finished is stored.
         procs = list((getattr(pool, "_processes", None) or {}).values())
