@@ -210,6 +210,10 @@ def _minlp_section(df: pd.DataFrame) -> list[str]:
         "(checked where the embedded solve and an MINLP solver both claim optimality; "
         "`J_S` is the best switched cost found: MINLP incumbents and the SUR re-solve).",
         "",
+        "Bonmin's and MindtPy's optimality claims and bounds assume a convex problem; this "
+        "one is not, so they are local statements. SCIP's dual bound is the only valid "
+        "global lower bound here.",
+        "",
         "The problem is nonconvex and IPOPT's optimum is local, so each MINLP solution was "
         "also handed back to the embedded problem (alpha relaxed again, IPOPT from that "
         "point): `J_E restarted` is the best embedded cost so found, and `restarted J_E <= "
