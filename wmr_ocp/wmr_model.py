@@ -171,6 +171,11 @@ def build_wmr_model(
     return m
 
 
+def bang_bang_fraction(alpha: np.ndarray) -> float:
+    """Share of the intervals whose largest mode weight is at least 0.99 (rows: intervals)."""
+    return float(np.mean(np.asarray(alpha).max(axis=1) >= 0.99))
+
+
 def metrics(m: pyo.ConcreteModel, z_f=None) -> dict:
     """WMR numbers of a solved model: terminal error, largest defect, bang-bang share."""
     tf = m.t.last()
@@ -180,7 +185,7 @@ def metrics(m: pyo.ConcreteModel, z_f=None) -> dict:
     return {
         "terminal_error": float(np.linalg.norm(np.subtract(zT, zt))),
         "max_defect": float(max_defect(m)),
-        "bang_bang_fraction": float(np.mean(alpha.max(axis=1) >= 0.99)),
+        "bang_bang_fraction": bang_bang_fraction(alpha),
     }
 
 

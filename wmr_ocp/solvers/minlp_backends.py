@@ -23,8 +23,8 @@ import time
 
 import pyomo.environ as pyo
 from pyomo.common import Executable
-from pyomo.opt import TerminationCondition as TC
 
+from .nl_backend import TERMINATION_STATUS, finite_number
 from .output import captured_output
 from .result import SolveResult
 
@@ -40,23 +40,6 @@ _SCIP_STATUS = {
     "infeasible": "infeasible",
     "userinterrupt": "error",
 }
-_MINDTPY_STATUS = {
-    TC.optimal: "optimal",
-    TC.globallyOptimal: "optimal",
-    TC.locallyOptimal: "optimal",
-    TC.feasible: "acceptable",
-    TC.maxTimeLimit: "time_limit",
-    TC.maxIterations: "iteration_limit",
-    TC.infeasible: "infeasible",
-}
-
-
-def _finite(x) -> float | None:
-    try:
-        x = float(x)
-    except (TypeError, ValueError):
-        return None
-    return x if math.isfinite(x) else None
 
 
 def _objective_value(model) -> float:
@@ -96,13 +79,7 @@ class ScipBackend:
                 solver_options=dict(self.options),
             )
         except Exception as exc:  # a model SCIP's interface cannot take, for example
-            return SolveResult(
-                self.name,
-                "error",
-                "error",
-                wall_time_s=time.perf_counter() - t0,
-                message=f"{type(exc).__name__}: {exc}",
-            )
+            return SolveResult.failed(self.name, exc, time.perf_counter() - t0)
         self.translations += 1
         scip = solver._solver_model  # the pyscipopt Model behind the interface
         status = str(scip.getStatus())
@@ -120,7 +97,7 @@ class ScipBackend:
             translate_s=max(0.0, time.perf_counter() - t0 - scip_time),
             solve_s=scip_time,
             iterations=int(scip.getNLPIterations()),
-            bound=_finite(res.objective_bound),
+            bound=finite_number(res.objective_bound),
             nodes=int(scip.getNTotalNodes()),
             log=str(res.solver_log or ""),
             message="" if objective == objective else "no feasible point found",
@@ -187,27 +164,21 @@ class MindtPyBackend:
                 finally:
                     quiet.setLevel(level)
         except Exception as exc:
-            return SolveResult(
-                self.name,
-                "error",
-                "error",
-                wall_time_s=time.perf_counter() - t0,
-                message=f"{type(exc).__name__}: {exc}",
-            )
+            return SolveResult.failed(self.name, exc, time.perf_counter() - t0)
         self.translations += 1
         tc = res.solver.termination_condition
-        upper = _finite(res.problem.upper_bound)
+        upper = finite_number(res.problem.upper_bound)
         objective = _objective_value(model) if upper is not None else math.nan
-        iters = _finite(getattr(res.solver, "iterations", None))
+        iters = finite_number(getattr(res.solver, "iterations", None))
         return SolveResult(
             solver=self.name,
             status=str(tc),
-            normalized=_MINDTPY_STATUS.get(tc, "error"),
+            normalized=TERMINATION_STATUS.get(tc, "error"),
             objective=objective,
             wall_time_s=time.perf_counter() - t0,
             solve_s=time.perf_counter() - t0,
             iterations=int(iters) if iters is not None else None,
-            bound=_finite(res.problem.lower_bound),
+            bound=finite_number(res.problem.lower_bound),
             log=cap.text,
             message=(
                 f"{kwargs['strategy']} with MIP {kwargs['mip_solver']} and NLP "

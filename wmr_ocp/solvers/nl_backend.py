@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 import tempfile
 import time
@@ -12,7 +13,7 @@ from pyomo.opt import TerminationCondition as TC
 
 from .result import SolveResult
 
-_TC = {
+TERMINATION_STATUS = {
     TC.optimal: "optimal",
     TC.locallyOptimal: "optimal",
     TC.globallyOptimal: "optimal",
@@ -21,14 +22,17 @@ _TC = {
     TC.maxTimeLimit: "time_limit",
     TC.infeasible: "infeasible",
 }
+"""Pyomo's termination conditions mapped to :data:`~wmr_ocp.solvers.result.NORMALIZED`."""
 
 
-def _number(x) -> float | None:
-    """A number from a results field, or None (Pyomo uses an 'undefined' marker)."""
+def finite_number(x) -> float | None:
+    """A finite number from a results field, or None (Pyomo uses an 'undefined' marker,
+    and unbounded bounds come as infinities)."""
     try:
-        return float(x)
+        x = float(x)
     except (TypeError, ValueError):
         return None
+    return x if math.isfinite(x) else None
 
 
 class PyomoBackend:
@@ -65,26 +69,20 @@ class PyomoBackend:
                 if logfile.is_file():
                     log = logfile.read_text(errors="replace")
         except Exception as exc:  # a failed executable or a model it cannot take
-            return SolveResult(
-                self.name,
-                "error",
-                "error",
-                wall_time_s=time.perf_counter() - t0,
-                message=f"{type(exc).__name__}: {exc}",
-            )
+            return SolveResult.failed(self.name, exc, time.perf_counter() - t0)
         self.translations += 1
         tc = res.solver.termination_condition
-        normalized = _TC.get(tc, "error")
+        normalized = TERMINATION_STATUS.get(tc, "error")
         objective = float("nan")
         if len(res.solution) > 0:
             model.solutions.load_from(res)
             obj = next(model.component_data_objects(pyo.Objective, active=True))
             objective = float(pyo.value(obj))
         wall = time.perf_counter() - t0
-        iters = _number(getattr(res.solver, "iterations", None))
+        iters = finite_number(getattr(res.solver, "iterations", None))
         if iters is None and (found := re.search(r"Number of Iterations\.*:\s*(\d+)", log)):
             iters = float(found.group(1))
-        clock = _number(getattr(res.solver, "wallclock_time", None))
+        clock = finite_number(getattr(res.solver, "wallclock_time", None))
         return SolveResult(
             solver=self.name,
             status=str(tc),

@@ -172,11 +172,6 @@ class SolverConfig:
             return MindtPyBackend(self.name, self.options)
         return PyomoBackend(self.name, spec.plugin, self.options)
 
-    @property
-    def discrete(self) -> bool:
-        """Whether the solver handles discrete variables (an MINLP solver)."""
-        return self.name in MINLP_SOLVERS
-
 
 def _check_options(name: str, options: dict, file: str, key: str = "options") -> dict:
     spec = REGISTRY[name]

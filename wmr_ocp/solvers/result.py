@@ -59,6 +59,12 @@ class SolveResult:
     log: str = ""
     metrics: dict = field(default_factory=dict)
 
+    @classmethod
+    def failed(cls, solver: str, exc: BaseException, wall_time_s: float) -> SolveResult:
+        """The result of a solve that raised: status ``error`` and the exception's text."""
+        message = f"{type(exc).__name__}: {exc}"
+        return cls(solver, "error", "error", wall_time_s=wall_time_s, message=message)
+
     @property
     def success(self) -> bool:
         """Whether the solver claims a (locally) optimal point."""

@@ -23,6 +23,7 @@ from ..plotting import (
     plot_study_scaling,
     save_figure,
 )
+from .runner import results_frame
 from .spec import StudySpec
 
 REL_TOL = 1e-6
@@ -387,8 +388,6 @@ def write_report(study: StudySpec, rows: list[dict], out: str | Path) -> Path:
     -------
     The path of ``report.md``.
     """
-    from .runner import results_frame
-
     out = Path(out)
     df = results_frame(rows)
     df["wall_time_s"] = pd.to_numeric(df["wall_time_s"], errors="coerce")

@@ -22,10 +22,11 @@ from ..config import MODES, Scenario, load_scenario
 from ..ocp import set_formulation, set_mode_domain
 from ..ocp.solve import solve_esocp
 from ..plant import duty_cycle, simulate, sum_up_rounding
+from ..solvers.nl_backend import finite_number
 from ..solvers.output import captured_output
 from ..solvers.registry import solver_config
 from ..solvers.result import SolveResult
-from ..wmr_model import build_wmr_model, control_plan, metrics, plant_cost
+from ..wmr_model import bang_bang_fraction, build_wmr_model, control_plan, metrics, plant_cost
 from .spec import RunSpec
 
 RESULT_COLUMNS = (
@@ -115,11 +116,21 @@ def _minlp(run: RunSpec, sc: Scenario) -> tuple[SolveResult, dict]:
     return res, extra
 
 
-def _duty_cycle(run: RunSpec, sc: Scenario) -> tuple[SolveResult, dict]:
-    m, emb, _, _ = _embedded(run, sc)
+def _from_embedded(run: RunSpec, sc: Scenario):
+    """The embedded solve a switched approximation starts from, and its reference
+    columns; ``failure`` is the row's result when that solve failed (else None)."""
+    m, emb, backend, _ = _embedded(run, sc)
     extra = {"J_E": emb.objective, "reference_time_s": emb.wall_time_s}
+    failure = None
     if not emb.success:
-        return _derived_failure(emb, "embedded solve failed"), extra
+        failure = _derived_failure(emb, "embedded solve failed")
+    return m, emb, backend, extra, failure
+
+
+def _duty_cycle(run: RunSpec, sc: Scenario) -> tuple[SolveResult, dict]:
+    m, emb, _, extra, failure = _from_embedded(run, sc)
+    if failure is not None:
+        return failure, extra
     t0 = time.perf_counter()
     plan = control_plan(m)
     schedule = duty_cycle(plan)
@@ -140,20 +151,18 @@ def _duty_cycle(run: RunSpec, sc: Scenario) -> tuple[SolveResult, dict]:
             f"{cost['control']:.6g}, slip {cost['slip']:.6g}, terminal {cost['terminal']:.6g}"
         ),
     )
-    alpha = np.clip(plan.alpha, 0.0, 1.0)
     res.metrics = {
         "terminal_error": cost["terminal_error"],
-        "bang_bang_fraction": float(np.mean(alpha.max(axis=1) >= 0.99)),
+        "bang_bang_fraction": bang_bang_fraction(plan.alpha),
         "max_defect": 0.0,  # an exact simulation: no state-equation residual
     }
     return res, extra
 
 
 def _sur(run: RunSpec, sc: Scenario) -> tuple[SolveResult, dict]:
-    m, emb, backend, _ = _embedded(run, sc)
-    extra = {"J_E": emb.objective, "reference_time_s": emb.wall_time_s}
-    if not emb.success:
-        return _derived_failure(emb, "embedded solve failed"), extra
+    m, emb, backend, extra, failure = _from_embedded(run, sc)
+    if failure is not None:
+        return failure, extra
     plan = control_plan(m)
     omega = sum_up_rounding(plan.alpha, np.diff(plan.t))
     for j, (_, _, pts) in enumerate(m.elements):
@@ -235,13 +244,7 @@ def execute_run(payload: dict, log_dir: str | None = None) -> dict:
             sc = load_scenario(run.scenario_file)
             res, extra = _METHODS[run.formulation](run, sc)
         except Exception as exc:  # the run fails, the study goes on
-            res = SolveResult(
-                run.solver,
-                "error",
-                "error",
-                wall_time_s=time.perf_counter() - t0,
-                message=f"{type(exc).__name__}: {exc}",
-            )
+            res = SolveResult.failed(run.solver, exc, time.perf_counter() - t0)
             res.log = traceback.format_exc()
             extra = {}
     d = res.to_dict()
@@ -261,11 +264,10 @@ def execute_run(payload: dict, log_dir: str | None = None) -> dict:
     for k in ("bang_bang_fraction", "max_defect", "terminal_error"):
         row[k] = res.metrics.get(k)
     row |= extra
-    if row["J_E"] is not None and _finite(row["objective"]) and _finite(row["J_E"]):
+    for k in ("objective", "bound", "J_E", "J_E_restart"):
+        row[k] = finite_number(row[k])  # None for NaN and infinities (JSON and CSV)
+    if row["J_E"] is not None and row["objective"] is not None:
         row["gap"] = (row["objective"] - row["J_E"]) / abs(row["J_E"])
-    for k in ("objective", "bound", "J_E", "gap", "J_E_restart"):
-        if row[k] is not None and not _finite(row[k]):
-            row[k] = None
     if log_dir is not None:
         path = Path(log_dir) / f"{run.config_hash}.log"
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -275,10 +277,3 @@ def execute_run(payload: dict, log_dir: str | None = None) -> dict:
         )
         row["log"] = str(path)
     return row
-
-
-def _finite(x) -> bool:
-    try:
-        return math.isfinite(float(x))
-    except (TypeError, ValueError):
-        return False
