@@ -102,7 +102,7 @@ def test_closed_loop_of_a_users_problem(tmp_path):
     steps = pd.read_csv(tmp_path / "steps.csv")
     assert list(steps.columns) == [
         "step", "t", "status", "normalized", "iterations", "solve_time_s", "objective",
-        "fallback", "alpha_gear1", "alpha_gear2", "alpha_brake",
+        "fallback", "solve", "alpha_gear1", "alpha_gear2", "alpha_brake",
     ]  # fmt: skip
     traj = pd.read_csv(tmp_path / "trajectory.csv")
     assert traj["t"].max() == pytest.approx(3.0) and "solve_status" in traj

@@ -130,10 +130,10 @@ def test_penalty_formulation_runs_in_the_loop(case1):
     assert all(r["normalized"] == "optimal" for r in run.steps)
 
 
-def test_real_time_iteration_takes_one_qp_per_step_and_falls_back(case1, tmp_path):
+def test_real_time_iteration_takes_one_qp_per_step_and_is_rescued(case1, tmp_path):
     """The real-time mode: after the first, converged step, exactly one SQP iteration (one
-    QP) per step; a step whose QP fails (here: OSQP allowed one iteration) falls back to
-    the last good plan and is flagged, and the next steps go on."""
+    QP) per step. A step whose QP fails (here: OSQP allowed one iteration) is rescued by
+    a converged solve from the same point; the next steps are real-time again."""
     sc = _short(case1)
     run = run_mpc(
         sc,
@@ -147,11 +147,16 @@ def test_real_time_iteration_takes_one_qp_per_step_and_falls_back(case1, tmp_pat
     assert run.mode == "rti"
     rows = run.steps
     assert rows[0]["normalized"] == "optimal" and rows[0]["iterations"] > 1
+    assert rows[0]["solve"] == "converged"
     for r in rows[1:]:
+        assert not r["fallback"]
         if r["step"] == 3:
-            assert r["fallback"] and r["normalized"] == "error"
+            assert r["solve"] == "rescued" and r["normalized"] == "optimal"
+            assert r["iterations"] > 1
         else:
-            assert not r["fallback"] and r["iterations"] == 1 and r["normalized"] == "acceptable"
+            assert r["solve"] == "real_time" and r["iterations"] == 1
+            assert r["normalized"] == "acceptable"
+    assert list(pd.read_csv(tmp_path / "steps.csv")["solve"]) == [r["solve"] for r in rows]
     assert np.all(np.isfinite(run.plant.result().z))
     with pytest.raises(WmrOcpError, match="mode must be one of converged, rti"):
         run_mpc(sc, solver_config("ipopt"), mode="fast")

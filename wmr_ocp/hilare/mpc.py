@@ -123,6 +123,9 @@ def run_summary(run: ClosedLoopRun, sc: Scenario) -> dict:
         "steps": len(run.steps),
         "failed_steps": int(sum(bool(r["fallback"]) for r in run.steps)),
         "mode": run.mode,
+        # The real-time mode's converged steps: a failed QP rescued, an event replanned.
+        "rescued_steps": int(sum(r.get("solve") == "rescued" for r in run.steps)),
+        "replanned_steps": int(sum(r.get("solve") == "replanned" for r in run.steps)),
         # The cost (20)-(21) of what the plant did: exact torques, slip, terminal error.
         "closed_loop_cost": plant_cost(res, run.plant.segments, sc)["objective"],
         "median_step_s": float(np.median(times)),

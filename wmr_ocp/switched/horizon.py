@@ -62,8 +62,12 @@ BASE_COLUMNS = (
     "solve_time_s",
     "objective",
     "fallback",
+    "solve",
 )
-"""The first columns of ``steps.csv``; ``alpha_<mode>`` (the applied weights) follow."""
+"""The first columns of ``steps.csv``; ``alpha_<mode>`` (the applied weights) follow.
+``solve`` says how the step was solved: ``converged``; ``real_time`` (one QP);
+``rescued`` (the QP failed, a converged solve took over); ``replanned`` (an environment
+event changed the model, so the real-time mode solved this step to convergence)."""
 
 
 @dataclass
@@ -169,20 +173,44 @@ class _TrajectoryLog:
             _write_trajectory(self.out, plant, steps, self.h, self.modes)
 
 
+def _good(res) -> bool:
+    return res.success and math.isfinite(res.objective)
+
+
 def _real_time_step(m, rti, converged, handed_over: list):
-    """One budgeted solve of ``rti`` (see :func:`run_closed_loop`); the model and the
-    multipliers are put back if it fails. A backend not in ``handed_over`` (this run's
-    first real-time step, or a one-off backend) first gets ``converged``'s multipliers."""
+    """One budgeted solve of ``rti`` (see :func:`run_closed_loop`). A backend not in
+    ``handed_over`` (the first real-time step after a converged one, or a one-off
+    backend) first gets ``converged``'s multipliers.
+
+    A failed QP is rescued: the model and the multipliers are put back, and ``converged``
+    solves the step from the last real-time iterate and its multipliers. Left to
+    itself, the next QP would start from the same stale point with the newer state,
+    and fail again (case 3 after its patch is detected: 36 failed steps in a row).
+
+    Returns
+    -------
+    (result, how)
+        ``how`` is ``"real_time"`` or ``"rescued"``.
+    """
     if not any(b is rti for b in handed_over):
         rti.prepare(m)
         rti.set_multipliers(m, converged.multipliers(m))
         handed_over.append(rti)
     keep, lam = snapshot(m), rti.multipliers(m)
     res = rti.solve(m)
-    if not (res.success and math.isfinite(res.objective)):
+    if _good(res):
+        return res, "real_time"
+    restore(m, keep)
+    converged.prepare(m)
+    converged.set_multipliers(m, lam)
+    rescue = converged.solve(m)
+    handed_over.clear()  # the next QP starts from the converged multipliers
+    if not _good(rescue):
         restore(m, keep)
         rti.set_multipliers(m, lam)
-    return res
+        handed_over.append(rti)
+    rescue.message = f"real-time QP failed ({res.message}); rescued: {rescue.message}".strip()
+    return rescue, "rescued"
 
 
 def run_closed_loop(
@@ -239,9 +267,12 @@ def run_closed_loop(
         The real-time mode: after the first (converged) step, every step is this
         backend's budgeted solve (one SQP iteration: a QP from the previous primal-dual
         solution, Diehl's real-time iteration) instead of a converged one. Its first
-        step gets the multipliers of ``backend``'s last solve. A failed step (its QP did
-        not bring the constraints back) falls back to the last good plan and puts the
-        model back where it was.
+        step gets the multipliers of ``backend``'s last solve. A step whose QP fails
+        (it did not bring the constraints back) is rescued by ``backend``'s converged
+        solve from the same point; a step after an environment event (``before_step``
+        reported one: the model changed, so the last linearization is of another
+        problem) is solved to convergence. Only when that fails too does the step fall
+        back to the last good plan.
     """
     if realization not in REALIZATIONS:
         raise WmrOcpError(f"realization must be 'duty_cycle' or 'sur', got {realization!r}")
@@ -286,8 +317,8 @@ def run_closed_loop(
     try:
         for j in range(n_steps):
             t_j = times[j]
-            if before_step is not None:
-                run.environment += list(before_step(j, plant, m) or ())
+            events = list(before_step(j, plant, m) or ()) if before_step is not None else []
+            run.environment += events
             z = np.asarray(plant.state(), dtype=float)
             for s, v in zip(m.S, z, strict=True):
                 m.z0[s].set_value(float(v))
@@ -313,13 +344,14 @@ def run_closed_loop(
                         for k, c in m.KU:
                             _pin(m.u[k, c, t], clip_to_bounds(m.u[k, c, t], 0.0))
             extra = solver_overrides(j) if solver_overrides is not None else None
-            real_time = rti_backend is not None and last_good is not None
+            real_time = rti_backend is not None and last_good is not None and not events
+            how = "converged" if rti_backend is None or last_good is None else "replanned"
             be = rti_backend if real_time else backend
             if extra:  # a one-off backend with other options (tests force failures so)
                 cfg = be.config
                 be = type(cfg)(cfg.name, cfg.options | extra, cfg.warm_start).backend()
             if real_time:
-                res = _real_time_step(m, be, backend, handed_over)
+                res, how = _real_time_step(m, be, backend, handed_over)
             elif last_good is None:
                 outcome = solve_with_start(m, be, formulation, c4, strategy)
                 res = outcome.result
@@ -328,8 +360,12 @@ def run_closed_loop(
                     run.start_strategy = str(strategy)
                     run.starts = outcome.records
             else:
+                if how == "replanned" and handed_over:  # from the last RTI iterate
+                    be.prepare(m)
+                    be.set_multipliers(m, handed_over[-1].multipliers(m))
+                    handed_over.clear()
                 res = be.solve(m)
-            ok = res.success and math.isfinite(res.objective)
+            ok = _good(res)
             if ok:
                 last_good = [interval_plan(m, i) for i in range(N)]
                 alpha, controls = last_good[j]
@@ -353,6 +389,7 @@ def run_closed_loop(
                 "solve_time_s": res.wall_time_s,
                 "objective": res.objective,
                 "fallback": not ok,
+                "solve": how,
                 **{f"alpha_{k}": float(a) for k, a in zip(modes, alpha, strict=True)},
             }
             run.steps.append(row)

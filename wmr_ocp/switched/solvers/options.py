@@ -277,6 +277,7 @@ SQP_OPTIONS = {
     "tol_du": _num("(0, inf)"),
     "qpsol": _str("osqp", "qrqp", "qpoases"),
     "convexify_strategy": _str("none", "regularize"),
+    "max_iter_ls": _int(_INT32),
     "convexify_margin": _num("(0, inf)"),
     "hessian_approximation": _str("exact", "limited-memory"),
     "qp_max_iter": _int(_INT32),
