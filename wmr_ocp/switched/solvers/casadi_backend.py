@@ -29,6 +29,7 @@ from wmr_ocp.switched.solvers import cache
 from wmr_ocp.switched.solvers.casadi_plugins import (
     BLOCKSQP_STATUS,
     BONMIN_STATUS,
+    FATROP_STATUS,
     IPOPT_STATUS,
     SQP_STATUS,
     UNO_STATUS,
@@ -109,6 +110,19 @@ class CasadiBackend:
             f = f + 1e-12 * ca.sumsqr(tr.x)
         return {"x": tr.x, "p": tr.p, "f": f, "g": tr.g}
 
+    # Hooks for a backend that solves another form of the same translation (fatrop).
+    def _lift(self, model, tr: Translation) -> Translation:
+        """The translation the solver sees (here the plain one)."""
+        return tr
+
+    def _objective_scale(self, tr: Translation) -> float:
+        """The factor on the objective in the NLP (results are divided by it)."""
+        return 1.0
+
+    @staticmethod
+    def _status(stats: dict) -> str:
+        return str(stats.get("return_status", "unknown"))
+
     KEEP = 4
     """Structures kept per model (least recently used dropped first)."""
 
@@ -128,6 +142,7 @@ class CasadiBackend:
             tr = translate(model)
             if key:
                 cache.save(key, tr)
+        tr = self._lift(model, tr)
         self.translations += 1
         t0 = time.perf_counter()
         nlp = self._nlp(tr)
@@ -261,7 +276,7 @@ class CasadiBackend:
         if self.plugin == "bonmin" and self.options.get("print_level", 0) > 0:
             print(log, end="")
         stats = solver.stats()
-        status = str(stats.get("return_status", "unknown"))
+        status = self._status(stats)
         # An interrupted solve is an interrupt, not a result: nothing is loaded.
         call.check(status)
         table = {
@@ -270,12 +285,14 @@ class CasadiBackend:
             "uno": UNO_STATUS,
             "blocksqp": BLOCKSQP_STATUS,
             "sqpmethod": SQP_STATUS,
+            "fatrop": FATROP_STATUS,
         }[self.plugin]
         normalized = table.get(status, "error")
         objective = float("nan")
         if sol is not None:
             x = np.array(sol["x"]).ravel()
-            f = tr.sense * float(sol["f"])
+            scale = self._objective_scale(tr)  # the NLP's objective is scale * f
+            f = tr.sense * float(sol["f"]) / scale
             if not (np.all(np.isfinite(x)) and finite_objective(f)):
                 # Bonmin reports "no solution" as f = 1.797693e+308 with its start point.
                 normalized = "error" if normalized in ("optimal", "acceptable") else normalized
@@ -283,8 +300,8 @@ class CasadiBackend:
             else:
                 tr.load(x)
                 objective = f
-                entry["lam_x"] = np.array(sol["lam_x"]).ravel()
-                entry["lam_g"] = np.array(sol["lam_g"]).ravel()
+                entry["lam_x"] = np.array(sol["lam_x"]).ravel() / scale
+                entry["lam_g"] = np.array(sol["lam_g"]).ravel() / scale
                 self._load_duals(model, tr, entry["lam_g"])
         iterations = stats.get("iter_count")
         if (

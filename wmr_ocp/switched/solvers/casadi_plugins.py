@@ -22,6 +22,23 @@ UNO_STATUS = {
 }
 BLOCKSQP_STATUS = {"Solve_Succeeded": "optimal", "Maximum_Iterations_Exceeded": "iteration_limit"}
 SQP_STATUS = {"Solve_Succeeded": "optimal", "Maximum_Iterations_Exceeded": "iteration_limit"}
+FATROP_FLAGS = (
+    "Success",
+    "MaxIterExceeded",
+    "StopAtAcceptablePoint",
+    "LocalInfeasibility",
+    "LineSearchFailed",
+    "ErrorInStepComputation",
+    "Unknown",
+)
+"""Fatrop's IpSolverReturnFlag by number (CasADi's stats()["fatrop"]["return_flag"];
+its own "return_status" is only 0 for success, 1 for anything else, -1 for an exception)."""
+FATROP_STATUS = {
+    "Success": "optimal",
+    "StopAtAcceptablePoint": "acceptable",
+    "MaxIterExceeded": "iteration_limit",
+    "LocalInfeasibility": "infeasible",
+}
 BONMIN_STATUS = {
     "SUCCESS": "optimal",
     "INFEASIBLE": "infeasible",

@@ -282,3 +282,23 @@ SQP_OPTIONS = {
     "qp_max_iter": _int(_INT32),
     "qp_tol": _num("(0, inf)"),
 }
+# Fatrop 1.x of the casadi wheel: every name here is one that its C interface
+# (fatrop_ocp_c_option_type in OCPCInterface.cpp) accepts, each was tried on a solve
+# (tests/test_stages.py); ranges as IPOPT documents the same options (Fatrop's algorithm
+# follows IPOPT's and documents none). Fatrop's print level is 0 (none) or 5 (the
+# iterations), its tol is the name of its "tolerance". nlp_scaling_max_gradient is not
+# Fatrop's: the backend scales the objective with it as IPOPT's gradient-based scaling
+# does (Fatrop has no scaling of its own); 0 leaves the objective unscaled.
+FATROP_OPTIONS = {
+    "tol": _num("(0, inf)"),
+    "tol_acceptable": _num("(0, inf)"),
+    "acceptable_iter": _int(_INT32),
+    "constr_viol_tol": _num("(0, inf)"),
+    "max_iter": _int(_INT32),
+    "mu_init": _num("(0, inf)"),
+    "bound_push": _num("(0, inf)"),
+    "bound_frac": _num("(0, 0.5]"),
+    "lam_max": _num("[0, inf)"),
+    "print_level": _int("[0, 7]"),
+    "nlp_scaling_max_gradient": _num("[0, inf)"),
+}

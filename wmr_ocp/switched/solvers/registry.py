@@ -1,6 +1,7 @@
 """The solver registry: names mapped to backends, with validated options.
 
-A solver is chosen by its registry name (NLP: ``ipopt``, ``pounce``; MINLP: ``bonmin``
+A solver is chosen by its registry name (NLP: ``ipopt``, ``pounce``, ``fatrop`` (stage
+structure exploited, :mod:`~.fatrop_backend`); MINLP: ``bonmin``
 (branch and bound), ``bonmin_oa`` (outer approximation), ``scip``, ``mindtpy``) or by a TOML
 file in ``solvers_cfg/`` that names one and sets its options::
 
@@ -24,11 +25,13 @@ from pathlib import Path
 
 from wmr_ocp.errors import ConfigError
 from wmr_ocp.switched.solvers.casadi_backend import CasadiBackend
+from wmr_ocp.switched.solvers.fatrop_backend import DEFAULT_MAX_GRADIENT, FatropBackend
 from wmr_ocp.switched.solvers.minlp_backends import MindtPyBackend, ScipBackend
 from wmr_ocp.switched.solvers.nl_backend import PyomoBackend
 from wmr_ocp.switched.solvers.options import (
     BLOCKSQP_OPTIONS,
     BONMIN_OPTIONS,
+    FATROP_OPTIONS,
     IPOPT_OPTIONS,
     MINDTPY_OPTIONS,
     POUNCE_OPTIONS,
@@ -70,6 +73,12 @@ REGISTRY: dict[str, SolverSpec] = {
         {"preset": "ipopt", "primal_tolerance": 1e-8, "dual_tolerance": 1e-8, "logger": "SILENT"},
     ),
     "blocksqp": SolverSpec("casadi", "blocksqp", BLOCKSQP_OPTIONS, {"max_iter": 3000}),
+    "fatrop": SolverSpec(
+        "casadi",
+        "fatrop",
+        FATROP_OPTIONS,
+        {"tol": 1e-8, "max_iter": 3000, "nlp_scaling_max_gradient": DEFAULT_MAX_GRADIENT},
+    ),
     "sqp": SolverSpec(
         "casadi",
         "sqpmethod",
@@ -135,7 +144,9 @@ class SolverConfig:
         """A new backend object for this configuration (its ``config`` is this object,
         so that a worker process can make its own)."""
         spec = REGISTRY[self.name]
-        if spec.kind == "casadi":
+        if spec.kind == "casadi" and spec.plugin == "fatrop":
+            be = FatropBackend(self.name, self.options, self.warm_start)
+        elif spec.kind == "casadi":
             be = CasadiBackend(self.name, spec.plugin, self.options, self.warm_start)
         elif spec.kind == "scip":
             be = ScipBackend(self.name, self.options, self.warm_start)
