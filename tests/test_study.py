@@ -186,7 +186,7 @@ def test_shipped_studies_load():
         "mindtpy",
     }
     b = load_study(ROOT / "studies" / "solver_comparison.toml")
-    assert len(b.runs()) == 5 * 5 * 2 * 2
+    assert len(b.runs()) == 6 * 5 * 2 * 2  # methods, schemes, state equations, starts
     hashes = [r.config_hash for r in a.runs() + b.runs()]
     assert len(set(hashes)) == len(hashes)
 

@@ -86,7 +86,10 @@ REGISTRY: dict[str, SolverSpec] = {
         {
             "qpsol": "osqp",
             "convexify_strategy": "regularize",
-            "max_iter": 200,
+            # "regularize" shifts the whole Hessian by a bound on its most negative
+            # eigenvalue (the bilinear alpha * u terms make it indefinite), which damps
+            # every step: the 1/3 test problem at N = 20 needs ~700 iterations.
+            "max_iter": 1000,
             "tol_pr": 1e-6,
             "tol_du": 1e-6,
             "qp_max_iter": 4000,
