@@ -91,7 +91,7 @@ class CasadiBackend:
         elif self.plugin == "bonmin":
             opts.setdefault("print_level", 0)
         if self.plugin == "sqpmethod":
-            return sqp_options(opts)
+            return sqp_options(opts, self._nlp(tr))
         if self.plugin == "blocksqp":  # its options sit at the top level
             quiet = {"print_header": False, "print_iteration": False, "print_maxit_reached": False}
             return {**quiet, **opts, "print_time": False}

@@ -3,6 +3,7 @@ check of a budgeted (real-time) SQP step."""
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 
 IPOPT_STATUS = {
@@ -48,9 +49,43 @@ BONMIN_STATUS = {
 }
 
 
-def sqp_options(opts: dict) -> dict:
+ROW_SHIFT = "row-shift"
+"""Our convexification for sqpmethod (besides CasADi's ``none`` and ``regularize``)."""
+
+
+def row_shifted_hessian(nlp: dict, margin: float = 1e-6) -> ca.Function:
+    """The Hessian of the Lagrangian made diagonally dominant row by row: row ``i`` gets
+    ``max(0, sum_j!=i |H_ij| - H_ii + margin)`` on its diagonal, so the QP is convex.
+
+    CasADi's ``regularize`` shifts the whole Hessian by one Gershgorin bound on its most
+    negative eigenvalue; the bilinear ``alpha * u`` terms of an embedded problem make
+    that bound large, and every step is damped (the 1/3 test problem needs ~700 SQP
+    iterations). Shifting only the rows that need it keeps the exact curvature of the
+    rest: on case 1 (N = 80) from a 1 % perturbation of IPOPT's optimum, 100 SQP
+    iterations end 0.0003 above it, against 0.08 with ``regularize``. (CasADi's
+    ``eigen-clip`` and ``eigen-reflect`` abort on these problems.)
+    """
+    x, p = nlp["x"], nlp["p"]
+    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", nlp["g"].numel())
+    H = ca.hessian(lam_f * nlp["f"] + ca.dot(lam_g, nlp["g"]), x)[0]
+    d = ca.diag(H)
+    shift = ca.fmax(0, ca.sum2(ca.fabs(H)) - ca.fabs(d) - d + margin)
+    return ca.Function(
+        "hess_l",
+        [x, p, lam_f, lam_g],
+        [H + ca.diag(shift)],
+        ["x", "p", "lam_f", "lam_g"],
+        ["hess_gamma_x_x"],
+    )
+
+
+def sqp_options(opts: dict, nlp: dict | None = None) -> dict:
     """sqpmethod's options, with its QP solver's own (quiet, and never raising: a
-    failed QP is a failed step, reported by the status)."""
+    failed QP is a failed step, reported by the status). ``convexify_strategy =
+    "row-shift"`` passes :func:`row_shifted_hessian` of ``nlp`` as the Hessian."""
+    if opts.get("convexify_strategy") == ROW_SHIFT:
+        opts["convexify_strategy"] = "none"
+        opts["hess_lag"] = row_shifted_hessian(nlp, opts.pop("convexify_margin", 1e-6))
     qp = opts.pop("qpsol", "osqp")
     qp_iter, qp_tol = opts.pop("qp_max_iter", 4000), opts.pop("qp_tol", 1e-6)
     qp_opts = {

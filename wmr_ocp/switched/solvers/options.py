@@ -276,7 +276,7 @@ SQP_OPTIONS = {
     "tol_pr": _num("(0, inf)"),
     "tol_du": _num("(0, inf)"),
     "qpsol": _str("osqp", "qrqp", "qpoases"),
-    "convexify_strategy": _str("none", "regularize"),
+    "convexify_strategy": _str("none", "regularize", "row-shift"),
     "max_iter_ls": _int(_INT32),
     "convexify_margin": _num("(0, inf)"),
     "hessian_approximation": _str("exact", "limited-memory"),
