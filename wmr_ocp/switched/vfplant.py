@@ -23,7 +23,7 @@ from scipy.integrate import solve_ivp
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.discretize import discretize
 from wmr_ocp.switched.problem import SwitchedOCP, build_model
-from wmr_ocp.switched.solvers.translate import _Translator
+from wmr_ocp.switched.solvers.exprdag import ExprGraph
 
 
 class VectorFieldPlant:
@@ -52,21 +52,26 @@ class VectorFieldPlant:
         m = build_model(ocp)
         discretize(m, 1, "backward_euler")  # z itself is the evaluation state here
         t1 = m.t.last()
-        tr = _Translator()
-        z = ca.vertcat(*[tr.leaf_var(m.z[s, t1]) for s in m.S])
         self._f, self._controls = {}, {}
+        graph = ExprGraph()
+        z_ids = [graph.add(m.z[s, t1]) for s in m.S]
+        parts = {}  # mode -> (ids of its controls, ids of its vector field)
         for k in m.K:
             cs = [c for kk, c in m.KU if kk == k]
-            u = ca.vertcat(*[tr.leaf_var(m.u[k, c, t1]) for c in cs]) if cs else ca.SX(0, 1)
-            rhs = ca.vertcat(*[tr(m.f[k, s, t1]) for s in m.S])
+            u_ids = [graph.add(m.u[k, c, t1]) for c in cs]
+            parts[k] = (u_ids, [graph.add(m.f[k, s, t1]) for s in m.S])
             self._controls[k] = cs
-            self._f[k] = (z, u, rhs)
-        params = tr.parameters
-        p = ca.vertcat(*[tr.parameter(q) for q in params]) if params else ca.SX(0, 1)
-        self._p = np.array([pyo.value(q) for q in params], dtype=float)
-        self._f = {
-            k: ca.Function(f"f_{k}", [zz, u, p], [rhs]) for k, (zz, u, rhs) in self._f.items()
-        }
+        x = ca.SX.sym("x", len(graph.variables))
+        p = ca.SX.sym("p", len(graph.parameters))
+        # The states and controls are entries of x (or of p, if fixed): the inputs below.
+        values = graph.build(x, p, z_ids + [i for u, f in parts.values() for i in u + f])
+        z, at = values[: len(z_ids)], len(z_ids)
+        for k, (u_ids, f_ids) in parts.items():
+            u = values[at : at + len(u_ids)] if u_ids else ca.SX(0, 1)
+            at += len(u_ids)
+            self._f[k] = ca.Function(f"f_{k}", [z, u, p], [values[at : at + len(f_ids)]])
+            at += len(f_ids)
+        self._p = np.array([pyo.value(q) for q in graph.parameters], dtype=float)
         self.states = tuple(m.S)
         self.modes = tuple(m.K)
         self.rtol, self.atol, self.sample_dt = rtol, atol, sample_dt
