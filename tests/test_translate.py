@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import pyomo.core.expr as EXPR
 import pyomo.environ as pyo
 import pytest
 from pyomo.core.expr.calculus.derivatives import Modes, differentiate
@@ -150,3 +151,69 @@ def test_translation_matches_pyomo_on_every_scheme(case1, scheme):
     f = float(ca.Function("f", [tr.x, tr.p], [tr.f])(x, tr.parameter_values()))
     obj = next(m.component_data_objects(pyo.Objective, active=True))
     assert f == pytest.approx(pyo.value(obj), rel=1e-12)
+
+
+def _odd_model():
+    """Every kind of node the translation reads, and rows of Params only."""
+    m = pyo.ConcreteModel()
+    m.x = pyo.Var(range(3), initialize=1.0)
+    m.k = pyo.Var(initialize=0.7)
+    m.k.fix()
+    m.p = pyo.Param(initialize=1.5, mutable=True)
+    m.c = pyo.Param(initialize=2.0)  # immutable: a number
+    m.e = pyo.Expression(expr=m.x[0] * m.x[0] + m.c)
+    m.e2 = pyo.Expression(expr=m.e**2 - m.x[1] ** 2)  # a named Expression of one
+    x = m.x
+    m.rows = pyo.ConstraintList()
+    for body in [
+        pyo.Expr_if(IF=x[0] <= x[1], THEN=x[0] ** 3, ELSE=-x[1]),
+        pyo.Expr_if(IF=x[0] < 0.5, THEN=1.0, ELSE=x[2] ** 2),
+        pyo.Expr_if(IF=x[1] == m.p, THEN=x[0], ELSE=2 * x[1]),
+        EXPR.MaxExpression((x[0], x[1] * m.k, 1.0)) + EXPR.MinExpression((x[2], -x[0])),
+        1.0 + 2.0 + x[0] - (3.0 - m.c) * x[1] + abs(x[2]) + pyo.floor(x[0]) + pyo.ceil(x[1]),
+        x[0] ** m.p + 2 ** x[1] + x[2] ** 0.5 + x[0] ** -1 + m.c**m.c * x[1],
+        m.e2 + m.e * m.k - pyo.exp(m.c) * pyo.log(m.p),
+    ]:
+        m.rows.add(body <= 5.0)
+    m.only_params = pyo.Constraint(expr=m.p * m.k + m.c <= 10.0)  # no free variable
+    m.only_fixed = pyo.Constraint(expr=pyo.inequality(0.0, m.k * m.c, 9.0))
+    m.obj = pyo.Objective(expr=-m.e2 + pyo.sin(x[0]) * x[1], sense=pyo.maximize)
+    return m
+
+
+def _case1_models(case1):
+    from wmr_ocp.hilare.controller import build_wmr_model
+    from wmr_ocp.switched.discretize import set_formulation
+
+    out = [build_wmr_model(case1, N=3, scheme=s) for s in ("midpoint", "radau2", "legendre1")]
+    penalty = build_wmr_model(case1, N=4, scheme="backward_euler")
+    set_formulation(penalty, "penalty")
+    penalty.alpha["pp", penalty.t.last()].fix(0.5)  # a fixed variable: a parameter
+    return [*out, penalty]
+
+
+def test_graph_translation_equals_the_node_by_node_one(case1):
+    """The graph walk gives the node-by-node translation's NLP: the same entries in the
+    same order, f, g and g_fixed and their Jacobian equal at random points, and no more
+    operations (both merge common subexpressions)."""
+    from .node_by_node import translate as node_by_node
+
+    names = lambda items: [q.name for q in items]  # noqa: E731
+    rng = np.random.default_rng(7)
+    for m in [_model(), _odd_model(), *_case1_models(case1)]:
+        new, old = translate(m), node_by_node(m)
+        for field in ("variables", "parameters", "constraints", "fixed_constraints"):
+            assert names(getattr(new, field)) == names(getattr(old, field)), field
+        assert (new.sense, new.discrete) == (old.sense, old.discrete)
+        fns = []
+        for tr in (new, old):
+            fg = ca.vertcat(tr.f, tr.g)
+            fns.append(ca.Function("F", [tr.x, tr.p], [fg, tr.g_fixed, ca.jacobian(fg, tr.x)]))
+        for _ in range(5):
+            x = rng.uniform(0.2, 1.8, new.x.numel())
+            p = new.parameter_values() * rng.uniform(0.5, 1.5, new.p.numel())
+            for a, b in zip(fns[0](x, p), fns[1](x, p), strict=True):
+                a, b = np.array(a), np.array(b)
+                assert np.all(np.abs(a - b) <= 1e-12 * np.maximum(1.0, np.abs(b)))
+        ops = [ca.Function("f", [tr.x, tr.p], [tr.f, tr.g]).n_instructions() for tr in (new, old)]
+        assert ops[0] <= ops[1]

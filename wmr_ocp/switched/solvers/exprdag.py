@@ -59,9 +59,7 @@ _UNARY = {
 # What a Pyomo object is, decided once per Python type (the predicates are type-level).
 _BAD, _VAR, _PARAM, _NUMBER, _NAMED = range(5)
 _SUM, _MUL, _DIV, _POW, _NEG, _FN, _IF, _INEQ, _EQ, _MAX, _MIN = range(10, 21)
-# Operations of the graph besides those: x * x, constpow(x, c), x ** c, x < y.
-_SQ, _CPOW, _POWC, _LT = range(30, 34)
-_FOLDABLE = frozenset((_SUM, _MUL, _DIV, _SQ, _POWC, _NEG, _FN))
+_SQ, _POWC, _LT = range(30, 33)  # and of the graph only: x * x, x ** number, x < y
 _NODE_CLASSES = (  # in the order the node-by-node translation tested them
     (EXPR.SumExpression, _SUM),
     (EXPR.ProductExpression, _MUL),
@@ -95,24 +93,13 @@ def _classify(e) -> int:
     return -1
 
 
-def _fold(op: int, arg, v: list[float]) -> float:
-    """A node of numbers only, computed as the node-by-node translation did (in Python)."""
-    if op == _SUM:
-        out = v[0]
-        for a in v[1:]:
-            out = out + a
-        return out
-    if op == _MUL:
-        return v[0] * v[1]
-    if op == _DIV:
-        return v[0] / v[1]
-    if op == _SQ:
-        return v[0] * v[0]
-    if op == _POWC:
-        return v[0] ** arg
+def _fold(op: int, arg, v: float) -> float:
+    """A negation or function of a number, computed in Python as the node-by-node
+    translation did (sums, products and powers of numbers are folded where they are
+    met)."""
     if op == _NEG:
-        return -v[0]
-    return float(getattr(math, arg if arg != "abs" else "fabs")(v[0]))  # _FN
+        return -v
+    return float(getattr(math, arg if arg != "abs" else "fabs")(v))
 
 
 def _apply(op: int, arg, cols: list[ca.SX]) -> ca.SX:
@@ -128,8 +115,6 @@ def _apply(op: int, arg, cols: list[ca.SX]) -> ca.SX:
         return cols[0] / cols[1]
     if op == _SQ:
         return cols[0] * cols[0]
-    if op == _CPOW:
-        return ca.constpow(cols[0], arg)
     if op == _POWC:
         return cols[0] ** arg
     if op == _POW:
@@ -233,26 +218,42 @@ class ExprGraph:
             li, lj = level[i], level[j]
             return node(op, None, a, (li if li > lj else lj) + 1)
 
+        def power(i: int, n: int) -> int:
+            """``x ** n`` for an integer ``|n| <= 100``, expanded as CasADi expands it
+            (``x ** 3 -> x * sq(x)``), so that its squares are shared with the model's."""
+            if n == 0:
+                return constant(1.0)
+            if n == 1:
+                return i
+            if n < 0:
+                return binary(_DIV, [constant(1.0), power(i, -n)])
+            if n % 2:
+                return binary(_MUL, [i, power(i, n - 1)])
+            r = power(i, n // 2)
+            return binary(_MUL, [r, r])
+
         def special(op: int, e, a: list[int]) -> int:
-            """Powers, functions, comparisons, min/max and sums (as they come)."""
+            """Powers, functions, negations, comparisons, conditionals, min and max."""
             arg = None
-            vals = [value[i] for i in a]
             if op == _POW:
-                base, expo = vals
-                if expo is not None and expo == 2.0:
-                    op, a, vals = _SQ, a[:1], vals[:1]
-                elif expo is not None and (base is not None or expo != int(expo)):
-                    op, arg, a, vals = _POWC, expo, a[:1], vals[:1]
-                elif expo is not None:
-                    op, arg, a, vals = _CPOW, expo, a[:1], vals[:1]
+                base, expo = value[a[0]], value[a[1]]
+                if expo is not None:
+                    if base is not None:
+                        return constant(base * base if expo == 2.0 else base**expo)
+                    if expo.is_integer() and abs(expo) <= 100:
+                        return power(a[0], int(expo))
+                    # x ** 0.5 is CasADi's sqrt(x): the same node as the model's sqrt
+                    op, arg, a = (_FN, "sqrt", a[:1]) if expo == 0.5 else (_POWC, expo, a[:1])
             elif op == _FN:
                 arg = e.getname()
                 if arg not in _UNARY:
                     raise WmrOcpError(f"unsupported function {arg!r} in expression {e}")
+                if value[a[0]] is not None:
+                    return constant(_fold(op, arg, value[a[0]]))
+            elif op == _NEG and value[a[0]] is not None:
+                return constant(_fold(op, arg, value[a[0]]))
             elif op == _INEQ and e.strict:
                 op = _LT
-            if op in _FOLDABLE and None not in vals:
-                return constant(_fold(op, arg, vals))
             return node(op, arg, a, 1 + max([level[i] for i in a]))
 
         get = memo.get
@@ -313,10 +314,12 @@ class ExprGraph:
         # read their arguments from it. (Written in place slice by slice: a vertcat of
         # the whole column per level would copy it every time.)
         W = ca.SX.zeros(len(self._level), 1)
-        W[: xs.size] = x
-        W[xs.size : xs.size + ps.size] = p
-        size = xs.size + ps.size + cs.size
-        W[xs.size + ps.size : size] = ca.SX(ca.DM([self._value[i] for i in cs.tolist()]))
+        numbers = ca.DM([self._value[i] for i in cs.tolist()]) if cs.size else ca.DM(0, 1)
+        size = 0
+        for block in (x, p, numbers):
+            if block.numel():
+                W[size : size + block.numel()] = block
+                size += block.numel()
         by_level: dict[int, list] = {}
         for key, group in self._groups.items():
             by_level.setdefault(key[0], []).append((key, group))
