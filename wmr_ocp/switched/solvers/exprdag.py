@@ -1,26 +1,31 @@
 """Pyomo expressions as one deduplicated graph, built in CasADi a level at a time.
 
 Building CasADi SX node by node from Python costs one SWIG call per node, 10-20 us each
-(argument conversion, not arithmetic): that was 85 % of translating a model. Here the
+(argument conversion, not arithmetic): about 0.3 s of the 0.56 s that translating the
+robot at N = 80 took, and ``ca.cse`` on the result another 0.04-0.08 s. Here the
 expressions are read in two steps instead:
 
 1. **A walk in pure Python** (:class:`ExprGraph`) gives every distinct value an integer
    id. A node's id is looked up by its operation and its arguments' ids (hash-consing),
    so equal subexpressions that Pyomo builds as distinct objects (each mode's vector
    field computing ``sin(theta)`` and the friction laws anew) become one node, as
-   ``casadi.cse`` would make them, at the price of a dictionary lookup; named
-   Expressions are transparent; nodes of numbers only are computed in Python, as the
-   node-by-node translation did. Each node gets a *level*, one more than its deepest
-   argument.
+   ``ca.cse`` would make them, at the price of a dictionary lookup. Named Expressions
+   are transparent; a sum is a chain of additions and ``x ** n`` is expanded as CasADi
+   expands it, so that partial sums and squares are shared as ``ca.cse`` shared them;
+   nodes of numbers only are computed in Python, as the node-by-node translation did.
+   Each node gets a *level*, one more than its deepest argument.
 2. **One CasADi call per (level, operation)** (:meth:`ExprGraph.build`): all the
    products of a level are one elementwise product of two SX vectors gathered from the
    values made so far, and so on. A model of ``N`` intervals repeats one structure
    ``N`` times, so the number of calls depends on the structure (its depth and its kinds
-   of operations), not on ``N``; CasADi makes the ``N`` copies in C++.
+   of operations: about 130 for the robot), not on ``N``; CasADi makes the ``N`` copies
+   in C++.
 
 Elementwise SX operations apply to each entry exactly the operation (with CasADi's own
 simplifications, ``x * 1 -> x`` and the like) that a scalar one does, so the result is
-the node-by-node translation's, with its common subexpressions merged.
+the node-by-node translation's, with its common subexpressions merged. What is not
+merged: two nodes that differ in the graph and that only CasADi's simplifications make
+equal, besides the cases above (two ``Expr_if`` on one condition each negate it).
 """
 
 from __future__ import annotations
@@ -164,8 +169,9 @@ class ExprGraph:
         self.add = self._walker()
 
     def _walker(self):
-        """The function ``add(e) -> id``, a closure over the tables (about 1 us a node:
-        the walk is the translation's main cost, so no attribute or method lookups)."""
+        """The function ``add(e) -> id``, a closure over the tables: the walk is the
+        translation's main cost (about 2 us a Pyomo node, half of it Pyomo's own
+        ``args`` and type tests), so it makes no attribute or method lookups."""
         level, value, const, groups = self._level, self._value, self._const, self._groups
         leaf, variables, parameters = self._leaf, self.variables, self.parameters
         nodes: dict[tuple, int] = {}  # (operation, argument, *argument ids) -> id
@@ -208,15 +214,27 @@ class ExprGraph:
                 group[1].extend(a)
             return vid
 
-        def binary(op: int, a: list[int]) -> int:
-            i, j = a
+        def binary(op: int, i: int, j: int) -> int:
+            """``x + y``, ``x * y`` or ``x / y`` (most of the nodes: :func:`node` inline)."""
             u, v = value[i], value[j]
             if u is not None and v is not None:
                 return constant(u + v if op == _SUM else u * v if op == _MUL else u / v)
             if op == _MUL and i == j:  # x * x: what CasADi makes of it, as of x ** 2
                 return node(_SQ, None, [i], level[i] + 1)
-            li, lj = level[i], level[j]
-            return node(op, None, a, (li if li > lj else lj) + 1)
+            key = (op, None, i, j)
+            vid = nodes.get(key)
+            if vid is None:
+                vid = nodes[key] = len(level)
+                li, lj = level[i], level[j]
+                lev = (li if li > lj else lj) + 1
+                level.append(lev)
+                value.append(None)
+                group = groups.get((lev, op, None, 2))
+                if group is None:
+                    group = groups[(lev, op, None, 2)] = ([], [])
+                group[0].append(vid)
+                group[1].extend(key[2:])
+            return vid
 
         def power(i: int, n: int) -> int:
             """``x ** n`` for an integer ``|n| <= 100``, expanded as CasADi expands it
@@ -226,11 +244,11 @@ class ExprGraph:
             if n == 1:
                 return i
             if n < 0:
-                return binary(_DIV, [constant(1.0), power(i, -n)])
+                return binary(_DIV, constant(1.0), power(i, -n))
             if n % 2:
-                return binary(_MUL, [i, power(i, n - 1)])
+                return binary(_MUL, i, power(i, n - 1))
             r = power(i, n // 2)
-            return binary(_MUL, [r, r])
+            return binary(_MUL, r, r)
 
         def special(op: int, e, a: list[int]) -> int:
             """Powers, functions, negations, comparisons, conditionals, min and max."""
@@ -274,9 +292,9 @@ class ExprGraph:
                     # that two sums with the same first terms share their partial sums).
                     vid = a[0]
                     for j in a[1:]:
-                        vid = binary(_SUM, [vid, j])
+                        vid = binary(_SUM, vid, j)
                 elif kind == _MUL or kind == _DIV:
-                    vid = binary(kind, a)
+                    vid = binary(kind, *a)
                 else:
                     vid = special(kind, e, a)
             elif kind == _VAR:
