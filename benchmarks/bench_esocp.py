@@ -29,13 +29,30 @@ many times), and the translation had 28,550 operations in f and g, 125,717 in th
 Jacobian and 223,886 in the Hessian of the Lagrangian, against 22,364 / 110,911 / 153,978
 for the hand-written NLP: 1.45 times the Hessian's work. The Jacobian and Hessian have
 the same nonzeros (8,488 and 8,099), so the linear algebra is the same. CasADi's common
-subexpression elimination (``ca.cse``) on the translated f and g, and one vector-field
+subexpression elimination (``ca.cse``) on the translated f and g (now the translation's own
+merging, below), and one vector-field
 call per mode and time point in the builder, bring the translation to 17,511 / 82,678 /
 116,248, below the hand-written NLP (which has no CSE). A JIT-compiled NLP (CasADi's
 ``jit`` with gcc -O1) took 42 s to compile and saved 6 % per iteration: the iteration is
-mostly IPOPT's and MUMPS's own linear algebra, so JIT is not worth it here. The
-translation itself (a Python walk of the expressions, about 6.5 us per node) is skipped
-by the disk cache when another process made it already.
+mostly IPOPT's and MUMPS's own linear algebra, so JIT is not worth it here.
+
+What the cold total was made of: the translation, 0.56 / 1.32 / 2.81 s for N = 80 / 160
+/ 320, when the rest of the project's total was below the reference's. Profiled, it was
+one SWIG call per Pyomo node to build CasADi SX node by node (10-20 us each, argument
+conversion: about 0.3 s at N = 80) and ``ca.cse`` on the result (0.04-0.08 s). The
+translation now (:mod:`wmr_ocp.switched.solvers.exprdag`) walks the expressions in pure
+Python into one hash-consed graph (equal subexpressions are one node, so ``ca.cse`` is
+not needed) and builds it in CasADi with one elementwise call per level and operation
+of that graph (about 130 calls, whatever N: CasADi makes the N copies of the structure
+in C++). Measured in one run, old against new: 0.59 / 1.45 / 2.95 s against 0.09 / 0.20
+/ 0.42 s for N = 80 / 160 / 320, the same f and g bit for bit (values and Jacobian at a
+random point), the same 17,511 operations in f and g at N = 80 and the same time per
+IPOPT iteration (3.04 against 3.00 ms, 581 iterations both). Of the 0.09 s, about 0.05 s
+is the walk (half of it Pyomo's own traversal), 0.02 s the CasADi calls. Templates (one
+``ca.Function`` per structure of an expression, mapped over its instances) were not
+needed: the per-level calls give the same one-call-for-N-copies effect without cutting
+the model into expressions first. The disk cache still saves the rest of it (a read
+takes about 0.03 s).
 
 Run: python benchmarks/bench_esocp.py [--counts] [--repeat K]
 """
