@@ -28,11 +28,11 @@ every mode was its own tree, so sin(theta), the friction laws' square roots ... 
 many times), and the translation had 28,550 operations in f and g, 125,717 in the
 Jacobian and 223,886 in the Hessian of the Lagrangian, against 22,364 / 110,911 / 153,978
 for the hand-written NLP: 1.45 times the Hessian's work. The Jacobian and Hessian have
-the same nonzeros (8,488 and 8,099), so the linear algebra is the same. CasADi's common
-subexpression elimination (``ca.cse``) on the translated f and g (now the translation's own
-merging, below), and one vector-field
-call per mode and time point in the builder, bring the translation to 17,511 / 82,678 /
-116,248, below the hand-written NLP (which has no CSE). A JIT-compiled NLP (CasADi's
+the same nonzeros (8,488 and 8,099), so the linear algebra is the same. Common
+subexpressions merged (first by ``ca.cse`` on the translated f and g, now by the
+translation itself, below) and one vector-field call per mode and time point in the
+builder bring the translation to 17,511 / 82,678 / 116,248, below the hand-written NLP
+(which has no CSE). A JIT-compiled NLP (CasADi's
 ``jit`` with gcc -O1) took 42 s to compile and saved 6 % per iteration: the iteration is
 mostly IPOPT's and MUMPS's own linear algebra, so JIT is not worth it here.
 
@@ -52,7 +52,9 @@ is the walk (half of it Pyomo's own traversal), 0.02 s the CasADi calls. Templat
 ``ca.Function`` per structure of an expression, mapped over its instances) were not
 needed: the per-level calls give the same one-call-for-N-copies effect without cutting
 the model into expressions first. The disk cache still saves the rest of it (a read
-takes about 0.03 s).
+takes about 0.03 s). With it, the total from the same start went from 1.36-1.62 times
+the reference's to 0.87 with a cold cache (0.84 warm; --repeat 3), the same iterations
+and objectives in every scheme.
 
 Run: python benchmarks/bench_esocp.py [--counts] [--repeat K]
 """
