@@ -7,7 +7,9 @@ the robot moves: ``initial_plan_s``, counted apart); then
 * **converged**: every step IPOPT to convergence, warm-started from the previous
   primal-dual solution;
 * **rti**: every step exactly one SQP iteration (one QP, OSQP) from the previous
-  primal-dual solution, the real-time iteration.
+  primal-dual solution, the real-time iteration; a step whose QP fails or leaves the
+  constraints violated above ``step_violation`` is *rescued* by a converged solve, and
+  a step after an environment event (case 3's detection) is *replanned* to convergence.
 
 For each: the wall time of steps 1-79 (solve, plant and logging) over the 7.9 s of motion
 they stand for (target <= 1.0: real time), the median and 95th percentile of the step
@@ -56,6 +58,8 @@ def loop(sc, mode: str, start: str) -> dict:
         "position_error": s["position_error"],
         "final_error": s["final_error"],
         "fallbacks": s["failed_steps"],
+        "rescued": s["rescued_steps"],
+        "replanned": s["replanned_steps"],
     }
 
 
@@ -76,7 +80,8 @@ def main() -> None:
                 f"solve median {1e3 * r['median']:.0f} ms, p95 {1e3 * r['p95']:.0f} ms (target "
                 f"<= 100); initial_plan_s {r['initial']:.1f}; closed-loop cost {r['cost']:.1f}; "
                 f"position error {r['position_error']:.4f}; final error {r['final_error']:.4f}; "
-                f"{r['fallbacks']} fallbacks"
+                f"{r['fallbacks']} fallbacks, {r['rescued']} rescued and {r['replanned']} "
+                "replanned steps"
             )
         c, q = res["converged"], res["rti"]
         print(

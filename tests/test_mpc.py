@@ -158,5 +158,20 @@ def test_real_time_iteration_takes_one_qp_per_step_and_is_rescued(case1, tmp_pat
             assert r["normalized"] == "acceptable"
     assert list(pd.read_csv(tmp_path / "steps.csv")["solve"]) == [r["solve"] for r in rows]
     assert np.all(np.isfinite(run.plant.result().z))
+
+
+def test_real_time_step_that_leaves_the_rows_violated_is_rescued(case1):
+    """A QP step that took the violation down but left it above ``step_violation`` is
+    rescued too (here a limit no step meets, at step 2)."""
+    run = run_mpc(
+        _short(case1),
+        solver_config("ipopt", warm_start=True),
+        steps=4,
+        start="linear",
+        mode="rti",
+        solver_overrides=lambda j: {"step_violation": 1e-300} if j == 2 else {},
+    )
+    assert [r["solve"] for r in run.steps] == ["converged", "real_time", "rescued", "real_time"]
+    assert not any(r["fallback"] for r in run.steps)
     with pytest.raises(WmrOcpError, match="mode must be one of converged, rti"):
-        run_mpc(sc, solver_config("ipopt"), mode="fast")
+        run_mpc(_short(case1), solver_config("ipopt"), mode="fast")

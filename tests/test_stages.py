@@ -125,6 +125,18 @@ def test_fatrop_and_sqp_solve_the_known_optimum(name):
     assert max(pyo.value(m.u["a", "u", t]) for t in discretization(m).colloc) < -1 + 1e-3
 
 
+def test_sqp_row_shift_beats_the_whole_hessian_shift():
+    """The registry's sqp convexifies row by row; CasADi's whole-Hessian shift damps every
+    step (705 iterations here)."""
+    its = {}
+    for strategy in ("row-shift", "regularize"):
+        cfg = solver_config("sqp", {"convexify_strategy": strategy}, local_files=False)
+        res, _ = solve_esocp(_one_third(20), cfg.backend())
+        assert res.normalized == "optimal" and res.objective == pytest.approx(1 / 3 - 1 / 4800)
+        its[strategy] = res.iterations
+    assert its["row-shift"] < 200 < its["regularize"]
+
+
 def test_fatrop_matches_ipopt_iterates_and_duals():
     """On this problem Fatrop's algorithm is IPOPT's: same iterations, same multipliers."""
     out = {}

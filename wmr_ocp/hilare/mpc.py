@@ -33,8 +33,13 @@ STEP_COLUMNS = (*BASE_COLUMNS, *(f"alpha_{k}" for k in MODES))
 MODES_OF_LOOP = ("converged", "rti")
 """How each MPC step is solved: to convergence, or by one real-time SQP iteration."""
 
-RTI_OPTIONS = {"max_iter": 1, "min_iter": 1}
-"""The ``sqp`` solver's options in the real-time mode: exactly one QP per step."""
+RTI_OPTIONS = {"max_iter": 1, "min_iter": 1, "convexify_strategy": "regularize"}
+"""The ``sqp`` solver's options in the real-time mode: exactly one QP per step.
+
+CasADi's whole-Hessian ``regularize``, not the registry's ``row-shift``: in the loop
+(multistart:8 first plan, 80 steps) row-shift gives case 1's converged position error
+(1.00 times it, against 1.11) but case 2 a 24 % higher closed-loop cost and 1.7 times its
+position error, and slower QPs (p95 112-174 ms against 61-91)."""
 
 MPCRun = ClosedLoopRun
 """What a closed-loop run of the robot produced (the generic run object)."""

@@ -16,6 +16,7 @@ violated one makes the result ``infeasible`` with the constraint's name, without
 from __future__ import annotations
 
 import time
+import warnings
 import weakref
 from collections import OrderedDict
 
@@ -29,11 +30,13 @@ from wmr_ocp.switched.solvers import cache
 from wmr_ocp.switched.solvers.casadi_plugins import (
     BLOCKSQP_STATUS,
     BONMIN_STATUS,
+    DEFAULT_STEP_VIOLATION,
     FATROP_STATUS,
     IPOPT_STATUS,
     SQP_STATUS,
     UNO_STATUS,
     budgeted_step,
+    jit_options,
     sqp_options,
 )
 from wmr_ocp.switched.solvers.output import bonmin_log_numbers, captured_output
@@ -70,6 +73,8 @@ class CasadiBackend:
         self.name = name
         self.plugin = plugin
         self.options = dict(options)
+        # Ours, not the plugin's: compile the NLP's functions to C (see _nlpsol).
+        self.jit = bool(self.options.pop("jit", False))
         self.warm_start = warm_start
         self.disk_cache = disk_cache
         # Per model, a few entries by structure: the translation, the solver and the last
@@ -123,6 +128,21 @@ class CasadiBackend:
     def _status(stats: dict) -> str:
         return str(stats.get("return_status", "unknown"))
 
+    def _nlpsol(self, name: str, nlp: dict, opts: dict):
+        """``ca.nlpsol``, with the NLP's functions compiled to C when ``jit`` is set and a
+        C compiler is found (:func:`~.casadi_plugins.jit_options`); without one, or when
+        the compile fails, the NLP is evaluated by CasADi's virtual machine as usual, with
+        a warning."""
+        if self.jit:
+            extra, why = jit_options()
+            if extra:
+                try:
+                    return ca.nlpsol(name, self.plugin, nlp, {**opts, **extra})
+                except RuntimeError as exc:
+                    why = f"the compile failed ({str(exc).strip().splitlines()[-1]})"
+            warnings.warn(f"{self.name}: jit ignored: {why}", RuntimeWarning, stacklevel=3)
+        return ca.nlpsol(name, self.plugin, nlp, opts)
+
     KEEP = 4
     """Structures kept per model (least recently used dropped first)."""
 
@@ -146,7 +166,7 @@ class CasadiBackend:
         self.translations += 1
         t0 = time.perf_counter()
         nlp = self._nlp(tr)
-        solver = ca.nlpsol(f"{self.name}_nlp", self.plugin, nlp, self._plugin_options(tr))
+        solver = self._nlpsol(f"{self.name}_nlp", nlp, self._plugin_options(tr))
         rows = ca.Function("rows", [tr.x, tr.p], [tr.g, tr.g_fixed])
         csr = ca.jacobian_sparsity(tr.g, tr.x).T  # column j of the transpose: row j's vars
         compile_s = time.perf_counter() - t0
@@ -253,8 +273,8 @@ class CasadiBackend:
             # the first solve uses a cold solver object on the same translation.
             if entry["cold"] is None:
                 nlp = self._nlp(tr)
-                entry["cold"] = ca.nlpsol(
-                    f"{self.name}_cold", self.plugin, nlp, self._plugin_options(tr, warm=False)
+                entry["cold"] = self._nlpsol(
+                    f"{self.name}_cold", nlp, self._plugin_options(tr, warm=False)
                 )
             solver = entry["cold"]
         t0 = time.perf_counter()
@@ -310,7 +330,8 @@ class CasadiBackend:
             and sol is not None
             and iterations == self.options.get("max_iter")
         ):
-            normalized, error = budgeted_step(entry, args, sol, lbg, ubg, g_val)
+            limit = self.options.get("step_violation", DEFAULT_STEP_VIOLATION)
+            normalized, error = budgeted_step(entry, args, sol, lbg, ubg, g_val, limit)
         found = bonmin_log_numbers(log) if log else {}
         return SolveResult(
             solver=self.name,

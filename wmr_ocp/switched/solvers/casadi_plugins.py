@@ -3,6 +3,8 @@ check of a budgeted (real-time) SQP step."""
 
 from __future__ import annotations
 
+import shutil
+
 import casadi as ca
 import numpy as np
 
@@ -88,6 +90,8 @@ def sqp_options(opts: dict, nlp: dict | None = None) -> dict:
         opts["hess_lag"] = row_shifted_hessian(nlp, opts.pop("convexify_margin", 1e-6))
     qp = opts.pop("qpsol", "osqp")
     qp_iter, qp_tol = opts.pop("qp_max_iter", 4000), opts.pop("qp_tol", 1e-6)
+    polish = bool(opts.pop("qp_polish", False))
+    opts.pop("step_violation", None)  # ours: read by budgeted_step
     qp_opts = {
         "osqp": {
             "osqp": {
@@ -95,7 +99,7 @@ def sqp_options(opts: dict, nlp: dict | None = None) -> dict:
                 "max_iter": qp_iter,
                 "eps_abs": qp_tol,
                 "eps_rel": qp_tol,
-                "polish": False,
+                "polish": polish,
             },
         },
         "qrqp": {"print_iter": False, "print_header": False, "max_iter": qp_iter},
@@ -113,22 +117,63 @@ def sqp_options(opts: dict, nlp: dict | None = None) -> dict:
     }
 
 
-def budgeted_step(entry, args, sol, lbg, ubg, g_before) -> tuple[str, str]:
+DEFAULT_STEP_VIOLATION = float("inf")
+"""The largest constraint violation a real-time step may leave (``step_violation``):
+no limit by default. With 1e-2 on the robot (multistart:8 first plan, 80 steps), 2, 7
+and 3 steps of cases 1-3 are rescued, which brings case 2's position error from 1.20
+to 1.12 times the converged loop's, but its 95th-percentile step from 89 to 172 ms."""
+
+
+def budgeted_step(
+    entry, args, sol, lbg, ubg, g_before, limit: float = DEFAULT_STEP_VIOLATION
+) -> tuple[str, str]:
     """An SQP that used the iterations it was given (a real-time iteration): the step
     is good if it took the constraint violation down (by a tenth at least, or below
-    1e-4), as a solved QP step does even far from the solution; a failed QP leaves
-    it where it was."""
+    1e-4), as a solved QP step does even far from the solution, and left it below
+    ``limit``; a failed QP leaves it where it was.
+
+    The limit tells a step that tracks the solution from one that does not. On the
+    robot a tracking step leaves 1e-4 to 4e-3 (the new measurement puts about 0.1 into
+    the rows first); a step that leaves 0.06-0.44 started from a linearization too far
+    from the new solution (the robot entering an unknown patch), and its plan carries
+    those defects into the plant.
+    """
 
     def violation(g):
         return float(np.max(np.maximum(lbg - g, 0.0) + np.maximum(g - ubg, 0.0), initial=0.0))
 
     g_after = np.array(entry["rows"](np.array(sol["x"]).ravel(), args["p"])[0]).ravel()
     before, after = violation(g_before), violation(g_after)
-    if after <= max(0.9 * before, 1e-4):
+    if after <= min(max(0.9 * before, 1e-4), limit):
         return "acceptable", (
             f"real-time iteration: the planned SQP iterations; constraint violation "
             f"{before:.2e} -> {after:.2e}"
         )
+    if after <= max(0.9 * before, 1e-4):
+        return "error", (
+            f"the SQP step left the constraints violated above {limit:.1e} "
+            f"({before:.2e} -> {after:.2e}): the linearization is too far from the solution"
+        )
     return "error", (
         f"the SQP step left the constraints violated ({before:.2e} -> {after:.2e}): its QP failed"
     )
+
+
+def jit_options() -> tuple[dict, str]:
+    """CasADi's options to compile an NLP's functions with the system's C compiler
+    (``-O1``: -O2 and -O3 take minutes on a robot-sized NLP for no measurable gain), and
+    an empty reason; or no options and why not.
+
+    Measured on case 1 (N = 80, IPOPT): the compile takes about 40 s and an iteration
+    gets about 6 % faster, since most of it is IPOPT's and MUMPS's own linear algebra.
+    Worth it for a structure that is solved many times (a long closed loop, a study),
+    not for one solve.
+    """
+    cc = next((c for c in ("gcc", "clang", "cc") if shutil.which(c)), None)
+    if cc is None:
+        return {}, "no C compiler (gcc, clang or cc) on PATH"
+    return {
+        "jit": True,
+        "compiler": "shell",
+        "jit_options": {"compiler": cc, "flags": ["-O1"], "verbose": False},
+    }, ""

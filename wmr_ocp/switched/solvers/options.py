@@ -282,6 +282,8 @@ SQP_OPTIONS = {
     "hessian_approximation": _str("exact", "limited-memory"),
     "qp_max_iter": _int(_INT32),
     "qp_tol": _num("(0, inf)"),
+    "qp_polish": _BOOL,  # OSQP's solution polishing (an active-set refinement)
+    "step_violation": _num("(0, inf)"),  # ours: a real-time step's largest violation
 }
 # Fatrop 1.x of the casadi wheel: every name here is one that its C interface
 # (fatrop_ocp_c_option_type in OCPCInterface.cpp) accepts, each was tried on a solve
@@ -303,3 +305,6 @@ FATROP_OPTIONS = {
     "print_level": _int("[0, 7]"),
     "nlp_scaling_max_gradient": _num("[0, inf)"),
 }
+
+# Ours, for every solver in the casadi wheel: compile the NLP's functions to C.
+JIT_OPTION = {"jit": _BOOL}

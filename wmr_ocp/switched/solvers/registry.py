@@ -33,6 +33,7 @@ from wmr_ocp.switched.solvers.options import (
     BONMIN_OPTIONS,
     FATROP_OPTIONS,
     IPOPT_OPTIONS,
+    JIT_OPTION,
     MINDTPY_OPTIONS,
     POUNCE_OPTIONS,
     RIPOPT_OPTIONS,
@@ -54,7 +55,9 @@ class SolverSpec:
 
 
 REGISTRY: dict[str, SolverSpec] = {
-    "ipopt": SolverSpec("casadi", "ipopt", IPOPT_OPTIONS, {"tol": 1e-8, "max_iter": 3000}),
+    "ipopt": SolverSpec(
+        "casadi", "ipopt", IPOPT_OPTIONS | JIT_OPTION, {"tol": 1e-8, "max_iter": 3000}
+    ),
     "bonmin": SolverSpec("casadi", "bonmin", BONMIN_OPTIONS, {"algorithm": "B-BB"}),
     "bonmin_oa": SolverSpec("casadi", "bonmin", BONMIN_OPTIONS, {"algorithm": "B-OA"}),
     "scip": SolverSpec("scip", "scip_persistent", SCIP_OPTIONS, {"limits/time": 120.0}),
@@ -69,26 +72,27 @@ REGISTRY: dict[str, SolverSpec] = {
     "uno": SolverSpec(
         "casadi",
         "uno",
-        UNO_OPTIONS,
+        UNO_OPTIONS | JIT_OPTION,
         {"preset": "ipopt", "primal_tolerance": 1e-8, "dual_tolerance": 1e-8, "logger": "SILENT"},
     ),
-    "blocksqp": SolverSpec("casadi", "blocksqp", BLOCKSQP_OPTIONS, {"max_iter": 3000}),
+    "blocksqp": SolverSpec("casadi", "blocksqp", BLOCKSQP_OPTIONS | JIT_OPTION, {"max_iter": 3000}),
     "fatrop": SolverSpec(
         "casadi",
         "fatrop",
-        FATROP_OPTIONS,
+        FATROP_OPTIONS | JIT_OPTION,
         {"tol": 1e-8, "max_iter": 3000, "nlp_scaling_max_gradient": DEFAULT_MAX_GRADIENT},
     ),
     "sqp": SolverSpec(
         "casadi",
         "sqpmethod",
-        SQP_OPTIONS,
+        SQP_OPTIONS | JIT_OPTION,
         {
             "qpsol": "osqp",
-            "convexify_strategy": "regularize",
-            # "regularize" shifts the whole Hessian by a bound on its most negative
-            # eigenvalue (the bilinear alpha * u terms make it indefinite), which damps
-            # every step: the 1/3 test problem at N = 20 needs ~700 iterations.
+            # CasADi's "regularize" shifts the whole Hessian by a bound on its most
+            # negative eigenvalue (the bilinear alpha * u terms make it indefinite),
+            # which damps every step: the 1/3 test problem at N = 20 needs 705
+            # iterations; shifted row by row (casadi_plugins.row_shifted_hessian), 84.
+            "convexify_strategy": "row-shift",
             "max_iter": 1000,
             "tol_pr": 1e-6,
             "tol_du": 1e-6,
