@@ -212,6 +212,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         bar.set_postfix_str(
             f"t={row['t']:.1f}s solve={row['solve_time_s']:.2f}s "
             f"{row['normalized']}{' FALLBACK' if row['fallback'] else ''}"
+            + (f" ({row['solve']})" if row["solve"] in ("rescued", "replanned") else "")
         )
         bar.update(1)
         args.kept = (
@@ -242,7 +243,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(
         f"{sc.name}: final error {summary['final_error']:.4f}, position error "
         f"{summary['position_error']:.4f}, {summary['failed_steps']} failed steps, wall "
-        f"{run.wall_time_s:.1f} s (median step {summary['median_step_s']:.3f} s); wrote {out}/"
+        f"{run.wall_time_s:.1f} s (median step {summary['median_step_s']:.3f} s, p95 "
+        f"{summary['p95_step_s'] or 0:.3f} s)"
+        + (
+            f", {summary['rescued_steps']} rescued and {summary['replanned_steps']} replanned steps"
+            if args.mode == "rti"
+            else ""
+        )
+        + f"; wrote {out}/"
     )
     return 0
 

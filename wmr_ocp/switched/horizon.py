@@ -16,7 +16,9 @@ translated once; step ``j``
    over the steps.
 
 A failed, limited or non-finite solve does not end the run: the step falls back to the
-last good plan's interval and is flagged. An interrupt ends it: the interrupted solve is
+last good plan's interval and is flagged. In the real-time mode (``rti_backend``) a
+failed QP is first rescued by a converged solve, and a step after an environment event
+is solved to convergence (column ``solve``). An interrupt ends it: the interrupted solve is
 never applied. With ``out_dir``, ``steps.csv`` grows by a row as each step finishes and
 ``trajectory.csv`` (the plant so far, with each step's weights and status) grows by
 each step's samples, so a stopped run can be read up to where it stopped.
