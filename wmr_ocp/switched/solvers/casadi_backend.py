@@ -92,7 +92,12 @@ class CasadiBackend:
                 opts.setdefault("warm_start_init_point", "yes")
                 opts.setdefault("warm_start_bound_push", 1e-6)
                 opts.setdefault("warm_start_mult_bound_push", 1e-6)
-                opts.setdefault("mu_init", 1e-4)
+                # Near the solution the barrier starts small. Measured in the closed loop
+                # (cases 1-3, 80 steps, multistart:8 first plan): median IPOPT iterations
+                # per step 30 -> 9 with closed-loop costs within 0.2 % (1e-4: 30; 1e-5:
+                # 35; 1e-7: 22; 1e-6 with the adaptive mu strategy: 6, but case 2's cost
+                # +8.7 %).
+                opts.setdefault("mu_init", 1e-6)
         elif self.plugin == "bonmin":
             opts.setdefault("print_level", 0)
         if self.plugin == "sqpmethod":
