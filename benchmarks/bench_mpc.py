@@ -9,7 +9,10 @@ the robot moves: ``initial_plan_s``, counted apart); then
 * **rti**: every step exactly one SQP iteration (one QP, OSQP) from the previous
   primal-dual solution, the real-time iteration; a step whose QP fails or leaves the
   constraints violated above ``step_violation`` is *rescued* by a converged solve, and
-  a step after an environment event (case 3's detection) is *replanned* to convergence.
+  a step after an environment event (case 3's detection) is *replanned* to convergence;
+* **budget**: every step at most 15 IPOPT iterations, warm-started (a step that ends at
+  the cap is used if it brought the constraint violation down), rescued and replanned
+  as in rti.
 
 For each: the wall time of steps 1-79 (solve, plant and logging) over the 7.9 s of motion
 they stand for (target <= 1.0: real time), the median and 95th percentile of the step
@@ -71,7 +74,7 @@ def main() -> None:
     cases = ["case1", "case2", "case3"] if a.cases else ["case1"]
     for case in cases:
         sc = load_scenario(ROOT / f"models/{case}.toml")
-        res = {mode: loop(sc, mode, a.start) for mode in ("converged", "rti")}
+        res = {mode: loop(sc, mode, a.start) for mode in ("converged", "rti", "budget")}
         print(f"{case}: 80 steps, first plan with {a.start}")
         for mode, r in res.items():
             print(
@@ -83,11 +86,13 @@ def main() -> None:
                 f"{r['fallbacks']} fallbacks, {r['rescued']} rescued and {r['replanned']} "
                 "replanned steps"
             )
-        c, q = res["converged"], res["rti"]
-        print(
-            f"  rti / converged: cost {q['cost'] / c['cost']:.3f}, position error "
-            f"{q['position_error'] / c['position_error']:.3f} (target: within 10 %)"
-        )
+        c = res["converged"]
+        for mode in ("rti", "budget"):
+            q = res[mode]
+            print(
+                f"  {mode} / converged: cost {q['cost'] / c['cost']:.3f}, position error "
+                f"{q['position_error'] / c['position_error']:.3f} (target: within 10 %)"
+            )
 
 
 if __name__ == "__main__":

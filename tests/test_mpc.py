@@ -10,7 +10,7 @@ import pytest
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.config import MODES
-from wmr_ocp.hilare.mpc import ExactPlant, run_mpc
+from wmr_ocp.hilare.mpc import BUDGET_OPTIONS, ExactPlant, run_mpc
 from wmr_ocp.switched.solvers import solver_config
 
 STEPS = 6
@@ -173,5 +173,27 @@ def test_real_time_step_that_leaves_the_rows_violated_is_rescued(case1):
     )
     assert [r["solve"] for r in run.steps] == ["converged", "real_time", "rescued", "real_time"]
     assert not any(r["fallback"] for r in run.steps)
-    with pytest.raises(WmrOcpError, match="mode must be one of converged, rti"):
+    with pytest.raises(WmrOcpError, match="mode must be one of converged, rti, budget"):
         run_mpc(_short(case1), solver_config("ipopt"), mode="fast")
+
+
+def test_budget_mode_caps_the_iterations_of_every_step(case1):
+    """The budget mode: after the converged first step, at most BUDGET_OPTIONS["max_iter"]
+    warm IPOPT iterations per step; a step that ends at the cap is used when it brought
+    the constraint violation down (status iteration limit, judged acceptable)."""
+    run = run_mpc(
+        _short(case1),
+        solver_config("ipopt", warm_start=True),
+        steps=STEPS,
+        start="linear",
+        mode="budget",
+        solver_overrides=lambda j: {"max_iter": 2} if j == 2 else {},
+    )
+    rows = run.steps
+    assert rows[0]["solve"] == "converged" and rows[0]["iterations"] > BUDGET_OPTIONS["max_iter"]
+    for r in rows[1:]:
+        assert r["iterations"] <= BUDGET_OPTIONS["max_iter"] and not r["fallback"]
+    assert rows[2]["iterations"] == 2 and rows[2]["status"] == "Maximum_Iterations_Exceeded"
+    assert rows[2]["normalized"] == "acceptable" and rows[2]["solve"] == "real_time"
+    with pytest.raises(WmrOcpError, match="the budget mode needs a CasADi NLP solver"):
+        run_mpc(_short(case1), solver_config("pounce"), mode="budget")

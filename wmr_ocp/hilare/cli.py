@@ -247,7 +247,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"{summary['p95_step_s'] or 0:.3f} s)"
         + (
             f", {summary['rescued_steps']} rescued and {summary['replanned_steps']} replanned steps"
-            if args.mode == "rti"
+            if args.mode != "converged"
             else ""
         )
         + f"; wrote {out}/"

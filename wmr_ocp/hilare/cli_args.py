@@ -188,9 +188,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--steps", type=int, default=None, help="stop after this many steps")
     run.add_argument(
         "--mode",
-        choices=("rti", "converged"),
+        choices=("rti", "budget", "converged"),
         default="converged",
         help="rti: one SQP iteration per step after a converged first plan (real time); "
+        "budget: at most 15 warm-started iterations of --solver per step; "
         "converged: every step solved to convergence (default)",
     )
     run.add_argument("--out", default=None, help="output folder (default out/<scenario>-run)")

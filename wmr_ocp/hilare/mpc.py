@@ -25,13 +25,20 @@ from wmr_ocp.hilare.plant import HybridPlant, Segment
 from wmr_ocp.jsonout import dumps_json
 from wmr_ocp.switched.horizon import BASE_COLUMNS, ClosedLoopRun, run_closed_loop, step_frame
 from wmr_ocp.switched.solvers import SolverConfig, solver_config
+from wmr_ocp.switched.solvers.registry import REGISTRY
 from wmr_ocp.switched.starts import DEFAULT_START, StartStrategy
 
 STEP_COLUMNS = (*BASE_COLUMNS, *(f"alpha_{k}" for k in MODES))
 """The columns of ``steps.csv`` (a public interface)."""
 
-MODES_OF_LOOP = ("converged", "rti")
-"""How each MPC step is solved: to convergence, or by one real-time SQP iteration."""
+MODES_OF_LOOP = ("converged", "rti", "budget")
+"""How each MPC step is solved: to convergence, by one real-time SQP iteration, or by the
+loop's own NLP solver with an iteration budget."""
+
+BUDGET_OPTIONS = {"max_iter": 15, "budgeted": True}
+"""The NLP solver's options in the budget mode: at most this many iterations per step,
+and a step that used them all is judged by its constraint violation (as a real-time
+iteration is)."""
 
 RTI_OPTIONS = {"max_iter": 1, "min_iter": 1, "convexify_strategy": "regularize"}
 """The ``sqp`` solver's options in the real-time mode: exactly one QP per step.
@@ -205,7 +212,10 @@ def run_mpc(
     mode
         ``"converged"``: every step solved to convergence (warm-started); ``"rti"``:
         after the first step, one SQP iteration per step (the real-time iteration, the
-        ``sqp`` solver with ``max_iter = 1``).
+        ``sqp`` solver with ``max_iter = 1``); ``"budget"``: after the first step, at
+        most ``BUDGET_OPTIONS["max_iter"]`` iterations of ``solver`` per step, warm-started
+        (a step that ends at the budget is used if it brought the constraint violation
+        down, else rescued by a converged solve).
     """
     if sc.scheme != "midpoint":
         raise WmrOcpError(f"MPC needs the midpoint scheme (interval switching), got {sc.scheme!r}")
@@ -214,6 +224,13 @@ def run_mpc(
     rti = None
     if mode == "rti":
         rti = solver_config("sqp", RTI_OPTIONS, warm_start=True, local_files=False).backend()
+    elif mode == "budget":
+        if "budgeted" not in REGISTRY[solver.name].options:
+            raise WmrOcpError(
+                f"the budget mode needs a CasADi NLP solver (ipopt, uno, fatrop, sqp), "
+                f"got {solver.name!r}"
+            )
+        rti = type(solver)(solver.name, solver.options | BUDGET_OPTIONS, True).backend()
     m = build_wmr_model(sc)
     run = run_closed_loop(
         m,

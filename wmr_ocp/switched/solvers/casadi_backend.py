@@ -73,8 +73,12 @@ class CasadiBackend:
         self.name = name
         self.plugin = plugin
         self.options = dict(options)
-        # Ours, not the plugin's: compile the NLP's functions to C (see _nlpsol).
+        # Ours, not the plugin's: compile the NLP's functions to C (see _nlpsol); judge a
+        # solve that used all of max_iter by its step (budgeted_step: sqpmethod always,
+        # others when budgeted), with at most step_violation left.
         self.jit = bool(self.options.pop("jit", False))
+        self.budgeted = bool(self.options.pop("budgeted", plugin == "sqpmethod"))
+        self.step_violation = float(self.options.pop("step_violation", DEFAULT_STEP_VIOLATION))
         self.warm_start = warm_start
         self.disk_cache = disk_cache
         # Per model, a few entries by structure: the translation, the solver and the last
@@ -330,13 +334,14 @@ class CasadiBackend:
                 self._load_duals(model, tr, entry["lam_g"])
         iterations = stats.get("iter_count")
         if (
-            self.plugin == "sqpmethod"
+            self.budgeted
             and status == "Maximum_Iterations_Exceeded"
             and sol is not None
             and iterations == self.options.get("max_iter")
         ):
-            limit = self.options.get("step_violation", DEFAULT_STEP_VIOLATION)
-            normalized, error = budgeted_step(entry, args, sol, lbg, ubg, g_val, limit)
+            normalized, error = budgeted_step(
+                entry, args, sol, lbg, ubg, g_val, self.step_violation
+            )
         found = bonmin_log_numbers(log) if log else {}
         return SolveResult(
             solver=self.name,

@@ -91,7 +91,6 @@ def sqp_options(opts: dict, nlp: dict | None = None) -> dict:
     qp = opts.pop("qpsol", "osqp")
     qp_iter, qp_tol = opts.pop("qp_max_iter", 4000), opts.pop("qp_tol", 1e-6)
     polish = bool(opts.pop("qp_polish", False))
-    opts.pop("step_violation", None)  # ours: read by budgeted_step
     qp_opts = {
         "osqp": {
             "osqp": {

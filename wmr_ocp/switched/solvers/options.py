@@ -283,7 +283,6 @@ SQP_OPTIONS = {
     "qp_max_iter": _int(_INT32),
     "qp_tol": _num("(0, inf)"),
     "qp_polish": _BOOL,  # OSQP's solution polishing (an active-set refinement)
-    "step_violation": _num("(0, inf)"),  # ours: a real-time step's largest violation
 }
 # Fatrop 1.x of the casadi wheel: every name here is one that its C interface
 # (fatrop_ocp_c_option_type in OCPCInterface.cpp) accepts, each was tried on a solve
@@ -306,5 +305,7 @@ FATROP_OPTIONS = {
     "nlp_scaling_max_gradient": _num("[0, inf)"),
 }
 
-# Ours, for every solver in the casadi wheel: compile the NLP's functions to C.
-JIT_OPTION = {"jit": _BOOL}
+# Ours, for every solver in the casadi wheel: compile the NLP's functions to C; and judge
+# a solve that used all of max_iter by its step, with at most step_violation left (a
+# real-time or iteration-budgeted MPC step; sqp always does).
+CASADI_OPTIONS = {"jit": _BOOL, "budgeted": _BOOL, "step_violation": _num("(0, inf)")}

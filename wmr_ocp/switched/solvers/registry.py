@@ -31,9 +31,9 @@ from wmr_ocp.switched.solvers.nl_backend import PyomoBackend
 from wmr_ocp.switched.solvers.options import (
     BLOCKSQP_OPTIONS,
     BONMIN_OPTIONS,
+    CASADI_OPTIONS,
     FATROP_OPTIONS,
     IPOPT_OPTIONS,
-    JIT_OPTION,
     MINDTPY_OPTIONS,
     POUNCE_OPTIONS,
     RIPOPT_OPTIONS,
@@ -56,7 +56,7 @@ class SolverSpec:
 
 REGISTRY: dict[str, SolverSpec] = {
     "ipopt": SolverSpec(
-        "casadi", "ipopt", IPOPT_OPTIONS | JIT_OPTION, {"tol": 1e-8, "max_iter": 3000}
+        "casadi", "ipopt", IPOPT_OPTIONS | CASADI_OPTIONS, {"tol": 1e-8, "max_iter": 3000}
     ),
     "bonmin": SolverSpec("casadi", "bonmin", BONMIN_OPTIONS, {"algorithm": "B-BB"}),
     "bonmin_oa": SolverSpec("casadi", "bonmin", BONMIN_OPTIONS, {"algorithm": "B-OA"}),
@@ -72,20 +72,22 @@ REGISTRY: dict[str, SolverSpec] = {
     "uno": SolverSpec(
         "casadi",
         "uno",
-        UNO_OPTIONS | JIT_OPTION,
+        UNO_OPTIONS | CASADI_OPTIONS,
         {"preset": "ipopt", "primal_tolerance": 1e-8, "dual_tolerance": 1e-8, "logger": "SILENT"},
     ),
-    "blocksqp": SolverSpec("casadi", "blocksqp", BLOCKSQP_OPTIONS | JIT_OPTION, {"max_iter": 3000}),
+    "blocksqp": SolverSpec(
+        "casadi", "blocksqp", BLOCKSQP_OPTIONS | CASADI_OPTIONS, {"max_iter": 3000}
+    ),
     "fatrop": SolverSpec(
         "casadi",
         "fatrop",
-        FATROP_OPTIONS | JIT_OPTION,
+        FATROP_OPTIONS | CASADI_OPTIONS,
         {"tol": 1e-8, "max_iter": 3000, "nlp_scaling_max_gradient": DEFAULT_MAX_GRADIENT},
     ),
     "sqp": SolverSpec(
         "casadi",
         "sqpmethod",
-        SQP_OPTIONS | JIT_OPTION,
+        SQP_OPTIONS | CASADI_OPTIONS,
         {
             "qpsol": "osqp",
             # CasADi's "regularize" shifts the whole Hessian by a bound on its most
