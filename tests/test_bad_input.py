@@ -939,7 +939,7 @@ STUDY_CASES = [
     study(
         "method-option-pounce-mu",
         'name = "pounce"\nformulation = "embedded"\nsolver = "pounce"\n'
-        "options = { tol = 1e-8, max_iter = 3000 }",
+        "options = { tol = 1e-8, max_iter = 3000, max_wall_time = 60.0 }",
         'name = "pounce"\nformulation = "embedded"\nsolver = "pounce"\n'
         'options = { tol = 1e-8, mu_strategy = "fast" }',
         "method[1].options.mu_strategy",
