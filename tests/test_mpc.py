@@ -195,5 +195,5 @@ def test_budget_mode_caps_the_iterations_of_every_step(case1):
         assert r["iterations"] <= BUDGET_OPTIONS["max_iter"] and not r["fallback"]
     assert rows[2]["iterations"] == 2 and rows[2]["status"] == "Maximum_Iterations_Exceeded"
     assert rows[2]["normalized"] == "acceptable" and rows[2]["solve"] == "real_time"
-    with pytest.raises(WmrOcpError, match="the budget mode needs a CasADi NLP solver"):
+    with pytest.raises(WmrOcpError, match="the budget mode needs ipopt or sqp"):
         run_mpc(_short(case1), solver_config("pounce"), mode="budget")

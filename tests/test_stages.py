@@ -163,3 +163,17 @@ def test_every_fatrop_option_is_accepted_by_the_bundled_fatrop():
     cfg = solver_config("fatrop", overrides=opts, local_files=False)
     res, _ = solve_esocp(_one_third(4), cfg.backend())
     assert res.normalized == "optimal", (res.status, res.message)
+
+
+def test_multipliers_of_another_form_of_the_nlp_are_dropped():
+    """IPOPT's multipliers (plain NLP) do not fit Fatrop's stage-ordered NLP (copies and
+    gap rows): handed over, they are dropped, and the next start is primal."""
+    m = _one_third(6)
+    ipopt = solver_config("ipopt", warm_start=True, local_files=False).backend()
+    fatrop = solver_config("fatrop", warm_start=True, local_files=False).backend()
+    assert solve_esocp(m, ipopt)[0].success
+    fatrop.prepare(m)
+    fatrop.set_multipliers(m, ipopt.multipliers(m))
+    assert fatrop.multipliers(m) is None
+    ipopt.set_multipliers(m, ipopt.multipliers(m))
+    assert ipopt.multipliers(m) is not None

@@ -136,8 +136,11 @@ def run_summary(run: ClosedLoopRun, sc: Scenario) -> dict:
         "failed_steps": int(sum(bool(r["fallback"]) for r in run.steps)),
         "mode": run.mode,
         # The real-time mode's converged steps: a failed QP rescued, an event replanned.
-        "rescued_steps": int(sum(r.get("solve") == "rescued" for r in run.steps)),
-        "replanned_steps": int(sum(r.get("solve") == "replanned" for r in run.steps)),
+        # (Those that worked: a failed one falls back and is a failed step.)
+        "rescued_steps": int(sum(r["solve"] == "rescued" and not r["fallback"] for r in run.steps)),
+        "replanned_steps": int(
+            sum(r["solve"] == "replanned" and not r["fallback"] for r in run.steps)
+        ),
         # The cost (20)-(21) of what the plant did: exact torques, slip, terminal error.
         "closed_loop_cost": plant_cost(res, run.plant.segments, sc)["objective"],
         "median_step_s": float(np.median(times)),
@@ -225,10 +228,11 @@ def run_mpc(
     if mode == "rti":
         rti = solver_config("sqp", RTI_OPTIONS, warm_start=True, local_files=False).backend()
     elif mode == "budget":
-        if "budgeted" not in REGISTRY[solver.name].options:
+        # The solvers whose iteration cap is max_iter and whose capped status is IPOPT's
+        # Maximum_Iterations_Exceeded (Uno's cap is max_iterations, Fatrop counts one more).
+        if REGISTRY[solver.name].plugin not in ("ipopt", "sqpmethod"):
             raise WmrOcpError(
-                f"the budget mode needs a CasADi NLP solver (ipopt, uno, fatrop, sqp), "
-                f"got {solver.name!r}"
+                f"the budget mode needs ipopt or sqp as the solver, got {solver.name!r}"
             )
         rti = type(solver)(solver.name, solver.options | BUDGET_OPTIONS, True).backend()
     m = build_wmr_model(sc)

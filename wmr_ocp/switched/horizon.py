@@ -196,8 +196,8 @@ def _real_time_step(m, rti, converged, handed_over: list):
     """
     if not any(b is rti for b in handed_over):
         rti.prepare(m)
-        rti.set_multipliers(m, converged.multipliers(m))
-        handed_over.append(rti)
+        rti.set_multipliers(m, (handed_over[-1] if handed_over else converged).multipliers(m))
+        handed_over[:] = [rti]
     keep, lam = snapshot(m), rti.multipliers(m)
     res = rti.solve(m)
     if _good(res):
@@ -354,6 +354,11 @@ def run_closed_loop(
                 be = type(cfg)(cfg.name, cfg.options | extra, cfg.warm_start).backend()
             if real_time:
                 res, how = _real_time_step(m, be, backend, handed_over)
+                if be is not rti_backend and handed_over == [be]:
+                    # A one-off backend: the loop's own goes on from its multipliers.
+                    rti_backend.prepare(m)
+                    rti_backend.set_multipliers(m, be.multipliers(m))
+                    handed_over[:] = [rti_backend]
             elif last_good is None:
                 outcome = solve_with_start(m, be, formulation, c4, strategy)
                 res = outcome.result

@@ -414,5 +414,12 @@ class CasadiBackend:
     def set_multipliers(self, model, lam: tuple | None) -> None:
         """Put back multipliers from :meth:`multipliers` (a warm start uses them next)."""
         entry = (self._cache.get(model) or {}).get(structure_signature(model))
-        if entry is not None and lam is not None:
-            entry["lam_x"], entry["lam_g"] = lam[0].copy(), lam[1].copy()
+        if entry is None or lam is None:
+            return
+        tr = entry["tr"]
+        if lam[0].size != tr.x.numel() or lam[1].size != tr.g.numel():
+            # Another form of the model's NLP (fatrop's stage-ordered one has the copies
+            # and gap rows): those multipliers do not fit, so the next start is primal.
+            entry["lam_x"] = entry["lam_g"] = None
+            return
+        entry["lam_x"], entry["lam_g"] = lam[0].copy(), lam[1].copy()
