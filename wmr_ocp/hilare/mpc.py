@@ -35,6 +35,14 @@ MODES_OF_LOOP = ("converged", "rti", "budget")
 """How each MPC step is solved: to convergence, by one real-time SQP iteration, or by the
 loop's own NLP solver with an iteration budget."""
 
+WARM_STEP_OPTIONS = {"mu_init": 1e-6}
+"""IPOPT's options for the steps after the first (unless the solver's own set them).
+
+Warm-started next to the solution, the barrier starts small. Measured in the closed loop
+(cases 1-3, 80 steps, multistart:8 first plan): median IPOPT iterations per step 30 -> 9,
+closed-loop costs within 0.2 % and position errors within 4 % (mu_init 1e-4: 30; 1e-5:
+35; 1e-7: 22; 1e-6 with the adaptive mu strategy: 6, but case 2's cost +8.7 %)."""
+
 BUDGET_OPTIONS = {"max_iter": 15, "budgeted": True}
 """The NLP solver's options in the budget mode: at most this many iterations per step,
 and a step that used them all is judged by its constraint violation (as a real-time
@@ -173,6 +181,14 @@ def save_run(run: ClosedLoopRun, sc: Scenario, out: str | Path) -> tuple:
     return traj, ev, summary
 
 
+def _step_backend(solver: SolverConfig, extra: dict):
+    """A backend of ``solver`` with ``extra`` options for the steps after the first."""
+    opts = solver.options | extra
+    if REGISTRY[solver.name].plugin == "ipopt":
+        opts = WARM_STEP_OPTIONS | opts
+    return type(solver)(solver.name, opts, True).backend()
+
+
 def run_mpc(
     sc: Scenario,
     solver: SolverConfig,
@@ -224,17 +240,22 @@ def run_mpc(
         raise WmrOcpError(f"MPC needs the midpoint scheme (interval switching), got {sc.scheme!r}")
     if mode not in MODES_OF_LOOP:
         raise WmrOcpError(f"mode must be one of {', '.join(MODES_OF_LOOP)}, got {mode!r}")
-    rti = None
+    plugin = REGISTRY[solver.name].plugin
+    rti, label = None, "real_time"
     if mode == "rti":
         rti = solver_config("sqp", RTI_OPTIONS, warm_start=True, local_files=False).backend()
     elif mode == "budget":
         # The solvers whose iteration cap is max_iter and whose capped status is IPOPT's
         # Maximum_Iterations_Exceeded (Uno's cap is max_iterations, Fatrop counts one more).
-        if REGISTRY[solver.name].plugin not in ("ipopt", "sqpmethod"):
+        if plugin not in ("ipopt", "sqpmethod"):
             raise WmrOcpError(
                 f"the budget mode needs ipopt or sqp as the solver, got {solver.name!r}"
             )
-        rti = type(solver)(solver.name, solver.options | BUDGET_OPTIONS, True).backend()
+        rti = _step_backend(solver, BUDGET_OPTIONS)
+    elif plugin == "ipopt" and solver.warm_start:
+        # Converged steps after the first, warm IPOPT with its step options (a failed
+        # one is rescued by the first step's backend).
+        rti, label = _step_backend(solver, {}), "converged"
     m = build_wmr_model(sc)
     run = run_closed_loop(
         m,
@@ -253,6 +274,7 @@ def run_mpc(
         solver_overrides=solver_overrides,
         pin_past=pin_past,
         rti_backend=rti,
+        step_label=label,
     )
     run.mode = mode
     return run

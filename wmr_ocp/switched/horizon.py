@@ -36,7 +36,6 @@ field; the robot's exact hybrid plant is another.
 from __future__ import annotations
 
 import csv
-import math
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -48,7 +47,8 @@ import pyomo.environ as pyo
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.discretize import discretization, set_formulation
-from wmr_ocp.switched.points import clip_to_bounds, restore, snapshot
+from wmr_ocp.switched.points import clip_to_bounds
+from wmr_ocp.switched.realtime import good, one_off, real_time_step
 from wmr_ocp.switched.rounding import RunningRounding, duty_cycle_pieces
 from wmr_ocp.switched.solve import DEFAULT_C4
 from wmr_ocp.switched.starts import DEFAULT_START, StartRecord, parse_start, solve_with_start
@@ -175,46 +175,6 @@ class _TrajectoryLog:
             _write_trajectory(self.out, plant, steps, self.h, self.modes)
 
 
-def _good(res) -> bool:
-    return res.success and math.isfinite(res.objective)
-
-
-def _real_time_step(m, rti, converged, handed_over: list):
-    """One budgeted solve of ``rti`` (see :func:`run_closed_loop`). A backend not in
-    ``handed_over`` (the first real-time step after a converged one, or a one-off
-    backend) first gets ``converged``'s multipliers.
-
-    A failed QP is rescued: the model and the multipliers are put back, and ``converged``
-    solves the step from the last real-time iterate and its multipliers. Left to
-    itself, the next QP would start from the same stale point with the newer state,
-    and fail again (case 3 after its patch is detected: 36 failed steps in a row).
-
-    Returns
-    -------
-    (result, how)
-        ``how`` is ``"real_time"`` or ``"rescued"``.
-    """
-    if not any(b is rti for b in handed_over):
-        rti.prepare(m)
-        rti.set_multipliers(m, (handed_over[-1] if handed_over else converged).multipliers(m))
-        handed_over[:] = [rti]
-    keep, lam = snapshot(m), rti.multipliers(m)
-    res = rti.solve(m)
-    if _good(res):
-        return res, "real_time"
-    restore(m, keep)
-    converged.prepare(m)
-    converged.set_multipliers(m, lam)
-    rescue = converged.solve(m)
-    handed_over.clear()  # the next QP starts from the converged multipliers
-    if not _good(rescue):
-        restore(m, keep)
-        rti.set_multipliers(m, lam)
-        handed_over.append(rti)
-    rescue.message = f"real-time QP failed ({res.message}); rescued: {rescue.message}".strip()
-    return rescue, "rescued"
-
-
 def run_closed_loop(
     m: pyo.Block,
     backend,
@@ -233,6 +193,7 @@ def run_closed_loop(
     solver_overrides: Callable[[int], dict] | None = None,
     pin_past: bool = True,
     rti_backend=None,
+    step_label: str = "real_time",
 ) -> ClosedLoopRun:
     """Run the model's MPC against ``plant`` (see the module's text).
 
@@ -275,6 +236,9 @@ def run_closed_loop(
         reported one: the model changed, so the last linearization is of another
         problem) is solved to convergence. Only when that fails too does the step fall
         back to the last good plan.
+    step_label
+        The ``solve`` column of the steps ``rti_backend`` solves (``"converged"`` for
+        a backend that solves to convergence with other options than ``backend``).
     """
     if realization not in REALIZATIONS:
         raise WmrOcpError(f"realization must be 'duty_cycle' or 'sur', got {realization!r}")
@@ -346,14 +310,18 @@ def run_closed_loop(
                         for k, c in m.KU:
                             _pin(m.u[k, c, t], clip_to_bounds(m.u[k, c, t], 0.0))
             extra = solver_overrides(j) if solver_overrides is not None else None
-            real_time = rti_backend is not None and last_good is not None and not events
+            # After an event a real-time step is replanned; a converged one needs no care.
+            replan = bool(events) and step_label != "converged"
+            real_time = rti_backend is not None and last_good is not None and not replan
             how = "converged" if rti_backend is None or last_good is None else "replanned"
             be = rti_backend if real_time else backend
-            if extra:  # a one-off backend with other options (tests force failures so)
-                cfg = be.config
-                be = type(cfg)(cfg.name, cfg.options | extra, cfg.warm_start).backend()
+            rescuer = backend
+            if extra:  # one-off backends with other options (tests force failures so)
+                be = one_off(be, extra)
+                rescuer = one_off(backend, extra)
             if real_time:
-                res, how = _real_time_step(m, be, backend, handed_over)
+                res, how = real_time_step(m, be, rescuer, handed_over)
+                how = step_label if how == "real_time" else how
                 if be is not rti_backend and handed_over == [be]:
                     # A one-off backend: the loop's own goes on from its multipliers.
                     rti_backend.prepare(m)
@@ -372,7 +340,7 @@ def run_closed_loop(
                     be.set_multipliers(m, handed_over[-1].multipliers(m))
                     handed_over.clear()
                 res = be.solve(m)
-            ok = _good(res)
+            ok = good(res)
             if ok:
                 last_good = [interval_plan(m, i) for i in range(N)]
                 alpha, controls = last_good[j]

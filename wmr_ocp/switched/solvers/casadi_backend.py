@@ -16,7 +16,6 @@ violated one makes the result ``infeasible`` with the constraint's name, without
 from __future__ import annotations
 
 import time
-import warnings
 import weakref
 from collections import OrderedDict
 
@@ -36,7 +35,7 @@ from wmr_ocp.switched.solvers.casadi_plugins import (
     SQP_STATUS,
     UNO_STATUS,
     budgeted_step,
-    jit_options,
+    nlpsol,
     sqp_options,
 )
 from wmr_ocp.switched.solvers.output import bonmin_log_numbers, captured_output
@@ -96,12 +95,10 @@ class CasadiBackend:
                 opts.setdefault("warm_start_init_point", "yes")
                 opts.setdefault("warm_start_bound_push", 1e-6)
                 opts.setdefault("warm_start_mult_bound_push", 1e-6)
-                # Near the solution the barrier starts small. Measured in the closed loop
-                # (cases 1-3, 80 steps, multistart:8 first plan): median IPOPT iterations
-                # per step 30 -> 9 with closed-loop costs within 0.2 % (1e-4: 30; 1e-5:
-                # 35; 1e-7: 22; 1e-6 with the adaptive mu strategy: 6, but case 2's cost
-                # +8.7 %).
-                opts.setdefault("mu_init", 1e-6)
+                # 1e-6 suits a warm start next to the solution (the MPC steps set it:
+                # wmr_ocp.hilare.mpc.WARM_STEP_OPTIONS), but it doubles the iterations of
+                # the penalty continuation's warm solves (case 1's multistart:8: 23 -> 40 s).
+                opts.setdefault("mu_init", 1e-4)
         elif self.plugin == "bonmin":
             opts.setdefault("print_level", 0)
         if self.plugin == "sqpmethod":
@@ -138,19 +135,7 @@ class CasadiBackend:
         return str(stats.get("return_status", "unknown"))
 
     def _nlpsol(self, name: str, nlp: dict, opts: dict):
-        """``ca.nlpsol``, with the NLP's functions compiled to C when ``jit`` is set and a
-        C compiler is found (:func:`~.casadi_plugins.jit_options`); without one, or when
-        the compile fails, the NLP is evaluated by CasADi's virtual machine as usual, with
-        a warning."""
-        if self.jit:
-            extra, why = jit_options()
-            if extra:
-                try:
-                    return ca.nlpsol(name, self.plugin, nlp, {**opts, **extra})
-                except RuntimeError as exc:
-                    why = f"the compile failed ({str(exc).strip().splitlines()[-1]})"
-            warnings.warn(f"{self.name}: jit ignored: {why}", RuntimeWarning, stacklevel=3)
-        return ca.nlpsol(name, self.plugin, nlp, opts)
+        return nlpsol(name, self.plugin, nlp, opts, jit=self.jit, who=self.name)
 
     KEEP = 4
     """Structures kept per model (least recently used dropped first)."""

@@ -4,6 +4,7 @@ check of a budgeted (real-time) SQP step."""
 from __future__ import annotations
 
 import shutil
+import warnings
 
 import casadi as ca
 import numpy as np
@@ -176,3 +177,18 @@ def jit_options() -> tuple[dict, str]:
         "compiler": "shell",
         "jit_options": {"compiler": cc, "flags": ["-O1"], "verbose": False},
     }, ""
+
+
+def nlpsol(name: str, plugin: str, nlp: dict, opts: dict, jit: bool = False, who: str = ""):
+    """``ca.nlpsol``, with the NLP's functions compiled to C when ``jit`` is set and a C
+    compiler is found (:func:`jit_options`); without one, or when the compile fails, the
+    NLP is evaluated by CasADi's virtual machine as usual, with a warning."""
+    if jit:
+        extra, why = jit_options()
+        if extra:
+            try:
+                return ca.nlpsol(name, plugin, nlp, {**opts, **extra})
+            except RuntimeError as exc:
+                why = f"the compile failed ({str(exc).strip().splitlines()[-1]})"
+        warnings.warn(f"{who or plugin}: jit ignored: {why}", RuntimeWarning, stacklevel=4)
+    return ca.nlpsol(name, plugin, nlp, opts)
