@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import json
 
 import numpy as np
 import pandas as pd
@@ -12,6 +13,8 @@ from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.config import MODES
 from wmr_ocp.hilare.mpc import BUDGET_OPTIONS, ExactPlant, run_mpc
 from wmr_ocp.switched.solvers import solver_config
+
+from .conftest import MODELS
 
 STEPS = 6
 
@@ -197,3 +200,16 @@ def test_budget_mode_caps_the_iterations_of_every_step(case1):
     assert rows[2]["normalized"] == "acceptable" and rows[2]["solve"] == "real_time"
     with pytest.raises(WmrOcpError, match="the budget mode needs ipopt or sqp"):
         run_mpc(_short(case1), solver_config("pounce"), mode="budget")
+
+
+def test_cli_run_is_real_time_by_default(tmp_path):
+    """``wmr-ocp run`` with IPOPT uses the budget mode unless told otherwise."""
+    from wmr_ocp.hilare.cli import main
+
+    out = tmp_path / "run"
+    argv = ["run", str(MODELS / "case1.toml"), "--steps", "3", "--start", "linear"]
+    assert main([*argv, "--out", str(out), "--quiet", "--no-plot"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["mode"] == "budget" and s["failed_steps"] == 0
+    assert main([*argv, "--out", str(out), "--quiet", "--no-plot", "--mode", "converged"]) == 0
+    assert json.loads((out / "summary.json").read_text())["mode"] == "converged"

@@ -70,6 +70,8 @@ def test_closed_loop_of_a_problem_file(tmp_path):
     assert s["steps"] == 20 and s["failed_steps"] == 0 and s["translations"] == 1
     assert len(pd.read_csv(out / "steps.csv")) == 20
     assert (out / "closed_loop.png").stat().st_size > 0
+    # The robot's real-time modes are not a problem file's: a clear error, not ignored.
+    assert main([*args, "--quiet", "--mode", "rti"]) == 2
 
 
 @pytest.mark.parametrize(

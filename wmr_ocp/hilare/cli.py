@@ -184,11 +184,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from wmr_ocp.hilare.plots import animate_run, plot_closed_loop
     from wmr_ocp.switched.plots import save_figure
     from wmr_ocp.switched.solvers import solver_config
+    from wmr_ocp.switched.solvers.registry import REGISTRY
 
     positive_int_flag("--steps", args.steps, " (MPC steps)")
     positive_int_flag("--window", args.window, " (intervals)")
     start = start_flags(args, open_loop=False)
     if is_problem_file(args.scenario):
+        if args.mode not in (None, "converged"):
+            raise ConfigError(
+                "<command line>",
+                "--mode",
+                f"is {args.mode!r}; a problem file's closed loop solves every step to "
+                "convergence (the budget and rti modes are the robot's)",
+            )
         return run_problem_file(args, start)
     sc = load_scenario(args.scenario)
     if sc.scheme != "midpoint":
@@ -200,6 +208,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
     solver_flag(args.solver)
     cfg = solver_config(args.solver, warm_start=True)
+    if args.mode is None:  # real time where the solver allows it (see the README)
+        args.mode = "budget" if REGISTRY[cfg.name].plugin in ("ipopt", "sqpmethod") else "converged"
     out = out_dir_flag(args.out, f"out/{sc.name}-run")
     bar = tqdm(
         total=sc.N if args.steps is None else min(args.steps, sc.N),

@@ -188,11 +188,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--steps", type=int, default=None, help="stop after this many steps")
     run.add_argument(
         "--mode",
-        choices=("rti", "budget", "converged"),
-        default="converged",
-        help="rti: one SQP iteration per step after a converged first plan (real time); "
-        "budget: at most 15 warm-started iterations of --solver per step; "
-        "converged: every step solved to convergence (default)",
+        choices=("budget", "rti", "converged"),
+        default=None,
+        help="after a converged first plan: budget, at most 15 warm-started iterations of "
+        "--solver per step (real time; the default with ipopt and sqp); rti, one SQP "
+        "iteration per step; converged, every step to convergence (the default with other "
+        "solvers)",
     )
     run.add_argument("--out", default=None, help="output folder (default out/<scenario>-run)")
     run.add_argument(
