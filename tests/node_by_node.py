@@ -14,29 +14,8 @@ import pyomo.environ as pyo
 from pyomo.core.expr.numvalue import native_numeric_types
 
 from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.switched.solvers.exprdag import _UNARY
 from wmr_ocp.switched.solvers.translate import Translation, structure_signature
-
-_UNARY = {
-    "sin": ca.sin,
-    "cos": ca.cos,
-    "tan": ca.tan,
-    "asin": ca.asin,
-    "acos": ca.acos,
-    "atan": ca.atan,
-    "sinh": ca.sinh,
-    "cosh": ca.cosh,
-    "tanh": ca.tanh,
-    "asinh": ca.asinh,
-    "acosh": ca.acosh,
-    "atanh": ca.atanh,
-    "exp": ca.exp,
-    "log": ca.log,
-    "log10": ca.log10,
-    "sqrt": ca.sqrt,
-    "abs": ca.fabs,
-    "ceil": ca.ceil,
-    "floor": ca.floor,
-}
 
 
 class _Translator:

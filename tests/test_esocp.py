@@ -13,12 +13,12 @@ from wmr_ocp.errors import ConfigError, WmrOcpError
 from wmr_ocp.hilare.cli import main
 from wmr_ocp.hilare.config import MODES
 from wmr_ocp.hilare.controller import build_wmr_model, hilare_ocp, metrics
-from wmr_ocp.switched import Mode, SwitchedOCP, build_model, discretize, initialize_linear
+from wmr_ocp.switched import build_model, discretize, initialize_linear
 from wmr_ocp.switched.discretize import discretization
 from wmr_ocp.switched.solve import solve_esocp
 from wmr_ocp.switched.solvers import solver_config
 
-from .conftest import MODELS
+from .conftest import MODELS, one_third
 
 N_SMALL = 8
 
@@ -143,19 +143,7 @@ def test_second_switched_system_with_known_optimum(ipopt):
     """dz/dt = u (mode a, |u| <= 1) or -z (mode b); minimise the integral of z^2 from z0 = 1.
     Driving down at full speed beats the decay (1 - t >= e^-t fails only ... never on [0,1]
     for the cost): the optimum is mode a with u = -1, cost 1/3."""
-    ocp = SwitchedOCP(
-        states=("z",),
-        modes=(Mode("a", {"u": (-1.0, 1.0)}), Mode("b")),
-        vector_field=lambda m, k, t, z, u: [u["u"]] if k == "a" else [-z["z"]],
-        running_cost=lambda m, k, t, z, u: 0.0,
-        path_cost=lambda m, t, z: z["z"] ** 2,
-        z0=(1.0,),
-        T=1.0,
-        target=(None,),
-    )
-    m = build_model(ocp)
-    discretize(m, 20)
-    initialize_linear(m, z_end={"z": 1.0})
+    m = one_third(20)
     res, _ = solve_esocp(m, ipopt.backend())
     assert res.success
     h = 1.0 / 20

@@ -10,32 +10,14 @@ import pytest
 from wmr_ocp import load_scenario
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.controller import build_wmr_model
-from wmr_ocp.switched.discretize import discretization, discretize, initialize_linear
-from wmr_ocp.switched.problem import Mode, SwitchedOCP, build_model
+from wmr_ocp.switched.discretize import discretization
 from wmr_ocp.switched.solve import solve_esocp
 from wmr_ocp.switched.solvers import solver_config, translate
 from wmr_ocp.switched.solvers.options import FATROP_OPTIONS
 from wmr_ocp.switched.solvers.stages import pyomo_stages, stage_translation
 
 from .conftest import ROOT
-
-
-def _one_third(N: int = 20, scheme: str = "midpoint") -> pyo.ConcreteModel:
-    """tests/test_esocp.py's second switched system: optimum 1/3 - h^2/12 (midpoint)."""
-    ocp = SwitchedOCP(
-        states=("z",),
-        modes=(Mode("a", {"u": (-1.0, 1.0)}), Mode("b")),
-        vector_field=lambda m, k, t, z, u: [u["u"]] if k == "a" else [-z["z"]],
-        running_cost=lambda m, k, t, z, u: 0.0,
-        path_cost=lambda m, t, z: z["z"] ** 2,
-        z0=(1.0,),
-        T=1.0,
-        target=(None,),
-    )
-    m = build_model(ocp)
-    discretize(m, N, scheme)
-    initialize_linear(m, z_end={"z": 1.0})
-    return m
+from .conftest import one_third as _one_third
 
 
 def _case1(scheme: str, formulation: str) -> pyo.ConcreteModel:

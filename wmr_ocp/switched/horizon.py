@@ -318,7 +318,7 @@ def run_closed_loop(
             rescuer = backend
             if extra:  # one-off backends with other options (tests force failures so)
                 be = one_off(be, extra)
-                rescuer = one_off(backend, extra)
+                rescuer = one_off(backend, extra) if real_time else backend
             if real_time:
                 res, how = real_time_step(m, be, rescuer, handed_over)
                 how = step_label if how == "real_time" else how
