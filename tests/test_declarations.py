@@ -64,14 +64,14 @@ def test_bad_field_is_named(changes, message):
 @pytest.mark.parametrize(
     ("field", "message"),
     [
-        (lambda m, k, t, z, u: [z["v"]], r"mode 'up' returned 1 entries for 2 states"),
+        (lambda m, k, t, z, u: [z["v"]], r"mode 'up' at t = 0 returned 1 entries for 2 states"),
         (
             lambda m, k, t, z, u: [z["v"], 0.0, 1.0],
-            r"mode 'up' returned 3 entries for 2 states",
+            r"mode 'up' at t = 0 returned 3 entries for 2 states",
         ),
         (
             lambda m, k, t, z, u: {"x": z["v"], "v": 0.0},
-            r"mode 'up' must return a list of 2 entries .* got a dict",
+            r"mode 'up' at t = 0 returned .* \(a dict\); it must return a list of 2 entries",
         ),
     ],
 )

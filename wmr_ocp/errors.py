@@ -32,3 +32,13 @@ class ConfigError(WmrOcpError, ValueError):
         self.message = message
         where = f"{self.file}: key '{key}'" if key else self.file
         super().__init__(f"{where}: {message}")
+
+
+class UserCodeError(WmrOcpError):
+    """The user's own code failed: a problem file's ``problem()`` or a declaration's
+    function (``vector_field``, ``running_cost``, ...) raised, or returned a value the
+    toolkit cannot use.
+
+    The message names the function and the user's own line; when the user's function
+    raised, that exception is the ``__cause__``.
+    """

@@ -51,10 +51,12 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
     cfg = solver_for(args, warm=True)
     out = out_dir_flag(args.out, f"out/{Path(args.scenario).stem}-run")
     n = pf.N if args.steps is None else min(args.steps, pf.N)
-    bar = tqdm(total=n, unit="step", desc=f"{pf.name} MPC", disable=args.quiet)
+    bars = []  # the bar starts with the first step: an error before it is one line alone
 
     def progress(row):
-        bar.update(1)
+        if not bars:
+            bars.append(tqdm(total=n, unit="step", desc=f"{pf.name} MPC", disable=args.quiet))
+        bars[0].update(1)
         args.kept = f"kept {out}/steps.csv and {out}/trajectory.csv ({row['step'] + 1} steps)"
 
     s = run_problem(
@@ -68,7 +70,8 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
         plot=not args.no_plot,
         on_step=progress,
     )
-    bar.close()
+    for bar in bars:
+        bar.close()
     err = "" if s["final_error"] is None else f"final error {s['final_error']:.4g}, "
     print(
         f"{pf.name}: {err}{s['failed_steps']} failed steps, wall {s['wall_time_s']:.1f} s "

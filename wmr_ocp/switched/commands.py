@@ -165,9 +165,10 @@ def run_problem(
 ) -> dict:
     """The closed loop of a problem file against its own vector field; writes
     ``steps.csv``, ``trajectory.csv``, ``summary.json`` and ``closed_loop.png``."""
-    m = pf.build()
     ocp = pf.declaration()
-    plant = VectorFieldPlant(ocp)
+    with pf.user_code():  # a vector field the plant cannot evaluate is the file's error
+        plant = VectorFieldPlant(ocp)
+    m = pf.build()
     run = run_closed_loop(
         m,
         cfg.backend(),

@@ -30,6 +30,15 @@ import pyomo.dae as dae
 import pyomo.environ as pyo
 
 from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.switched.columns import column_collision, column_name_problem
+from wmr_ocp.switched.usercode import (
+    call,
+    cost_value,
+    keys_hint,
+    quiet_pyomo,
+    time_text,
+    vector_field_values,
+)
 
 VectorField = Callable[[pyo.ConcreteModel, str, object, dict, dict], Sequence]
 """``f(m, mode, t, z, u) -> [dz_s/dt for s in states]``; ``z`` and ``u`` map names to
@@ -123,25 +132,48 @@ def _finite(x) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
 
 
+def _sequence(name: str, value) -> tuple:
+    """A field that must be a list or tuple (a string is refused: ``states="xy"`` is not
+    the two states x and y)."""
+    if not isinstance(value, list | tuple):
+        raise _field_error(name, f"must be a list or tuple, got {value!r}")
+    return tuple(value)
+
+
 def _check_declaration(ocp: SwitchedOCP) -> None:
     """Every field of a declaration, with one clear error naming the field."""
-    states = tuple(ocp.states)
-    if not states or not all(isinstance(s, str) and s for s in states):
+    states = _sequence("states", ocp.states)
+    if not states:
         raise _field_error("states", f"must be a non-empty list of names, got {ocp.states!r}")
+    for s in states:
+        if problem := column_name_problem(s):
+            raise _field_error("states", f"a state name {problem}")
     dup = sorted({s for s in states if states.count(s) > 1})
     if dup:
         raise _field_error("states", f"names must be unique; repeated: {', '.join(dup)}")
-    if not ocp.modes or not all(isinstance(k, Mode) for k in ocp.modes):
-        raise _field_error("modes", "a switched problem needs at least one Mode")
-    names = [k.name for k in ocp.modes]
+    modes = ocp.modes if isinstance(ocp.modes, list | tuple) else ()
+    if not modes or not all(isinstance(k, Mode) for k in modes):
+        raise _field_error(
+            "modes",
+            f"a switched problem needs at least one Mode (a list of them), got {ocp.modes!r}",
+        )
+    for k in modes:
+        if problem := column_name_problem(k.name):
+            raise _field_error("modes", f"a mode name {problem}")
+    names = [k.name for k in modes]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise _field_error("modes", f"mode names must be unique; repeated: {', '.join(dup)}")
-    for k in ocp.modes:
-        if not isinstance(k.name, str) or not k.name:
-            raise _field_error("modes", f"a mode name must be a non-empty string, got {k.name!r}")
+    for k in modes:
+        if not isinstance(k.controls, dict):
+            raise _field_error(
+                f"modes[{k.name!r}].controls",
+                f"must be a dict {{name: (lb, ub)}}, got {k.controls!r}",
+            )
         for c, b in k.controls.items():
             where = f"modes[{k.name!r}].controls[{c!r}]"
+            if problem := column_name_problem(c):
+                raise _field_error(where, f"a control name {problem}")
             if not (isinstance(b, tuple | list) and len(b) == 2):
                 raise _field_error(where, f"bounds must be a pair (lb, ub), got {b!r}")
             lb, ub = b
@@ -150,18 +182,22 @@ def _check_declaration(ocp: SwitchedOCP) -> None:
                     raise _field_error(where, f"bounds must be finite numbers or None, got {b!r}")
             if lb is not None and ub is not None and lb > ub:
                 raise _field_error(where, f"lower bound {lb} is above upper bound {ub}")
+    if clash := column_collision(states, [(k.name, tuple(k.controls)) for k in modes]):
+        raise _field_error(*clash)
     for name in ("vector_field", "running_cost"):
         if not callable(getattr(ocp, name)):
             raise _field_error(name, "must be a function (m, mode, t, z, u) -> ...")
     for name in ("path_cost", "declare", "terminal_cost"):
         if getattr(ocp, name) is not None and not callable(getattr(ocp, name)):
             raise _field_error(name, "must be a function or None")
-    if len(ocp.z0) != len(states) or not all(_finite(v) for v in ocp.z0):
+    z0 = _sequence("z0", ocp.z0)
+    if len(z0) != len(states) or not all(_finite(v) for v in z0):
         raise _field_error("z0", f"needs {len(states)} finite numbers, got {ocp.z0!r}")
     if ocp.target is not None:
-        if len(ocp.target) != len(states):
-            raise _field_error("target", f"has {len(ocp.target)} entries for {len(states)} states")
-        if not all(v is None or _finite(v) for v in ocp.target):
+        target = _sequence("target", ocp.target)
+        if len(target) != len(states):
+            raise _field_error("target", f"has {len(target)} entries for {len(states)} states")
+        if not all(v is None or _finite(v) for v in target):
             raise _field_error("target", f"entries must be finite numbers or None: {ocp.target}")
     if not (_finite(ocp.T) and ocp.T > 0):
         raise _field_error("T", f"the horizon must be a finite number > 0, got {ocp.T!r}")
@@ -171,6 +207,15 @@ def _check_declaration(ocp: SwitchedOCP) -> None:
         raise _field_error(
             "terminal_weight", f"must be a finite number >= 0, got {ocp.terminal_weight!r}"
         )
+    _check_state_bounds(ocp, states)
+
+
+def _check_state_bounds(ocp: SwitchedOCP, states: tuple) -> None:
+    if ocp.state_bounds is not None and not isinstance(ocp.state_bounds, dict):
+        raise _field_error(
+            "state_bounds", f"must be a dict {{state: (lb, ub)}} or None, got {ocp.state_bounds!r}"
+        )
+    target = ocp.target if ocp.target is not None else (None,) * len(states)
     for s, b in (ocp.state_bounds or {}).items():
         if s not in states:
             raise _field_error("state_bounds", f"unknown state {s!r}; states: {', '.join(states)}")
@@ -180,10 +225,48 @@ def _check_declaration(ocp: SwitchedOCP) -> None:
             raise _field_error(f"state_bounds[{s!r}]", f"must be a pair (lb, ub), got {b!r}")
         if b[0] is not None and b[1] is not None and b[0] > b[1]:
             raise _field_error(f"state_bounds[{s!r}]", f"lower bound {b[0]} is above {b[1]}")
+        # z(0) = z0 and a hard target are equations: outside the bounds, no point is
+        # feasible, and a solver would only say "infeasible".
+        i = states.index(s)
+        if _clip(ocp.z0[i], b) != ocp.z0[i]:
+            raise _field_error(
+                "z0",
+                f"the initial value {ocp.z0[i]!r} of {s!r} is outside state_bounds[{s!r}] = "
+                f"{tuple(b)}: no trajectory could start there",
+            )
+        if ocp.terminal == "hard" and target[i] is not None and _clip(target[i], b) != target[i]:
+            raise _field_error(
+                "target",
+                f"the hard target {target[i]!r} of {s!r} is outside state_bounds[{s!r}] = "
+                f"{tuple(b)}: no trajectory could end there",
+            )
+
+
+def _clip(x: float, bounds) -> float:
+    lb, ub = bounds if bounds is not None else (None, None)
+    if lb is not None:
+        x = max(x, lb)
+    if ub is not None:
+        x = min(x, ub)
+    return x
 
 
 def build_model(ocp: SwitchedOCP) -> pyo.ConcreteModel:
-    """The embedded problem of ``ocp`` as a continuous-time Pyomo DAE model."""
+    """The embedded problem of ``ocp`` as a continuous-time Pyomo DAE model.
+
+    Raises
+    ------
+    UserCodeError
+        If one of the declaration's functions raises, or returns what is not a value
+        (the vector field: not a list of one value per state); the message names the
+        function, the exception and the user's line, and the user's exception is its
+        ``__cause__``.
+    """
+    with quiet_pyomo():
+        return _build(ocp)
+
+
+def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
     m = pyo.ConcreteModel(name="ESOCP")
     m.ocp = ocp  # the declaration travels with the model (plain attribute, not a component)
     m.t = dae.ContinuousSet(bounds=(0.0, float(ocp.T)))
@@ -194,15 +277,27 @@ def build_model(ocp: SwitchedOCP) -> pyo.ConcreteModel:
     m.KU = pyo.Set(initialize=pairs, dimen=2, ordered=True)
 
     sb = dict(ocp.state_bounds or {})
-    m.z = pyo.Var(m.S, m.t, initialize=0.0, bounds=lambda m, s, t: sb.get(s, (None, None)))
+    z0 = dict(zip(ocp.states, ocp.z0, strict=True))
+    # Every value starts inside its bounds (Pyomo warns, W1002, once per point and
+    # process about one outside them): the states at z0, the controls at 0, clipped.
+    m.z = pyo.Var(
+        m.S,
+        m.t,
+        initialize=lambda m, s, t: _clip(float(z0[s]), sb.get(s)),
+        bounds=lambda m, s, t: sb.get(s, (None, None)),
+    )
     m.dz = dae.DerivativeVar(m.z, wrt=m.t)
     # The state at which vector fields and running costs are evaluated: z itself, except
     # under the midpoint rule, which points it at each interval's midpoint average.
     m.zc = pyo.Expression(m.S, m.t, rule=lambda m, s, t: m.z[s, t])
     m.alpha = pyo.Var(m.K, m.t, bounds=(0.0, 1.0), initialize=1.0 / len(ocp.modes))
-    m.u = pyo.Var(m.KU, m.t, bounds=lambda m, k, c, t: bounds[(k, c)], initialize=0.0)
+    m.u = pyo.Var(
+        m.KU,
+        m.t,
+        bounds=lambda m, k, c, t: bounds[(k, c)],
+        initialize=lambda m, k, c, t: _clip(0.0, bounds[(k, c)]),
+    )
 
-    z0 = dict(zip(ocp.states, ocp.z0, strict=True))
     target = ocp.target if ocp.target is not None else (None,) * len(ocp.states)
     m.z0 = pyo.Param(m.S, initialize=z0, mutable=True)
     m.z_target = pyo.Param(
@@ -215,7 +310,7 @@ def build_model(ocp: SwitchedOCP) -> pyo.ConcreteModel:
     fixed = [s for s, v in zip(ocp.states, target, strict=True) if v is not None]
 
     if ocp.declare is not None:
-        ocp.declare(m)
+        call("SwitchedOCP.declare", ocp.declare, m)
 
     def zmap(m, t):
         return {s: m.zc[s, t] for s in m.S}
@@ -226,24 +321,12 @@ def build_model(ocp: SwitchedOCP) -> pyo.ConcreteModel:
     # One call of the vector field per mode and time point: its entries then share the
     # subexpressions they have in common (sin(theta), friction laws ...).
     fields: dict = {}
-    n = len(ocp.states)
+    index = {s: i for i, s in enumerate(ocp.states)}
 
     def f_rule(m, k, s, t):
         if (k, t) not in fields:
-            f = ocp.vector_field(m, k, t, zmap(m, t), umap(m, k, t))
-            if isinstance(f, dict) or not isinstance(f, list | tuple):
-                raise _field_error(
-                    "vector_field",
-                    f"mode {k!r} must return a list of {n} entries in the order of the "
-                    f"states {list(ocp.states)}, got a {type(f).__name__}",
-                )
-            if len(f) != n:
-                raise _field_error(
-                    "vector_field",
-                    f"mode {k!r} returned {len(f)} entries for {n} states {list(ocp.states)}",
-                )
-            fields[(k, t)] = list(f)
-        return fields[(k, t)][list(m.S).index(s)]
+            fields[(k, t)] = vector_field_values(ocp, m, k, t, zmap(m, t), umap(m, k, t))
+        return fields[(k, t)][index[s]]
 
     m.f = pyo.Expression(m.K, m.S, m.t, rule=f_rule)
     m.rhs = pyo.Expression(
@@ -262,9 +345,15 @@ def build_model(ocp: SwitchedOCP) -> pyo.ConcreteModel:
 
     def running_rule(m, t):
         z = zmap(m, t)
-        e = sum(m.alpha[k, t] * ocp.running_cost(m, k, t, z, umap(m, k, t)) for k in m.K)
+        e = 0.0
+        for k in m.K:
+            u = umap(m, k, t)
+            where, keys = f"mode {k!r} at {time_text(t)}", keys_hint(z, u)
+            f0 = cost_value("running_cost", ocp.running_cost, where, m, k, t, z, u, key_hint=keys)
+            e = e + m.alpha[k, t] * f0
         if ocp.path_cost is not None:
-            e = e + ocp.path_cost(m, t, z)
+            where = f"at {time_text(t)}"
+            e = e + cost_value("path_cost", ocp.path_cost, where, m, t, z, key_hint=keys_hint(z))
         return e
 
     m.running = pyo.Expression(m.t, rule=running_rule)
@@ -275,10 +364,11 @@ def build_model(ocp: SwitchedOCP) -> pyo.ConcreteModel:
 
     m.terminal_cost = pyo.Expression(rule=terminal_rule)
     tf = m.t.last()
+    z_T = {s: m.z[s, tf] for s in m.S}
     m.mayer = pyo.Expression(
         expr=0.0
         if ocp.terminal_cost is None
-        else ocp.terminal_cost(m, {s: m.z[s, tf] for s in m.S})
+        else cost_value("terminal_cost", ocp.terminal_cost, "", m, z_T, key_hint=keys_hint(z_T))
     )
     if ocp.terminal == "hard":
         m.terminal_con = pyo.Constraint(

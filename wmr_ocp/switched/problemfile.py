@@ -20,18 +20,22 @@ check of the file names the file and the key.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import inspect
 import math
 import sys
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pyomo.environ as pyo
 
-from wmr_ocp.errors import ConfigError
+from wmr_ocp.errors import ConfigError, UserCodeError
 from wmr_ocp.limits import intervals_problem
 from wmr_ocp.switched.discretize import SCHEMES, discretize, initialize_linear
 from wmr_ocp.switched.problem import SwitchedOCP, build_model
+from wmr_ocp.switched.usercode import call, defined_at, exception_text, quiet_pyomo, user_frame
 
 META_KEYS = ("name", "N", "scheme", "published", "rtol", "source")
 
@@ -67,16 +71,45 @@ class ProblemFile:
     source: str = ""
 
     def declaration(self) -> SwitchedOCP:
-        """A fresh declaration from the file's ``problem()``."""
-        return _load_module(self.path).problem()
+        """A fresh declaration from the file's ``problem()``.
+
+        Raises
+        ------
+        UserCodeError
+            If ``problem()`` raises (its declaration's own checks too), naming the file
+            and the line.
+        """
+        module = _load_module(self.path)
+        with self.user_code():
+            return call("problem()", module.problem)
 
     def build(self, N: int | None = None, scheme: str | None = None) -> pyo.ConcreteModel:
         """The declaration built, discretized (the file's N and scheme by default) and
-        started on the straight line (free targets: the initial value)."""
-        m = build_model(self.declaration())
-        discretize(m, self.N if N is None else N, self.scheme if scheme is None else scheme)
+        started on the straight line (free targets: the initial value).
+
+        Raises
+        ------
+        UserCodeError
+            If a function of the declaration raises or returns what is not a value (at
+            any point of the grid), naming the file, the function and the line.
+        """
+        ocp = self.declaration()
+        with self.user_code(), quiet_pyomo():
+            m = build_model(ocp)
+            discretize(m, self.N if N is None else N, self.scheme if scheme is None else scheme)
         initialize_linear(m)
         return m
+
+    @contextlib.contextmanager
+    def user_code(self) -> Iterator[None]:
+        """A block that runs the file's code: an error in it names the file first (the
+        user's exception stays the cause)."""
+        try:
+            yield
+        except UserCodeError as exc:
+            if str(exc).startswith(f"{self.path}: "):
+                raise
+            raise UserCodeError(f"{self.path}: {exc}") from (exc.__cause__ or exc)
 
 
 def _load_module(path: Path):
@@ -89,8 +122,25 @@ def _load_module(path: Path):
     module = importlib.util.module_from_spec(spec)
     try:
         spec.loader.exec_module(module)
+    except SystemExit as exc:  # exit 0 would end the command as if it had done its work
+        where = user_frame(exc)
+        raise ConfigError(
+            path,
+            "",
+            f"calls sys.exit({exc.code!r}) on import"
+            + (f" (at {where})" if where else "")
+            + "; a problem file defines problem() and META and leaves the running to "
+            "wmr-ocp",
+        ) from exc
     except Exception as exc:  # the user's file: say what went wrong in it, in one line
-        raise ConfigError(path, "", f"fails on import: {type(exc).__name__}: {exc}") from None
+        where = user_frame(exc)
+        raise ConfigError(
+            path,
+            "",
+            f"fails on import: {exception_text(exc)}" + (f" (at {where})" if where else ""),
+        ) from exc
+    # A KeyboardInterrupt stays one: the command ends with status 130 ("interrupted"), as
+    # a Ctrl-C during the import would.
     sys.modules[name] = module
     return module
 
@@ -124,6 +174,7 @@ def load_problem(path: str | Path) -> ProblemFile:
     module = _load_module(path)
     if not callable(getattr(module, "problem", None)):
         raise ConfigError(path, "problem", "must be a function problem() -> SwitchedOCP")
+    _check_signature(path, module.problem)
     meta = getattr(module, "META", None)
     if not isinstance(meta, dict):
         raise ConfigError(path, "META", f"must be a dict with the keys {', '.join(META_KEYS)}")
@@ -161,7 +212,27 @@ def load_problem(path: str | Path) -> ProblemFile:
     ocp = pf.declaration()
     if not isinstance(ocp, SwitchedOCP):
         raise ConfigError(path, "problem", f"must return a SwitchedOCP, got {type(ocp).__name__}")
+    # The continuous-time model calls every function of the declaration at t = 0 and T:
+    # an error in them is said now, before any output (a few ms; the grid comes later).
+    with pf.user_code():
+        build_model(ocp)
     return pf
+
+
+def _check_signature(path: Path, fn) -> None:
+    """``problem`` must be callable without arguments."""
+    try:
+        inspect.signature(fn).bind()
+    except TypeError:
+        at = defined_at(fn)
+        raise ConfigError(
+            path,
+            "problem",
+            f"must take no arguments (problem() -> SwitchedOCP), it is problem"
+            f"{inspect.signature(fn)}" + (f" (defined at {at})" if at else ""),
+        ) from None
+    except ValueError:  # no signature to read (a builtin): calling it will tell
+        pass
 
 
 def build_problem(path: str, N: int | None = None, scheme: str | None = None):

@@ -6,24 +6,33 @@ active mode ``k`` exactly as declared (adaptive Runge-Kutta, ``scipy.integrate.s
 one piece of the schedule after the other. It is also the check of a rounded schedule:
 the switched trajectory of a sum-up-rounded plan, without the discretization's error.
 
-The vector field is read from the Pyomo expressions of the declaration (the builder's
-``m.f[mode, state, t]`` at one time point), translated once into a CasADi function of
-the state, the mode's controls and the model's Params. So the vector field must not
-depend on the time index itself (an autonomous system), which holds for the builder's
-declarations unless ``vector_field`` reads ``t``.
+The vector field is read from the Pyomo expressions of the declaration, translated once
+into a CasADi function of the state, the mode's controls and the model's Params. A field
+that reads its time argument ``t`` is evaluated at the plant's own time: the plant calls
+``vector_field`` with ``t`` a mutable Pyomo Param (a parameter of the CasADi function,
+set at every evaluation), after checking that this gives the builder's values at the
+points of a small grid. A field that depends on ``t`` in a way a Param cannot stand for
+(an ``if`` on ``t``, ``math.sin(t)``, ``pyo.value(t)``) is refused in one line, since
+evaluating it at one time for every time would integrate another system.
+
+Samples are recorded every ``sample_dt`` (by default ``T / 2000``, so that the log has the
+same size whatever the horizon's scale) and at the end of every piece.
 """
 
 from __future__ import annotations
 
-import casadi as ca
+import math
+
 import numpy as np
-import pyomo.environ as pyo
 from scipy.integrate import solve_ivp
 
 from wmr_ocp.errors import WmrOcpError
-from wmr_ocp.switched.discretize import discretize
-from wmr_ocp.switched.problem import SwitchedOCP, build_model
-from wmr_ocp.switched.solvers.exprdag import ExprGraph
+from wmr_ocp.limits import samples_problem
+from wmr_ocp.switched.problem import SwitchedOCP
+from wmr_ocp.switched.vftranslate import translate_fields as _translate
+
+SAMPLES_PER_HORIZON = 2000
+"""Samples of the default spacing over the declaration's horizon (``T / 2000``)."""
 
 
 class VectorFieldPlant:
@@ -38,7 +47,18 @@ class VectorFieldPlant:
     rtol, atol
         Tolerances of the integration.
     sample_dt
-        Spacing of the recorded samples (the pieces' ends are always recorded).
+        Spacing of the recorded samples (the pieces' ends are always recorded); by
+        default ``T / 2000``.
+
+    Raises
+    ------
+    WmrOcpError
+        For a ``sample_dt`` that is not a finite number > 0, or that would log more than
+        :data:`wmr_ocp.limits.MAX_SAMPLES` samples over the horizon.
+    UserCodeError
+        For a vector field that depends on ``t`` in a way the plant cannot evaluate at
+        its own time (and for the errors :func:`~wmr_ocp.switched.problem.build_model`
+        reports).
     """
 
     def __init__(
@@ -47,33 +67,18 @@ class VectorFieldPlant:
         z0=None,
         rtol: float = 1e-9,
         atol: float = 1e-10,
-        sample_dt: float = 0.01,
+        sample_dt: float | None = None,
     ) -> None:
-        m = build_model(ocp)
-        discretize(m, 1, "backward_euler")  # z itself is the evaluation state here
-        t1 = m.t.last()
-        self._f, self._controls = {}, {}
-        graph = ExprGraph()
-        z_ids = [graph.add(m.z[s, t1]) for s in m.S]
-        parts = {}  # mode -> (ids of its controls, ids of its vector field)
-        for k in m.K:
-            cs = [c for kk, c in m.KU if kk == k]
-            u_ids = [graph.add(m.u[k, c, t1]) for c in cs]
-            parts[k] = (u_ids, [graph.add(m.f[k, s, t1]) for s in m.S])
-            self._controls[k] = cs
-        x = ca.SX.sym("x", len(graph.variables))
-        p = ca.SX.sym("p", len(graph.parameters))
-        # The states and controls are entries of x (or of p, if fixed): the inputs below.
-        values = graph.build(x, p, z_ids + [i for u, f in parts.values() for i in u + f])
-        z, at = values[: len(z_ids)], len(z_ids)
-        for k, (u_ids, f_ids) in parts.items():
-            u = values[at : at + len(u_ids)] if u_ids else ca.SX(0, 1)
-            at += len(u_ids)
-            self._f[k] = ca.Function(f"f_{k}", [z, u, p], [values[at : at + len(f_ids)]])
-            at += len(f_ids)
-        self._p = np.array([pyo.value(q) for q in graph.parameters], dtype=float)
-        self.states = tuple(m.S)
-        self.modes = tuple(m.K)
+        T = float(ocp.T)
+        if sample_dt is None:
+            sample_dt = T / SAMPLES_PER_HORIZON
+        elif not (isinstance(sample_dt, int | float) and 0 < sample_dt < math.inf):
+            raise WmrOcpError(f"sample_dt must be a finite number > 0 [s], got {sample_dt!r}")
+        if problem := samples_problem(T, sample_dt):
+            raise WmrOcpError(f"VectorFieldPlant over the horizon T: {problem}")
+        self._f, self._controls, self._p, self._t_at = _translate(ocp)
+        self.states = tuple(ocp.states)
+        self.modes = tuple(k.name for k in ocp.modes)
         self.rtol, self.atol, self.sample_dt = rtol, atol, sample_dt
         self.t = 0.0
         self.z = np.array(ocp.z0 if z0 is None else z0, dtype=float)
@@ -82,6 +87,12 @@ class VectorFieldPlant:
         self._t = [0.0]
         self._z = [self.z.copy()]
         self._mode: list[str | None] = [None]
+
+    def _params(self, t: float) -> np.ndarray:
+        """The Params' values, with the time at ``t`` for a field that reads it."""
+        if self._t_at is not None:
+            self._p[self._t_at] = t
+        return self._p
 
     def state(self) -> np.ndarray:
         """The current state, in the declaration's order."""
@@ -98,8 +109,10 @@ class VectorFieldPlant:
             f = self._f[mode]
 
             def rhs(_t, y, f=f, u=u):
-                return np.asarray(f(y, u, self._p)).ravel()
+                return np.asarray(f(y, u, self._params(_t))).ravel()
 
+            if problem := samples_problem(t1 - t0, self.sample_dt):
+                raise WmrOcpError(f"piece [{t0}, {t1}] of mode {mode}: {problem}")
             n = max(1, int(np.ceil((t1 - t0) / self.sample_dt)))
             grid = np.linspace(t0, t1, n + 1)
             sol = solve_ivp(rhs, (t0, t1), self.z, t_eval=grid, rtol=self.rtol, atol=self.atol)
