@@ -106,16 +106,17 @@ def one_line(text: str, limit: int = MAX_MESSAGE) -> str:
     return text if len(text) <= limit else text[: limit - 3].rstrip() + "..."
 
 
-def exception_text(exc: BaseException) -> str:
-    """``Type: message`` of an exception, in one line (Pyomo's paragraphs as one sentence
-    and what to write instead)."""
+def exception_text(exc: BaseException, hint: bool = True) -> str:
+    """``Type: message`` of an exception, in one line (Pyomo's paragraphs as their first
+    sentence and, with ``hint``, what to write instead)."""
     if isinstance(exc, SyntaxError) and exc.msg:
         message = exc.msg
     else:
         message = str(exc)
-    for start, hint in _HINTS:
+    for start, advice in _HINTS:
         if message.startswith(start):
-            message = f"{message.splitlines()[0].rstrip('.')}; {hint}"
+            message = message.splitlines()[0].rstrip(".")
+            message += f"; {advice}" if hint else ""
             break
     message = one_line(message)
     return f"{type(exc).__name__}: {message}" if message else type(exc).__name__

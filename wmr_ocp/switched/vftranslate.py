@@ -25,7 +25,12 @@ from wmr_ocp.errors import UserCodeError
 from wmr_ocp.switched.discretize import discretize
 from wmr_ocp.switched.problem import SwitchedOCP, build_model
 from wmr_ocp.switched.solvers.exprdag import ExprGraph
-from wmr_ocp.switched.usercode import quiet_pyomo, vector_field_values
+from wmr_ocp.switched.usercode import (
+    exception_text,
+    quiet_pyomo,
+    user_frame,
+    vector_field_values,
+)
 
 CHECK_INTERVALS = 3
 """Intervals of the grid the field is compared on (its 4 points: 0, T/3, 2T/3, T)."""
@@ -146,16 +151,21 @@ def _agree(f, g, samples, p, t_at=None, t=None) -> bool:
 
 
 def _time_error(ocp: SwitchedOCP, k: str, param_error: UserCodeError | None) -> UserCodeError:
-    if param_error is not None:
-        why = f"called with t a Pyomo Param: {param_error}"
+    """The line that refuses a field that changes with t in a way a Param cannot take."""
+    cause = param_error.__cause__ if param_error is not None else None
+    if cause is not None:
+        where = user_frame(cause)
+        why = f"it raised {exception_text(cause, hint=False)}" + (f" (at {where})" if where else "")
+    elif param_error is not None:  # it returned what is not a value
+        why = str(param_error).split(" with t a Pyomo Param ", 1)[-1]
     else:
         why = (
-            "with t a Pyomo Param it gives other values than with t a number (does it "
-            "read the value of t in Python, as pyo.value(t) or float(t) do?)"
+            "it gives other values than with t a number (it reads the value of t in "
+            "Python, as pyo.value(t) and float(t) do)"
         )
     return UserCodeError(
         f"SwitchedOCP.vector_field: mode {k!r} changes with t, and the closed-loop plant "
-        f"cannot evaluate it at its own time ({why}); write the dependence on t with "
-        "Pyomo's functions (pyo.sin(t), pyo.Expr_if(t <= 1, a, b)), or make the time a "
-        "state (dtau/dt = 1)"
+        "cannot evaluate it at its own time: called with t a Pyomo Param (a parameter the "
+        f"plant sets), {why}; write the dependence on t with Pyomo's functions (pyo.sin(t), "
+        "pyo.Expr_if(t <= 1, a, b)), or make the time a state (dtau/dt = 1)"
     )
