@@ -93,11 +93,11 @@ def test_second_study_on_one_folder_is_a_clear_error(tmp_path, capsys):
     path = _study(tmp_path, [2], EMBEDDED)
     out = tmp_path / "out"
     with folder_lock(out):
-        with pytest.raises(WmrOcpError, match="another study is running on"):
+        with pytest.raises(WmrOcpError, match="another command is running on"):
             run_study(load_study(path), out, workers=1, executor="serial")
         assert main(["study", str(path), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "another study is running" in err[0]
+    assert len(err) == 1 and "another command is running on" in err[0]
     # Released with the block: the study runs now.
     assert run_study(load_study(path), out, workers=1, executor="serial").executed == 1
 

@@ -100,9 +100,10 @@ def test_closed_loop_of_a_users_problem(tmp_path):
     x, v = plant.state()
     assert x == pytest.approx(1.0, abs=0.05) and v == pytest.approx(0.0, abs=0.1)
     steps = pd.read_csv(tmp_path / "steps.csv")
+    # The public columns first, in their order; the applied controls follow.
     assert list(steps.columns) == [
         "step", "t", "status", "normalized", "iterations", "solve_time_s", "objective",
-        "fallback", "solve", "alpha_gear1", "alpha_gear2", "alpha_brake",
+        "fallback", "solve", "alpha_gear1", "alpha_gear2", "alpha_brake", "u_gear1", "u_gear2",
     ]  # fmt: skip
     traj = pd.read_csv(tmp_path / "trajectory.csv")
     assert traj["t"].max() == pytest.approx(3.0) and "solve_status" in traj

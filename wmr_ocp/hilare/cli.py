@@ -11,7 +11,6 @@ Sub-commands:
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -34,6 +33,7 @@ from wmr_ocp.hilare.cli_problem import run_problem_file, solve_problem_file
 from wmr_ocp.hilare.config import load_scenario
 from wmr_ocp.jsonout import dumps_json
 from wmr_ocp.limits import intervals_problem, samples_problem
+from wmr_ocp.outdir import output_folder, write_csv, write_text
 from wmr_ocp.switched.problemfile import is_problem_file
 
 
@@ -56,34 +56,26 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             "--sample-dt"
         )
     out = out_dir_flag(args.out, f"out/{sc.name}-simulate")
-    t0 = time.perf_counter()
-    res = simulate(
-        sc.robot,
-        sc.plant_friction,
-        sc.z0,
-        constant(args.mode, args.u1, args.u2, duration),
-        PlantOptions(sample_dt=args.sample_dt),
-    )
-    wall = time.perf_counter() - t0
-    res.save(out)
-    summary = json.loads((out / "summary.json").read_text())
-    summary |= {
-        "scenario": sc.name,
-        "mode": args.mode,
-        "u1": args.u1,
-        "u2": args.u2,
-        "duration": duration,
-        "wall_time_s": wall,
-    }
-    (out / "summary.json").write_text(dumps_json(summary) + "\n")
-    if not args.no_plot:
-        fig, _ = plot_simulation(
-            res.to_frame(),
-            res.events_frame(),
+    with output_folder(out, "wmr-ocp simulate"):
+        t0 = time.perf_counter()
+        res = simulate(
+            sc.robot,
             sc.plant_friction,
-            title=f"{sc.name}: open loop, mode {args.mode}, u = ({args.u1:g}, {args.u2:g}) N m",
+            sc.z0,
+            constant(args.mode, args.u1, args.u2, duration),
+            PlantOptions(sample_dt=args.sample_dt),
         )
-        save_figure(fig, out / "simulation.png")
+        wall = time.perf_counter() - t0
+        if not args.no_plot:
+            fig, _ = plot_simulation(
+                res.to_frame(),
+                res.events_frame(),
+                sc.plant_friction,
+                title=f"{sc.name}: open loop, mode {args.mode}, u = ({args.u1:g}, {args.u2:g}) N m",
+            )
+            save_figure(fig, out / "simulation.png")
+        extra = {"scenario": sc.name, "mode": args.mode, "u1": args.u1, "u2": args.u2}
+        res.save(out, extra | {"duration": duration, "wall_time_s": wall})
     print(f"simulated {duration:g} s of {sc.name} in {wall:.3f} s wall; wrote {out}/")
     for e in res.events:
         print(f"  t = {e.t:9.6f} s  wheel {e.wheel}: {e.from_} -> {e.to}")
@@ -113,6 +105,18 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
 
 def _solve_scenario(args: argparse.Namespace, strategy) -> int:
+
+    sc = load_scenario(args.scenario)
+    cfg = solver_for(args)
+    formulation = args.formulation or sc.formulation
+    if args.integer and formulation != "hard":
+        raise WmrOcpError("--integer solves the hard state equations; drop --formulation penalty")
+    out = out_dir_flag(args.out, f"out/{sc.name}-solve")
+    with output_folder(out, "wmr-ocp solve"):
+        return _solve_into(args, strategy, sc, cfg, formulation, out)
+
+
+def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
     import functools
 
     from wmr_ocp.hilare.controller import build_wmr_model, metrics, solution_table
@@ -121,12 +125,6 @@ def _solve_scenario(args: argparse.Namespace, strategy) -> int:
     from wmr_ocp.switched.discretize import discretization
     from wmr_ocp.switched.plots import save_figure
 
-    sc = load_scenario(args.scenario)
-    cfg = solver_for(args)
-    formulation = args.formulation or sc.formulation
-    if args.integer and formulation != "hard":
-        raise WmrOcpError("--integer solves the hard state equations; drop --formulation penalty")
-    out = out_dir_flag(args.out, f"out/{sc.name}-solve")
     t0 = time.perf_counter()
     m = build_wmr_model(sc, N=args.N, scheme=args.scheme)
     disc = discretization(m)
@@ -146,7 +144,6 @@ def _solve_scenario(args: argparse.Namespace, strategy) -> int:
         on_start=start_printer(disc.N),
     )
     res.metrics = metrics(m)
-    out.mkdir(parents=True, exist_ok=True)
     summary = res.to_dict() | {
         "scenario": sc.name,
         "N": disc.N,
@@ -157,9 +154,8 @@ def _solve_scenario(args: argparse.Namespace, strategy) -> int:
         "stages": [s.to_dict() for s in stages],
         **part,
     }
-    (out / "summary.json").write_text(dumps_json(summary) + "\n")
     df = solution_table(m, sc)
-    df.to_csv(out / "solution.csv", index=False, float_format="%.10g")
+    write_csv(out / "solution.csv", df)
     if not args.no_plot:
         fig, _ = plot_plan(
             df,
@@ -168,6 +164,7 @@ def _solve_scenario(args: argparse.Namespace, strategy) -> int:
             f"{disc.scheme}); J = {res.objective:.5g}",
         )
         save_figure(fig, out / "plan.png")
+    write_text(out / "summary.json", dumps_json(summary) + "\n")  # last: the run finished
     print(
         f"{res.status}: objective {res.objective:.6g}, terminal error "
         f"{res.metrics['terminal_error']:.4f}, max defect {res.metrics['max_defect']:.2e}, "
@@ -178,11 +175,6 @@ def _solve_scenario(args: argparse.Namespace, strategy) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from wmr_ocp.hilare.mpc import run_mpc, save_run
-    from wmr_ocp.hilare.plots import animate_run, plot_closed_loop
-    from wmr_ocp.switched.plots import save_figure
     from wmr_ocp.switched.solvers import solver_config
     from wmr_ocp.switched.solvers.registry import REGISTRY
 
@@ -211,6 +203,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.mode is None:  # real time where the solver allows it (see the README)
         args.mode = "budget" if REGISTRY[cfg.name].plugin in ("ipopt", "sqpmethod") else "converged"
     out = out_dir_flag(args.out, f"out/{sc.name}-run")
+    with output_folder(out, "wmr-ocp run"):
+        return _run_into(args, sc, cfg, start, out)
+
+
+def _run_into(args, sc, cfg, start, out) -> int:
+    from tqdm import tqdm
+
+    from wmr_ocp.hilare.mpc import run_mpc, run_tables, save_run
+    from wmr_ocp.hilare.plots import animate_run, plot_closed_loop
+    from wmr_ocp.switched.plots import save_figure
+
     bar = tqdm(
         total=sc.N if args.steps is None else min(args.steps, sc.N),
         unit="step",
@@ -242,7 +245,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         mode=args.mode,
     )
     bar.close()
-    traj, ev, summary = save_run(run, sc, out)
+    traj, ev = run_tables(run, sc)
     if not args.no_plot:
         fig, _ = plot_closed_loop(
             traj, ev, sc.plant_friction, title=f"{sc.name}: hybrid MPC against the exact plant"
@@ -250,6 +253,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         save_figure(fig, out / "closed_loop.png")
     if args.gif:
         animate_run(traj, out / "closed_loop.gif", sc.plant_friction, L=sc.robot.L)
+    _, _, summary = save_run(run, sc, out, tables=(traj, ev))  # summary.json last
     print(
         f"{sc.name}: final error {summary['final_error']:.4f}, position error "
         f"{summary['position_error']:.4f}, {summary['failed_steps']} failed steps, wall "
@@ -262,7 +266,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
         + f"; wrote {out}/"
     )
-    return 0
+    # Every step fell back (no plan was ever usable): the run is not a result.
+    return 1 if summary["failed_steps"] == summary["steps"] else 0
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
@@ -333,9 +338,10 @@ COMMANDS = {"simulate": _cmd_simulate, "solve": _cmd_solve, "run": _cmd_run, "st
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``wmr-ocp`` console script.
 
-    Exit status: 0 done, 1 a solve that did not succeed, 2 bad input (one line naming
-    the file or flag and the key), 130 interrupted by SIGINT or SIGTERM (the message says
-    what was kept; an interrupted solve is never stored or applied).
+    Exit status: 0 done, 1 a solve that did not succeed or a fault of the disk or the
+    output folder (one line naming the path), 2 bad input (one line naming the file or
+    flag and the key), 130 interrupted by SIGINT or SIGTERM (the message says what was
+    kept; an interrupted solve is never stored or applied).
     """
     args = build_parser().parse_args(argv)
     args.kept = "nothing was written"
@@ -344,7 +350,11 @@ def main(argv: list[str] | None = None) -> int:
             return COMMANDS[args.command](args)
         except WmrOcpError as exc:
             print(f"wmr-ocp: error: {exc}", file=sys.stderr)
-            return 2
+            return getattr(exc, "exit_status", 2)
+        except OSError as exc:  # a fault of the disk or of a file outside our checks
+            where = f"{exc.filename}: " if exc.filename else ""
+            print(f"wmr-ocp: error: {where}{exc.strerror or exc}", file=sys.stderr)
+            return 1
         except KeyboardInterrupt:
             print(f"wmr-ocp: interrupted; {args.kept}", file=sys.stderr)
             return 130

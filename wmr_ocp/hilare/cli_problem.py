@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 
 from wmr_ocp.hilare.cli_args import out_dir_flag, solver_for, start_printer
+from wmr_ocp.outdir import output_folder
 from wmr_ocp.switched.problemfile import load_problem
 
 
@@ -18,26 +19,29 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
     cfg = solver_for(args)
     out = out_dir_flag(args.out, f"out/{Path(args.scenario).stem}-solve")
     workers = args.workers or (min(2, os.cpu_count() or 1) if strategy.starts > 1 else 1)
-    print(f"solving {pf.name} with {cfg.name} ({'integer' if args.integer else 'relaxed'}) ...")
-    s = solve_problem(
-        pf,
-        cfg,
-        out,
-        N=args.N,
-        scheme=args.scheme,
-        formulation=args.formulation or "hard",
-        strategy=strategy,
-        workers=workers,
-        integer=args.integer,
-        plot=not args.no_plot,
-        on_start=start_printer(args.N or pf.N),
-    )
+    with output_folder(out, "wmr-ocp solve"):
+        print(f"solving {pf.name} with {cfg.name} ({'integer' if args.integer else 'relaxed'}) ...")
+        s = solve_problem(
+            pf,
+            cfg,
+            out,
+            N=args.N,
+            scheme=args.scheme,
+            formulation=args.formulation or "hard",
+            strategy=strategy,
+            workers=workers,
+            integer=args.integer,
+            plot=not args.no_plot,
+            on_start=start_printer(args.N or pf.N),
+        )
     pub = s["published"]["integer" if args.integer else "relaxed"]
     said = f"{s['status']}: objective {s['objective']}"
     if pub is not None and "relative_error" in s:
         said += f" (published {pub:.6g}, relative error {s['relative_error']:.1e})"
     if "switched_objective" in s:
-        said += f"; sum-up rounded: {s['switched_objective']:.6g}, {s['switches']} switches"
+        said += (
+            f"; sum-up rounded: {s['switched_objective']:.6g}, {s['switched_switches']} switches"
+        )
     print(f"{said}; wrote {out}/")
     return 0 if s["success"] else 1
 
@@ -51,27 +55,28 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
     cfg = solver_for(args, warm=True)
     out = out_dir_flag(args.out, f"out/{Path(args.scenario).stem}-run")
     n = pf.N if args.steps is None else min(args.steps, pf.N)
-    bar = tqdm(total=n, unit="step", desc=f"{pf.name} MPC", disable=args.quiet)
+    with output_folder(out, "wmr-ocp run"):
+        bar = tqdm(total=n, unit="step", desc=f"{pf.name} MPC", disable=args.quiet)
 
-    def progress(row):
-        bar.update(1)
-        args.kept = f"kept {out}/steps.csv and {out}/trajectory.csv ({row['step'] + 1} steps)"
+        def progress(row):
+            bar.update(1)
+            args.kept = f"kept {out}/steps.csv and {out}/trajectory.csv ({row['step'] + 1} steps)"
 
-    s = run_problem(
-        pf,
-        cfg,
-        out,
-        steps=args.steps if args.steps is None else min(args.steps, pf.N),
-        window=args.window,
-        realization=args.realization,
-        strategy=start,
-        plot=not args.no_plot,
-        on_step=progress,
-    )
-    bar.close()
+        s = run_problem(
+            pf,
+            cfg,
+            out,
+            steps=args.steps if args.steps is None else min(args.steps, pf.N),
+            window=args.window,
+            realization=args.realization,
+            strategy=start,
+            plot=not args.no_plot,
+            on_step=progress,
+        )
+        bar.close()
     err = "" if s["final_error"] is None else f"final error {s['final_error']:.4g}, "
     print(
         f"{pf.name}: {err}{s['failed_steps']} failed steps, wall {s['wall_time_s']:.1f} s "
         f"(median step {s['median_step_s']:.3f} s); wrote {out}/"
     )
-    return 0
+    return 1 if s["failed_steps"] == s["steps"] else 0  # no step had a usable plan

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -23,12 +24,17 @@ from wmr_ocp.hilare.config import MODES, STATE_NAMES, Scenario
 from wmr_ocp.hilare.controller import build_wmr_model, detection_slot, plant_cost
 from wmr_ocp.hilare.plant import HybridPlant, Segment
 from wmr_ocp.jsonout import dumps_json
+from wmr_ocp.outdir import write_csv, write_text
 from wmr_ocp.switched.horizon import BASE_COLUMNS, ClosedLoopRun, run_closed_loop, step_frame
 from wmr_ocp.switched.solvers import SolverConfig, solver_config
 from wmr_ocp.switched.solvers.registry import REGISTRY
 from wmr_ocp.switched.starts import DEFAULT_START, StartStrategy
 
-STEP_COLUMNS = (*BASE_COLUMNS, *(f"alpha_{k}" for k in MODES))
+STEP_COLUMNS = (
+    *BASE_COLUMNS,
+    *(f"alpha_{k}" for k in MODES),
+    *(f"u{i}_{k}" for k in MODES for i in (1, 2) if k[i - 1] == "p"),
+)
 """The columns of ``steps.csv`` (a public interface)."""
 
 MODES_OF_LOOP = ("converged", "rti", "budget")
@@ -43,10 +49,10 @@ Warm-started next to the solution, the barrier starts small. Measured in the clo
 closed-loop costs within 0.2 % and position errors within 4 % (mu_init 1e-4: 30; 1e-5:
 35; 1e-7: 22; 1e-6 with the adaptive mu strategy: 6, but case 2's cost +8.7 %)."""
 
-BUDGET_OPTIONS = {"max_iter": 15, "budgeted": True}
-"""The NLP solver's options in the budget mode: at most this many iterations per step,
-and a step that used them all is judged by its constraint violation (as a real-time
-iteration is)."""
+BUDGET_OPTIONS = {"max_iter": 15}
+"""The NLP solver's options in the budget mode: at most this many iterations per step
+(a step that used them all is judged by its constraint violation, as a real-time
+iteration is: the backend is made with ``capped_step``)."""
 
 RTI_OPTIONS = {"max_iter": 1, "min_iter": 1, "convexify_strategy": "regularize"}
 """The ``sqp`` solver's options in the real-time mode: exactly one QP per step.
@@ -117,7 +123,7 @@ def run_tables(run: ClosedLoopRun, sc: Scenario):
     import pandas as pd
 
     res = run.plant.result()
-    traj = step_frame(res.to_frame(), run.steps, sc.h, MODES)
+    traj = step_frame(res.to_frame(), run.steps, MODES)
     ev = res.events_frame()
     env = [(t, "", what, name, "environment") for t, what, name in run.environment]
     for e in res.surface_events:  # entered / left, as environment events too
@@ -165,28 +171,30 @@ def run_summary(run: ClosedLoopRun, sc: Scenario) -> dict:
     }
 
 
-def save_run(run: ClosedLoopRun, sc: Scenario, out: str | Path) -> tuple:
-    """Write ``trajectory.csv``, ``events.csv`` and ``summary.json`` of a finished run.
+def save_run(run: ClosedLoopRun, sc: Scenario, out: str | Path, tables=None) -> tuple:
+    """Write ``trajectory.csv``, ``events.csv`` and ``summary.json`` (last) of a finished
+    run, each atomically; ``tables`` are :func:`run_tables` of the run if made already.
 
     Returns
     -------
     (trajectory, events, summary)
     """
     out = Path(out)
-    traj, ev = run_tables(run, sc)
-    traj.to_csv(out / "trajectory.csv", index=False, float_format="%.10g")
-    ev.to_csv(out / "events.csv", index=False, float_format="%.10g")
+    traj, ev = run_tables(run, sc) if tables is None else tables
+    write_csv(out / "trajectory.csv", traj)
+    write_csv(out / "events.csv", ev)
     summary = run_summary(run, sc)
-    (out / "summary.json").write_text(dumps_json(summary) + "\n")
+    write_text(out / "summary.json", dumps_json(summary) + "\n")
     return traj, ev, summary
 
 
-def _step_backend(solver: SolverConfig, extra: dict):
-    """A backend of ``solver`` with ``extra`` options for the steps after the first."""
+def _step_backend(solver: SolverConfig, extra: dict, capped: bool = False):
+    """A backend of ``solver`` with ``extra`` options for the steps after the first
+    (``capped``: a step that ends at its iteration limit is a real-time step)."""
     opts = solver.options | extra
     if REGISTRY[solver.name].plugin == "ipopt":
         opts = WARM_STEP_OPTIONS | opts
-    return type(solver)(solver.name, opts, True).backend()
+    return replace(solver, options=opts, warm_start=True, capped_step=capped).backend()
 
 
 def run_mpc(
@@ -243,7 +251,10 @@ def run_mpc(
     plugin = REGISTRY[solver.name].plugin
     rti, label = None, "real_time"
     if mode == "rti":
-        rti = solver_config("sqp", RTI_OPTIONS, warm_start=True, local_files=False).backend()
+        rti = replace(
+            solver_config("sqp", RTI_OPTIONS, warm_start=True, local_files=False),
+            capped_step=True,
+        ).backend()
     elif mode == "budget":
         # The solvers whose iteration cap is max_iter and whose capped status is IPOPT's
         # Maximum_Iterations_Exceeded (Uno's cap is max_iterations, Fatrop counts one more).
@@ -251,7 +262,7 @@ def run_mpc(
             raise WmrOcpError(
                 f"the budget mode needs ipopt or sqp as the solver, got {solver.name!r}"
             )
-        rti = _step_backend(solver, BUDGET_OPTIONS)
+        rti = _step_backend(solver, BUDGET_OPTIONS, capped=True)
     elif plugin == "ipopt" and solver.warm_start:
         # Converged steps after the first, warm IPOPT with its step options (a failed
         # one is rescued by the first step's backend).

@@ -14,6 +14,7 @@ import pandas as pd
 
 from wmr_ocp.hilare.config import MODES
 from wmr_ocp.hilare.friction import FrictionMap
+from wmr_ocp.outdir import atomic
 from wmr_ocp.switched.plots import pyplot
 
 MODE_COLORS = {"pp": "#4c72b0", "pb": "#55a868", "bp": "#c44e52", "bb": "#8172b2"}
@@ -329,7 +330,7 @@ def animate_run(
         return trail, body, w1, w2, label
 
     anim = FuncAnimation(fig, update, frames=frames, blit=True)
-    path = Path(path)
-    anim.save(path, writer=PillowWriter(fps=fps))
-    plt.close(fig)
-    return path
+    try:
+        return atomic(path, lambda tmp: anim.save(tmp, writer=PillowWriter(fps=fps)))
+    finally:
+        plt.close(fig)

@@ -21,6 +21,7 @@ import numpy as np
 import pyomo.environ as pyo
 
 from wmr_ocp.jsonout import dumps_json
+from wmr_ocp.outdir import write_csv, write_text
 from wmr_ocp.switched.discretize import discretization, set_mode_domain
 from wmr_ocp.switched.horizon import run_closed_loop
 from wmr_ocp.switched.plots import plot_solution, save_figure
@@ -133,7 +134,7 @@ def solve_problem(
     if ref is not None and res.success:
         summary["relative_error"] = abs(res.objective - ref) / abs(ref)
     out.mkdir(parents=True, exist_ok=True)
-    sol.to_dataframe().to_csv(out / "solution.csv", index=False, float_format="%.10g")
+    write_csv(out / "solution.csv", sol.to_dataframe())
     if plot:
         title = f"{pf.name}: N = {disc.N}, {disc.scheme}, {part['mode_domain']}"
         fig, _ = plot_solution(sol, title=f"{title}; J = {res.objective:.6g}")
@@ -141,13 +142,15 @@ def solve_problem(
     if not integer and res.success:
         # A switched schedule from the relaxed solution: sum-up rounding, then the rest
         # solved again (a simulation when the problem has no continuous controls).
+        # (``switches`` stays the relaxed solution's, as in every other summary.)
         switched, _, switches = round_and_resolve(m, cfg.backend(), formulation)
         summary |= {
             "switched_objective": switched.objective,
             "switched_status": switched.status,
-            "switches": switches,
+            "switched_success": switched.success,
+            "switched_switches": switches,
         }
-    (out / "summary.json").write_text(dumps_json(summary) + "\n")
+    write_text(out / "summary.json", dumps_json(summary) + "\n")  # last: the run finished
     return summary
 
 
@@ -198,11 +201,13 @@ def run_problem(
         "start_strategy": run.start_strategy,
         "starts": [r.to_dict() for r in run.starts],
     }
-    (out / "summary.json").write_text(dumps_json(summary) + "\n")
     if plot:
-        sol = Solution.from_model(m)
-        fig, _ = plot_solution(
-            sol, title=f"{pf.name}: closed loop (dotted) and last plan", closed_loop=plant.frame()
-        )
+        # What was applied (each step's weights and controls, the plant's states), not
+        # the last plan, whose past intervals are pinned and say nothing of the run.
+        frame = plant.frame()
+        applied = Solution.from_closed_loop(frame, run.steps, run.grid, m.K, m.KU)
+        title = f"{pf.name}: closed loop, the applied schedule and the plant (dotted)"
+        fig, _ = plot_solution(applied, title=title, closed_loop=frame)
         save_figure(fig, out / "closed_loop.png")
+    write_text(out / "summary.json", dumps_json(summary) + "\n")  # last: the run finished
     return summary

@@ -20,6 +20,7 @@ defect, (26)); :func:`set_formulation` switches between them.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,11 @@ _COLLOCATION = {
     "radau2": ("LAGRANGE-RADAU", 2),
     "radau3": ("LAGRANGE-RADAU", 3),
 }
+
+
+MIN_COLLOCATION_STEP = 1e-4
+"""Shortest interval of a collocation scheme: Pyomo DAE rounds the collocation points to
+6 decimals, which moves them by up to 0.5 % of an interval this long."""
 
 
 def _weights(tau: list[float]) -> np.ndarray:
@@ -140,6 +146,15 @@ def discretize(m: pyo.ConcreteModel, N: int, scheme: str = "midpoint") -> pyo.Co
     ncp = 1
     bounds_before = _state_bounds(m)
     names_before = {c.local_name for c in m.component_objects(descend_into=False)}
+    _exact_grid(m, int(N))
+    h = (m.t.last() - m.t.first()) / N
+    if scheme in _COLLOCATION and h < MIN_COLLOCATION_STEP:
+        raise WmrOcpError(
+            f"scheme {scheme!r} needs intervals of at least {MIN_COLLOCATION_STEP:g} "
+            f"(T = {m.t.last():g}, N = {N}: {h:.3g}): Pyomo DAE places the collocation "
+            "points inside an interval to 6 decimals; use 'midpoint' or 'backward_euler', "
+            "fewer intervals, or rescale time"
+        )
     if scheme in _COLLOCATION:
         name, ncp = _COLLOCATION[scheme]
         tf = pyo.TransformationFactory("dae.collocation")
@@ -163,6 +178,8 @@ def discretize(m: pyo.ConcreteModel, N: int, scheme: str = "midpoint") -> pyo.Co
         (fe[j], fe[j + 1], tuple(t for t in colloc if fe[j] < t <= fe[j + 1]))
         for j in range(len(fe) - 1)
     )
+    tau = _tau(m, scheme)
+    _check_points(m, elements, len(tau), scheme)
     cset = set(colloc)
     # The mode sum at the first point of each interval only: alpha is constant on an
     # interval (its interpolation equations tie the other points), so more mode sums
@@ -176,11 +193,12 @@ def discretize(m: pyo.ConcreteModel, N: int, scheme: str = "midpoint") -> pyo.Co
                 if (s, t) in m.ode:
                     m.ode[s, t].deactivate()
 
-    # Quadrature over each interval with the scheme's own points.
+    # Quadrature over each interval with the scheme's own points, from their exact
+    # positions tau in [0, 1] (Pyomo DAE rounds the points of the set to 6 decimals).
     quad = []
+    weights = _weights(tau)
     for a, b, pts in elements:
-        w = _weights([(t - a) / (b - a) for t in pts]) * (b - a)
-        quad.extend(zip(pts, w.tolist(), strict=True))
+        quad.extend(zip(pts, (weights * (b - a)).tolist(), strict=True))
     switchable = scheme == "midpoint"
     m.t.get_discretization_info()["switched"] = Discretization(
         N=int(N),
@@ -208,6 +226,60 @@ def discretize(m: pyo.ConcreteModel, N: int, scheme: str = "midpoint") -> pyo.Co
     info["switched_builder_names"] = info.get("switched_builder_names", frozenset()) | added
     set_formulation(m, "hard")
     return m
+
+
+def _exact_grid(m, N: int) -> None:
+    """Put the exact interval boundaries ``t_j = t_0 + j (T - t_0) / N`` into the time set.
+
+    Left to itself, Pyomo DAE adds the boundaries rounded to 6 decimals
+    (``pyomo.dae.misc.generate_finite_elements``): the intervals of T = 8, N = 30 are then
+    0.266667 and 0.266666 long, the closed loop and its plant disagree by a microsecond
+    at every step, and a horizon of 1e-9 collapses to 2 points. Given the points, Pyomo
+    keeps them (it only adds points when the set has fewer than N + 1) and rounds only
+    the collocation points inside an interval, which are indices: the collocation
+    equations use the exact positions tau (and so does the cost quadrature here).
+    """
+    t = m.t
+    t0, t1 = float(t.first()), float(t.last())
+    if len(t) != 2:
+        raise WmrOcpError(
+            f"the time set has {len(t) - 2} points of its own between {t0:g} and {t1:g}; "
+            "discretize() makes N equal intervals: build a new model with build_model()"
+        )
+    points = [t0 + (t1 - t0) * j / N for j in range(1, N)]
+    if len(set(points) | {t0, t1}) != N + 1 or not all(
+        a < b for a, b in itertools.pairwise([t0, *points, t1])
+    ):
+        raise WmrOcpError(
+            f"a horizon of {t1 - t0:g} cannot be cut into N = {N} intervals that floating "
+            "point tells apart; rescale time (for example to seconds of another unit)"
+        )
+    for p in points:
+        t.add(p)
+    t._fe = sorted(t)  # where Pyomo keeps its finite elements (as it sets them itself)
+    t.set_changed(True)
+
+
+def _tau(m, scheme: str) -> list[float]:
+    """The collocation points of one interval as fractions of it (exact, not rounded)."""
+    if scheme not in _COLLOCATION:
+        return [1.0]  # the midpoint rule and backward Euler: the interval's end
+    info = m.t.get_discretization_info()
+    return [float(x) for x in info["tau_points"] if x != 0]
+
+
+def _check_points(m, elements, ncolloc: int, scheme: str) -> None:
+    """Every interval holds its collocation points: Pyomo DAE rounds the points inside an
+    interval to 6 decimals, and skips one that rounds onto a point it has, so on an
+    interval shorter than a few microseconds they merge or leave the interval."""
+    for a, b, pts in elements:
+        if len(pts) != ncolloc:
+            raise WmrOcpError(
+                f"scheme {scheme!r} on intervals of {b - a:.3g} (T = {m.t.last():g}, "
+                f"N = {len(elements)}): Pyomo DAE places collocation points to 6 decimals, "
+                f"so the {ncolloc} points of an interval cannot be told apart; use "
+                "'midpoint' or 'backward_euler', fewer intervals, or rescale time"
+            )
 
 
 def _state_bounds(m) -> dict:

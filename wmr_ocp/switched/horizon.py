@@ -35,8 +35,9 @@ field; the robot's exact hybrid plant is another.
 
 from __future__ import annotations
 
+import contextlib
 import csv
-import os
+import io
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -46,6 +47,7 @@ import numpy as np
 import pyomo.environ as pyo
 
 from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.outdir import LineLog, write_csv
 from wmr_ocp.switched.discretize import discretization, set_formulation
 from wmr_ocp.switched.points import clip_to_bounds
 from wmr_ocp.switched.realtime import good, one_off, real_time_step
@@ -66,7 +68,8 @@ BASE_COLUMNS = (
     "fallback",
     "solve",
 )
-"""The first columns of ``steps.csv``; ``alpha_<mode>`` (the applied weights) follow.
+"""The first columns of ``steps.csv``; ``alpha_<mode>`` (the applied weights) and
+``<control>_<mode>`` (the applied controls) follow.
 ``solve`` says how the step was solved: ``converged``; ``real_time`` (one QP);
 ``rescued`` (the QP failed, a converged solve took over); ``replanned`` (an environment
 event changed the model, so the real-time mode solved this step to convergence)."""
@@ -92,6 +95,10 @@ class ClosedLoopRun:
         The first step's start strategy.
     starts : list of StartRecord
         The first step's starts.
+    mode : str
+        How the steps after the first were solved.
+    grid : tuple of float
+        The model's exact time grid (step ``j`` runs on ``[grid[j], grid[j + 1]]``).
     """
 
     plant: object
@@ -103,6 +110,7 @@ class ClosedLoopRun:
     start_strategy: str = ""
     starts: list[StartRecord] = field(default_factory=list)
     mode: str = "converged"
+    grid: tuple[float, ...] = ()
 
 
 def interval_plan(m: pyo.Block, j: int) -> tuple[np.ndarray, dict[tuple[str, str], float]]:
@@ -118,33 +126,33 @@ def _pin(v, x: float) -> None:
     v.set_value(x)
 
 
-def step_frame(plant_frame, steps: list[dict], h: float, modes):
-    """The plant's samples with each step's applied weights, status and fallback flag."""
+def step_frame(plant_frame, steps: list[dict], modes):
+    """The plant's samples with each step's applied weights, status and fallback flag (a
+    sample at a step's start time belongs to that step)."""
     traj = plant_frame.copy()
     if not steps:
         return traj
-    t0 = steps[0]["t"]
-    j = np.clip(np.floor((traj["t"].to_numpy() - t0) / h + 1e-9).astype(int), 0, len(steps) - 1)
+    starts = np.array([row["t"] for row in steps], dtype=float)
+    j = np.clip(np.searchsorted(starts, traj["t"].to_numpy(), side="right") - 1, 0, len(steps) - 1)
     for k in [f"alpha_{k}" for k in modes] + ["status", "fallback"]:
         col = np.array([row[k] for row in steps], dtype=object)[j]
         traj[k if k.startswith("alpha") else f"solve_{k}"] = col
     return traj
 
 
-def _trajectory_rows(plant, steps: list[dict], h: float) -> tuple:
+def _trajectory_rows(plant, steps: list[dict], grid) -> tuple:
     """The plant's samples up to the end of the last finished step, and their count."""
     frame = plant.frame()
-    upto = int((frame["t"].to_numpy() <= steps[-1]["t"] + h + 1e-9).sum())
+    t_end = float(grid[steps[-1]["step"] + 1])
+    upto = int((frame["t"].to_numpy() <= t_end + 4 * np.spacing(t_end)).sum())
     return frame.iloc[:upto], upto
 
 
-def _write_trajectory(out: Path, plant, steps: list[dict], h: float, modes) -> None:
+def _write_trajectory(out: Path, plant, steps: list[dict], grid, modes) -> None:
     """``trajectory.csv`` up to the end of the last finished step, written whole and
     atomically (a kill mid-write keeps the previous, complete file)."""
-    frame, _ = _trajectory_rows(plant, steps, h)
-    tmp = out / "trajectory.csv.tmp"
-    step_frame(frame, steps, h, modes).to_csv(tmp, index=False, float_format="%.10g")
-    os.replace(tmp, out / "trajectory.csv")
+    frame, _ = _trajectory_rows(plant, steps, grid)
+    write_csv(out / "trajectory.csv", step_frame(frame, steps, modes))
 
 
 class _TrajectoryLog:
@@ -154,25 +162,31 @@ class _TrajectoryLog:
     90 ms solve). :meth:`close` writes the file whole once, atomically, so a run stopped
     between two writes still ends with a complete file."""
 
-    def __init__(self, out: Path, h: float, modes) -> None:
-        self.out, self.h, self.modes = out, h, modes
-        self.fh = open(out / "trajectory.csv", "w", newline="")
+    def __init__(self, out: Path, grid, modes) -> None:
+        self.out, self.grid, self.modes = out, grid, modes
+        self.log = LineLog(out / "trajectory.csv")
         self.rows = 0
 
     def append(self, plant, steps: list[dict]) -> None:
-        frame, upto = _trajectory_rows(plant, steps, self.h)
+        frame, upto = _trajectory_rows(plant, steps, self.grid)
         if upto > self.rows:
-            chunk = step_frame(frame.iloc[self.rows :], steps, self.h, self.modes)
-            self.fh.write(
+            chunk = step_frame(frame.iloc[self.rows :], steps, self.modes)
+            self.log.write(
                 chunk.to_csv(None, header=self.rows == 0, index=False, float_format="%.10g")
             )
-            self.fh.flush()
             self.rows = upto
 
     def close(self, plant, steps: list[dict]) -> None:
-        self.fh.close()
+        self.log.close()
         if steps:
-            _write_trajectory(self.out, plant, steps, self.h, self.modes)
+            _write_trajectory(self.out, plant, steps, self.grid, self.modes)
+
+
+def _csv_line(values) -> str:
+    """One CSV line (Python's csv quoting), to be written whole."""
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(values)
+    return buf.getvalue()
 
 
 def run_closed_loop(
@@ -262,27 +276,27 @@ def run_closed_loop(
         raise WmrOcpError(f"steps must be an integer in 1..{N} (the intervals), got {steps!r}")
     t_start = time.perf_counter()
     set_formulation(m, formulation)
-    times = list(m.t)
+    # The exact grid t_j = j T / N: the plant's pieces end on it, so the plant is at t_j
+    # when step j starts, for every N (the points of m.t are the same numbers).
+    times = list(disc.grid)
     modes = list(m.K)
-    h = float(disc.grid[1] - disc.grid[0])
-    run = ClosedLoopRun(plant=plant)
+    run = ClosedLoopRun(plant=plant, grid=disc.grid)
     last_good: list | None = None
     handed_over: list = []  # the real-time backends that got the converged multipliers
     rounder = RunningRounding(len(modes))
-    columns = [*BASE_COLUMNS, *(f"alpha_{k}" for k in modes)]
+    columns = [*BASE_COLUMNS, *(f"alpha_{k}" for k in modes), *(f"{c}_{k}" for k, c in m.KU)]
     first_u = {(k, c): clip_to_bounds(m.u[k, c, disc.first_points[0]], 0.0) for k, c in m.KU}
     fallback_plan = (np.eye(len(modes))[-1], first_u)  # the last mode, controls at 0
     out = None if out_dir is None else Path(out_dir)
-    fh = writer = traj = None
+    steps_log = traj = None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        fh = open(out / "steps.csv", "w", newline="")
-        writer = csv.DictWriter(fh, fieldnames=columns)
-        writer.writeheader()
-        traj = _TrajectoryLog(out, h, modes)
+        steps_log = LineLog(out / "steps.csv")
+        steps_log.write(_csv_line(columns))
+        traj = _TrajectoryLog(out, disc.grid, modes)
     try:
         for j in range(n_steps):
-            t_j = times[j]
+            t_j, t_next = times[j], times[j + 1]
             events = list(before_step(j, plant, m) or ()) if before_step is not None else []
             run.environment += events
             z = np.asarray(plant.state(), dtype=float)
@@ -349,10 +363,10 @@ def run_closed_loop(
             else:
                 alpha, controls = fallback_plan
             if realization == "sur":
-                alpha = rounder.step(alpha, h)
+                alpha = rounder.step(alpha, t_next - t_j)
             pieces = [
                 (modes[k], a, b, {c: v for (kk, c), v in controls.items() if kk == modes[k]})
-                for k, a, b in duty_cycle_pieces(alpha, t_j, t_j + h)
+                for k, a, b in duty_cycle_pieces(alpha, t_j, t_next)
             ]
             plant.apply(pieces)
             row = {
@@ -366,20 +380,25 @@ def run_closed_loop(
                 "fallback": not ok,
                 "solve": how,
                 **{f"alpha_{k}": float(a) for k, a in zip(modes, alpha, strict=True)},
+                **{f"{c}_{k}": v for (k, c), v in controls.items()},
             }
             run.steps.append(row)
-            if writer is not None:
-                writer.writerow(row)
-                fh.flush()
+            if steps_log is not None:
+                steps_log.write(_csv_line(row[c] for c in columns))
                 traj.append(plant, run.steps)
             if on_step is not None:
                 on_step(row)
-    finally:
-        if fh is not None:
-            fh.close()
+    except BaseException:
+        if steps_log is not None:
             # Stopped between a step's row and its trajectory (an interrupt): both files
-            # end at the last finished step.
-            traj.close(plant, run.steps)
+            # end at the last finished step. The interrupt (or fault) is what is said.
+            steps_log.close()
+            with contextlib.suppress(WmrOcpError):
+                traj.close(plant, run.steps)
+        raise
+    if steps_log is not None:
+        steps_log.close()
+        traj.close(plant, run.steps)
     run.wall_time_s = time.perf_counter() - t_start
     run.translations = getattr(backend, "translations", 0)
     return run

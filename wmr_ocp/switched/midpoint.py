@@ -38,8 +38,10 @@ class MidpointTransformation(Transformation):
         # a shrinking MPC horizon is then a change of Params, not of the model.
         model.interval_on = pyo.Param(times[1:], initialize=1.0, mutable=True)
         model.dz_disc_eq.deactivate()  # dz is replaced by the difference quotient below
+        # The exact step: the points are t_0 + j h, but their differences are off by a
+        # rounding error that varies from interval to interval.
+        h = (times[-1] - times[0]) / nfe
         for prev, t in itertools.pairwise(times):
-            h = t - prev
             for s in model.S:
                 model.zc[s, t].set_value(0.5 * (model.z[s, prev] + model.z[s, t]))
                 model.ode[s, t].set_value(

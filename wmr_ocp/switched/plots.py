@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from wmr_ocp.outdir import atomic
+
 
 def pyplot():
     """``matplotlib.pyplot``, with the Agg backend for files unless a notebook's is set."""
@@ -20,12 +22,12 @@ def pyplot():
 
 
 def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
-    """Save and close a figure."""
-    plt = pyplot()
+    """Save a figure atomically (a temporary file, then a rename) and close it."""
     path = Path(path)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    try:
+        return atomic(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=path.suffix[1:]))
+    finally:
+        pyplot().close(fig)
 
 
 def _steps(ax, t: np.ndarray, values: np.ndarray, **kw) -> None:
@@ -81,6 +83,17 @@ def plot_solution(sol, title: str | None = None, closed_loop=None):
     ax.set_ylabel("controls")
     if sol.controls:
         ax.legend(loc="best", fontsize="small")
+    else:
+        ax.text(
+            0.5,
+            0.5,
+            "no continuous controls",
+            ha="center",
+            va="center",
+            transform=ax.transAxes,
+            color="0.4",
+        )
+        ax.set_yticks([])
     ax.set_xlabel("t")
     if title:
         fig.suptitle(title)

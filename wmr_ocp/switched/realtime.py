@@ -4,6 +4,7 @@ their rescue by the first backend when they fail."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from wmr_ocp.switched.points import restore, snapshot
@@ -15,7 +16,7 @@ def one_off(be, extra: dict):
     force failures of one step so)."""
     cfg = be.config
     known = {k: v for k, v in extra.items() if k in REGISTRY[cfg.name].options}
-    return type(cfg)(cfg.name, cfg.options | known, cfg.warm_start).backend()
+    return dataclasses.replace(cfg, options=cfg.options | known).backend()
 
 
 def good(res) -> bool:

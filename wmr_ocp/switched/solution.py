@@ -90,6 +90,34 @@ class Solution:
         }
         return sol
 
+    @classmethod
+    def from_closed_loop(cls, plant_frame, steps: list[dict], grid, ocp_modes, controls):
+        """What a closed loop applied, as a solution: the plant's state at each step's
+        start (and at the end of the last), and each step's applied weights and controls
+        (the columns ``alpha_<mode>`` and ``<control>_<mode>`` of its rows).
+
+        Parameters
+        ----------
+        plant_frame : pandas.DataFrame
+            The plant's samples (``t`` and the states).
+        steps : list of dict
+            The loop's rows (``steps.csv``).
+        grid : sequence of float
+            The model's time grid (step ``j`` runs on ``[grid[j], grid[j + 1]]``).
+        ocp_modes : sequence of str
+            Mode names.
+        controls : sequence of (mode, control)
+            The controls.
+        """
+        t = np.asarray(grid[: len(steps) + 1], dtype=float)
+        ts = plant_frame["t"].to_numpy(dtype=float)
+        names = [c for c in plant_frame.columns if c not in ("t", "mode")]
+        states = {s: np.interp(t, ts, plant_frame[s].to_numpy(dtype=float)) for s in names}
+        modes = tuple(ocp_modes)
+        alpha = np.array([[row[f"alpha_{k}"] for k in modes] for row in steps], dtype=float)
+        ctrl = {(k, c): np.array([row[f"{c}_{k}"] for row in steps]) for k, c in controls}
+        return cls(t, states, alpha.reshape(len(steps), len(modes)), ctrl, modes)
+
     @property
     def N(self) -> int:
         """Number of intervals."""

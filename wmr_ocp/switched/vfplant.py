@@ -92,7 +92,9 @@ class VectorFieldPlant:
         for mode, t0, t1, controls in pieces:
             if mode not in self._f:
                 raise WmrOcpError(f"unknown mode {mode!r}; modes: {', '.join(self.modes)}")
-            if abs(t0 - self.t) > 1e-9 or not t1 > t0:
+            # The loop's pieces end on the exact grid, so a piece starts where the last
+            # ended; the tolerance is relative to the piece (horizons of any scale).
+            if not t1 > t0 or abs(t0 - self.t) > 1e-9 * (t1 - t0):
                 raise WmrOcpError(f"piece [{t0}, {t1}] does not start at the plant's t = {self.t}")
             u = np.array([controls.get(c, 0.0) for c in self._controls[mode]], dtype=float)
             f = self._f[mode]

@@ -10,6 +10,7 @@ import pandas as pd
 
 from wmr_ocp.hilare.config import STATE_NAMES
 from wmr_ocp.jsonout import dumps_json
+from wmr_ocp.outdir import write_csv, write_text
 
 TRAJECTORY_COLUMNS = (
     "t",
@@ -227,13 +228,14 @@ class SimulationResult:
             out |= self.energy.summary()
         return out
 
-    def save(self, out_dir: str | Path) -> Path:
-        """Write ``trajectory.csv``, ``events.csv`` and ``summary.json`` to ``out_dir``."""
+    def save(self, out_dir: str | Path, extra: dict | None = None) -> Path:
+        """Write ``trajectory.csv``, ``events.csv`` and ``summary.json`` (last, with the
+        ``extra`` keys) to ``out_dir``, each file atomically."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        self.to_frame().to_csv(out / "trajectory.csv", index=False, float_format="%.10g")
-        self.events_frame().to_csv(out / "events.csv", index=False, float_format="%.10g")
-        (out / "summary.json").write_text(dumps_json(self.summary()) + "\n")
+        write_csv(out / "trajectory.csv", self.to_frame())
+        write_csv(out / "events.csv", self.events_frame())
+        write_text(out / "summary.json", dumps_json(self.summary() | (extra or {})) + "\n")
         return out
 
     def first_event(self, wheel: int, to: str) -> float | None:

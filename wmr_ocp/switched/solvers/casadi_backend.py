@@ -59,6 +59,11 @@ class CasadiBackend:
     disk_cache
         Read and write translations in the disk cache (:mod:`~.cache`), for models whose
         declaration has a key.
+    capped_step
+        A solve that ends at ``max_iter`` is a real-time step the caller asked for (the
+        closed loop's budget and real-time modes): it is judged by its step
+        (:func:`~.casadi_plugins.budgeted_step`) and may be ``acceptable``. Otherwise a
+        capped solve is an ``iteration_limit``, a failure, whatever the solver.
     """
 
     def __init__(
@@ -68,15 +73,16 @@ class CasadiBackend:
         options: dict,
         warm_start: bool = False,
         disk_cache: bool = True,
+        capped_step: bool = False,
     ) -> None:
         self.name = name
         self.plugin = plugin
         self.options = dict(options)
         # Ours, not the plugin's: compile the NLP's functions to C (see _nlpsol); judge a
-        # solve that used all of max_iter by its step (budgeted_step: sqpmethod always,
-        # others when budgeted), with at most step_violation left.
+        # solve that used all of max_iter by its step when the caller asked for a capped
+        # step (budgeted_step), with at most step_violation left.
         self.jit = bool(self.options.pop("jit", False))
-        self.budgeted = bool(self.options.pop("budgeted", plugin == "sqpmethod"))
+        self.budgeted = bool(capped_step)
         self.step_violation = float(self.options.pop("step_violation", DEFAULT_STEP_VIOLATION))
         self.warm_start = warm_start
         self.disk_cache = disk_cache

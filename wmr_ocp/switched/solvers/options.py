@@ -305,7 +305,7 @@ FATROP_OPTIONS = {
     "nlp_scaling_max_gradient": _num("[0, inf)"),
 }
 
-# Ours, for every solver in the casadi wheel: compile the NLP's functions to C; and judge
-# a solve that used all of max_iter by its step, with at most step_violation left (a
-# real-time or iteration-budgeted MPC step; sqp always does).
-CASADI_OPTIONS = {"jit": _BOOL, "budgeted": _BOOL, "step_violation": _num("(0, inf)")}
+# Ours, for every solver in the casadi wheel: compile the NLP's functions to C; and the
+# largest constraint violation a capped real-time step of the closed loop may leave (a
+# capped step is accepted only where the loop asks for one: SolverConfig.capped_step).
+CASADI_OPTIONS = {"jit": _BOOL, "step_violation": _num("(0, inf)")}

@@ -142,12 +142,18 @@ class SolverConfig:
         Re-use the previous solve's multipliers (CasADi backends).
     source : str
         Where it came from (a file, or ``"<default>"``).
+    capped_step : bool
+        The caller asks for capped steps (the closed loop's real-time modes): a solve
+        that ends at its iteration limit is judged by its step and may be used. Never
+        set for ``solve``, a study or a converged step, where a capped solve is a
+        failure (``iteration_limit``).
     """
 
     name: str
     options: dict
     warm_start: bool = False
     source: str = "<default>"
+    capped_step: bool = False
 
     def backend(self):
         """A new backend object for this configuration (its ``config`` is this object,
@@ -156,7 +162,9 @@ class SolverConfig:
         if spec.kind == "casadi" and spec.plugin == "fatrop":
             be = FatropBackend(self.name, self.options, self.warm_start)
         elif spec.kind == "casadi":
-            be = CasadiBackend(self.name, spec.plugin, self.options, self.warm_start)
+            be = CasadiBackend(
+                self.name, spec.plugin, self.options, self.warm_start, capped_step=self.capped_step
+            )
         elif spec.kind == "scip":
             be = ScipBackend(self.name, self.options, self.warm_start)
         elif spec.kind == "mindtpy":

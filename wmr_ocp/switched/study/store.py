@@ -11,16 +11,16 @@ ends, even by SIGKILL), and a second study on the same folder is a clear error.
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
 import sqlite3
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.jsonout import dumps_json
+from wmr_ocp.outdir import folder_lock
+
+__all__ = ["RunStore", "folder_lock"]
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -87,39 +87,3 @@ class RunStore:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-@contextlib.contextmanager
-def folder_lock(folder: str | Path) -> Iterator[None]:
-    """Hold ``folder/.lock`` exclusively for the block.
-
-    Raises
-    ------
-    WmrOcpError
-        If another process holds it (a study is running on this folder).
-    """
-    try:
-        import fcntl
-    except ImportError:  # no advisory locks on this system: run unguarded
-        yield
-        return
-    path = Path(folder) / ".lock"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fh = open(path, "a+")
-    try:
-        try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.seek(0)
-            who = fh.read().strip() or "another process"
-            raise WmrOcpError(
-                f"another study is running on {folder} ({who} holds {path}); wait for it "
-                "to finish or give another --out"
-            ) from None
-        fh.seek(0)
-        fh.truncate()
-        fh.write(f"pid {os.getpid()}")
-        fh.flush()
-        yield
-    finally:
-        fh.close()
