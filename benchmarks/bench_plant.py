@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from wmr_ocp import hilare, load_scenario
+from wmr_ocp import load_scenario
+from wmr_ocp.hilare import equations as hilare
 from wmr_ocp.hilare.friction import uniform
 from wmr_ocp.hilare.plant import ControlPlan, duty_cycle, simulate
 

@@ -458,6 +458,15 @@ SOLVER_CASES = [
         "not built in",
     ),
     option("ipopt-pardiso", IPOPT, 'linear_solver = "pardiso"', "options.linear_solver", "'mumps'"),
+    # A capped step is the loop's to ask for, never a solver file's (issue 18).
+    option("ipopt-budgeted", IPOPT, "budgeted = true", "options.budgeted", "unknown option"),
+    option(
+        "ipopt-step-violation-zero",
+        IPOPT,
+        "step_violation = 0.0",
+        "options.step_violation",
+        "(0, inf)",
+    ),
     option(
         "ipopt-hessian",
         IPOPT,

@@ -245,3 +245,248 @@ def test_sigkill_of_the_study_leaves_no_worker_alive(tmp_path):
     proc.communicate(timeout=10)
     time.sleep(10.0)
     assert [w for w in workers if _alive(w)] == []
+
+
+# -- issue 18: honest success, whole output folders, disk faults ----------------------------
+def _solver_file(tmp_path: Path, name: str, body: str) -> Path:
+    path = tmp_path / f"{name}.toml"
+    path.write_text(f'solver = "{name}"\n[options]\n{body}\n')
+    return path
+
+
+def _one_line(err: str, *fragments: str) -> str:
+    assert "Traceback" not in err, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("wmr-ocp: error: "), err
+    for f in fragments:
+        assert f in lines[0], (f, lines[0])
+    return lines[0]
+
+
+@pytest.mark.parametrize(
+    ("solver", "options"), [("sqp", "max_iter = 1"), ("ipopt", "max_iter = 2")]
+)
+def test_a_capped_solve_is_a_failure(tmp_path, capsys, solver, options):
+    """sqp's capped solve used to be reported as "acceptable", success true, exit 0."""
+    cfg = _solver_file(tmp_path, solver, options)
+    out = tmp_path / "out"
+    argv = ["solve", str(MODELS / "case1.toml"), "--N", "4", "--start", "linear"]
+    code = main([*argv, "--solver", str(cfg), "--out", str(out), "--no-plot"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 1 and summary["status"] == "Maximum_Iterations_Exceeded"
+    assert summary["normalized"] == "iteration_limit" and summary["success"] is False
+    assert "Maximum_Iterations_Exceeded" in capsys.readouterr().out
+
+
+def test_a_capped_solve_of_a_problem_file_is_a_failure(tmp_path, capsys):
+    cfg = _solver_file(tmp_path, "sqp", "max_iter = 1")
+    out = tmp_path / "out"
+    lv = MODELS.parent / "examples" / "lotka_volterra_fishing.py"
+    code = main(["solve", str(lv), "--N", "20", "--solver", str(cfg), "--out", str(out)])
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 1 and summary["success"] is False and "relative_error" not in summary
+    assert summary["normalized"] == "iteration_limit"
+    assert "switched_objective" not in summary  # no rounding of a failed solve
+
+
+def test_a_capped_step_is_accepted_only_where_the_loop_asks_for_one():
+    from dataclasses import replace
+
+    from .conftest import one_third
+
+    cfg = solver_config("sqp", {"max_iter": 1})
+    m = one_third(10)
+    plain = cfg.backend().solve(m)
+    assert plain.normalized == "iteration_limit" and not plain.success
+    m = one_third(10)
+    capped = replace(cfg, capped_step=True).backend().solve(m)
+    assert capped.status == "Maximum_Iterations_Exceeded"
+    assert capped.normalized in ("acceptable", "error")  # judged by its step
+    assert "real-time iteration" in capped.message or "violated" in capped.message
+
+
+def test_a_study_stores_a_capped_solve_as_failed_and_retries_it(tmp_path):
+    methods = EMBEDDED.replace('solver = "ipopt"', 'solver = "sqp"\noptions = { max_iter = 1 }')
+    path = _study(tmp_path, [3], methods, extra='start = "linear"')
+    first = run_study(load_study(path), tmp_path / "out", workers=1, executor="serial")
+    assert first.failed == 1 and first.rows[0]["normalized"] == "iteration_limit"
+    again = run_study(
+        load_study(path), tmp_path / "out", workers=1, executor="serial", retry_failed=True
+    )
+    assert again.executed == 1
+
+
+STALE = ("summary.json", "solution.csv", "plan.png", "steps.csv", "trajectory.csv")
+
+
+@pytest.mark.parametrize("command", ["solve", "simulate"])
+def test_a_command_leaves_only_its_own_files(tmp_path, command):
+    """An earlier run's files are removed first; files that are not outputs stay."""
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in (*STALE, "closed_loop.gif", "summary.tmp.json", "events.csv"):
+        (out / name).write_text("stale\n")
+    (out / "notes.txt").write_text("mine\n")
+    argv = {
+        "solve": ["solve", str(MODELS / "case1.toml"), "--N", "3", "--start", "linear"],
+        "simulate": ["simulate", str(MODELS / "case1.toml"), "--duration", "0.2"],
+    }[command]
+    assert main([*argv, "--out", str(out), "--no-plot"]) == 0
+    left = {p.name for p in out.iterdir()} - {".lock"}
+    expected = {
+        "solve": {"summary.json", "solution.csv"},
+        "simulate": {"summary.json", "trajectory.csv", "events.csv"},
+    }[command]
+    assert left == expected | {"notes.txt"}
+    assert (out / "notes.txt").read_text() == "mine\n"
+    assert json.loads((out / "summary.json").read_text())  # the new, whole one
+
+
+@pytest.mark.parametrize("command", ["solve", "run", "simulate"])
+def test_a_second_command_on_one_folder_is_a_clear_error(tmp_path, capsys, command):
+    from wmr_ocp.outdir import folder_lock
+
+    out = tmp_path / "out"
+    argv = [command, str(MODELS / "case1.toml"), "--out", str(out), "--no-plot"]
+    with folder_lock(out, "wmr-ocp run"):
+        assert main(argv) == 2
+    _one_line(capsys.readouterr().err, "another command is running on", "wmr-ocp run (pid")
+
+
+@pytest.mark.parametrize("name", ["summary.json", "steps.csv"])
+def test_an_output_file_that_is_a_folder_is_a_clear_error(tmp_path, capsys, name):
+    out = tmp_path / "out"
+    (out / name).mkdir(parents=True)
+    argv = ["solve", str(MODELS / "case1.toml"), "--N", "2", "--out", str(out)]
+    assert main(argv) == 2
+    _one_line(capsys.readouterr().err, f"{out / name} is a folder")
+
+
+@pytest.mark.parametrize("kind", ["dangling", "loop"])
+@pytest.mark.parametrize("command", ["solve", "run", "simulate"])
+def test_a_broken_out_symlink_is_a_clear_error(tmp_path, capsys, kind, command):
+    out = tmp_path / "out"
+    if kind == "dangling":
+        out.symlink_to(tmp_path / "nowhere")
+    else:
+        out.symlink_to(tmp_path / "out2")
+        (tmp_path / "out2").symlink_to(out)
+    argv = [command, str(MODELS / "case1.toml"), "--out", str(out), "--no-plot"]
+    assert main(argv) == 2
+    _one_line(capsys.readouterr().err, str(out))
+    assert not (tmp_path / "nowhere").exists()
+
+
+def test_atomic_files_leave_nothing_half_written(tmp_path, monkeypatch):
+    """A write that fails (disk full) leaves the old file whole and no temporary."""
+    import errno
+
+    from wmr_ocp.outdir import OutputError, write_text
+
+    path = tmp_path / "summary.json"
+    write_text(path, '{"old": 1}\n')
+
+    def full(self, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device", str(self))
+
+    monkeypatch.setattr(Path, "write_text", full)
+    with pytest.raises(OutputError, match=r"cannot write .*summary\.json: No space left"):
+        write_text(path, '{"new": 2}\n')
+    monkeypatch.undo()
+    assert path.read_text() == '{"old": 1}\n'
+    assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
+
+
+def test_a_line_log_is_cut_back_to_its_last_whole_line(tmp_path, monkeypatch):
+    import errno
+
+    from wmr_ocp import outdir
+
+    log = outdir.LineLog(tmp_path / "steps.csv")
+    log.write("a,b\n1,2\n")
+    real = os.write
+
+    def half_then_full(fd, data):
+        if len(data) > 4:
+            return real(fd, data[:4])  # a partial write, as a filling disk gives
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(outdir.os, "write", half_then_full)
+    with pytest.raises(outdir.OutputError, match="No space left on device"):
+        log.write("3,4,5,6,7\n")
+    monkeypatch.undo()
+    log.write("8,9\n")
+    log.close()
+    assert (tmp_path / "steps.csv").read_text() == "a,b\n1,2\n8,9\n"
+
+
+def _limited(limit_bytes: int):
+    """A preexec function: a file-size limit (writes past it fail with EFBIG)."""
+    import resource
+
+    def apply():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+
+    return apply
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", ["run", "solve"])
+def test_a_file_size_limit_is_one_line_and_leaves_whole_lines(tmp_path, command):
+    out = tmp_path / "out"
+    argv = {
+        "run": ["run", str(MODELS / "case1.toml"), "--steps", "12", "--quiet"],
+        "solve": ["solve", str(MODELS / "case1.toml"), "--N", "40"],
+    }[command]
+    proc = subprocess.run(
+        [sys.executable, "-m", "wmr_ocp.cli", *argv, "--start", "linear", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+        preexec_fn=_limited(12_000),
+    )
+    assert proc.returncode == 1, proc.stderr
+    _one_line(proc.stderr, "cannot write", "File too large")
+    assert not (out / "summary.json").exists()  # the run did not finish
+    for csv_file in out.glob("*.csv"):
+        text = csv_file.read_text()
+        assert text == "" or text.endswith("\n"), csv_file  # whole lines only
+        if text:
+            pd.read_csv(csv_file)
+    assert not list(out.glob("*.tmp.*"))
+
+
+@pytest.mark.slow
+def test_a_killed_solve_leaves_no_summary_of_an_earlier_run(tmp_path):
+    out = tmp_path / "out"
+    argv = ["solve", str(MODELS / "case1.toml"), "--start", "linear", "--out", str(out)]
+    assert main([*argv[:2], "--N", "4", *argv[2:], "--no-plot"]) == 0
+    assert json.loads((out / "summary.json").read_text())["N"] == 4
+    proc = _cli(*argv, "--N", "80", cwd=tmp_path)
+    _wait_for(lambda: not (out / "summary.json").exists(), 60, proc)
+    time.sleep(1.0)  # inside the solve
+    proc.kill()
+    proc.communicate(timeout=10)
+    assert not (out / "summary.json").exists()  # not the N = 4 one beside new files
+
+
+def test_the_solve_summary_keeps_both_switch_counts(tmp_path):
+    from wmr_ocp.switched.commands import solve_problem
+    from wmr_ocp.switched.problemfile import load_problem
+
+    pf = load_problem(MODELS.parent / "examples" / "lotka_volterra_fishing.py")
+    s = solve_problem(pf, solver_config("ipopt"), tmp_path, N=40, plot=False)
+    assert s["success"] and isinstance(s["switches"], int)
+    assert isinstance(s["switched_switches"], int) and s["switched_switches"] >= s["switches"]
+
+
+@pytest.mark.slow
+def test_the_plant_benchmark_runs():
+    proc = subprocess.run(
+        [sys.executable, str(MODELS.parent / "benchmarks" / "bench_plant.py")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0 and "PASS" in proc.stdout, proc.stderr[-2000:]

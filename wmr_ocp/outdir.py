@@ -192,8 +192,10 @@ def write_text(path: str | Path, text: str) -> Path:
 
 
 def write_csv(path: str | Path, frame) -> Path:
-    """Write a DataFrame as CSV atomically (10 significant digits, no index)."""
-    return atomic(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.10g"))
+    """Write a DataFrame as CSV atomically, without its index. Numbers are written in
+    their shortest exact form (they read back bit for bit: the time grid of the CSV is
+    the loop's and the plant's)."""
+    return atomic(path, lambda tmp: frame.to_csv(tmp, index=False))
 
 
 class LineLog:
@@ -227,6 +229,7 @@ class LineLog:
         except OSError as exc:
             with contextlib.suppress(OSError):
                 os.ftruncate(self._fd, self.size)
+                os.lseek(self._fd, self.size, os.SEEK_SET)
             raise cannot_write(self.path, exc) from None
         self.size += done
 

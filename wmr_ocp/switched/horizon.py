@@ -171,9 +171,7 @@ class _TrajectoryLog:
         frame, upto = _trajectory_rows(plant, steps, self.grid)
         if upto > self.rows:
             chunk = step_frame(frame.iloc[self.rows :], steps, self.modes)
-            self.log.write(
-                chunk.to_csv(None, header=self.rows == 0, index=False, float_format="%.10g")
-            )
+            self.log.write(chunk.to_csv(None, header=self.rows == 0, index=False))
             self.rows = upto
 
     def close(self, plant, steps: list[dict]) -> None:
