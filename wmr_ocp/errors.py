@@ -1,7 +1,7 @@
-"""Exceptions raised by wmr_ocp for bad input.
+"""Exceptions raised by wmr_ocp for bad input and for faults at run time.
 
 They are ordinary exceptions with a message written for the user: the CLI prints the
-message alone, without a traceback.
+message alone, without a traceback (exit status 2 for bad input, 1 for a fault).
 """
 
 from __future__ import annotations
@@ -32,3 +32,30 @@ class ConfigError(WmrOcpError, ValueError):
         self.message = message
         where = f"{self.file}: key '{key}'" if key else self.file
         super().__init__(f"{where}: {message}")
+
+
+class FaultError(WmrOcpError):
+    """A fault at run time, not bad input: a worker process died, a file could not be
+    written after the work was done.
+
+    The message says what was kept. The CLI prints it alone and exits with status 1
+    (bad input is 2), because the same command may well succeed when started again.
+    """
+
+
+class UnwrittenFileError(FaultError):
+    """A file that could not be written after the work was done (a full disk, a
+    file-size limit).
+
+    Parameters
+    ----------
+    path
+        The file.
+    reason
+        The operating system's words ("No space left on device").
+    """
+
+    def __init__(self, path: str | Path, reason: str) -> None:
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"cannot write {self.path}: {reason}")

@@ -41,6 +41,11 @@ SAMPLE_DT_DEFAULT = 0.01
 MAX_HORIZON = MAX_SAMPLES * SAMPLE_DT_DEFAULT
 """Longest horizon ``T`` of a scenario [s]: its runs log the plant at 0.01 s."""
 
+MAX_STUDY_RUNS = 10_000
+"""Most runs of one study without ``--yes`` (the shipped studies have 12 to 120). A study
+lists and hashes its runs before the first starts, and at a second a run, 10,000 runs
+are about three hours on one worker."""
+
 
 def _count(n: int) -> float:
     """``n`` as a float for the estimates (an integer of 400 digits does not fit)."""
@@ -54,8 +59,9 @@ def _size(nbytes: float) -> str:
     return f"{nbytes / 1e3:.3g} kB"
 
 
-def _duration(seconds: float) -> str:
-    for unit, scale in (("days", 86400.0), ("h", 3600.0), ("min", 60.0)):
+def duration_text(seconds: float) -> str:
+    """``seconds`` in the largest unit that keeps it >= 1 (``"3.2 h"``, ``"45 s"``)."""
+    for unit, scale in (("years", 365 * 86400.0), ("days", 86400.0), ("h", 3600.0), ("min", 60.0)):
         if seconds >= scale:
             return f"{seconds / scale:.3g} {unit}"
     return f"{seconds:.3g} s"
@@ -80,7 +86,7 @@ def intervals_problem(N: int) -> str | None:
         f"must be at most {MAX_INTERVALS} intervals, got {N}: building the model takes "
         f"about {BUILD_S_PER_INTERVAL * 1e3:g} ms and {_size(BUILD_BYTES_PER_INTERVAL)} per "
         f"interval, so N = {N} would need about "
-        f"{_duration(_count(N) * BUILD_S_PER_INTERVAL)} and "
+        f"{duration_text(_count(N) * BUILD_S_PER_INTERVAL)} and "
         f"{_size(_count(N) * BUILD_BYTES_PER_INTERVAL)} before the solver starts"
     )
 
@@ -128,4 +134,27 @@ def samples_problem(duration: float, sample_dt: float) -> str | None:
         f"limit of {MAX_SAMPLES}: each logged sample takes about "
         f"{_size(BYTES_PER_SAMPLE)} of memory, so this would need about "
         f"{_size(count * BYTES_PER_SAMPLE)}"
+    )
+
+
+def study_runs_problem(runs: int, estimate: str) -> str | None:
+    """Why a study of ``runs`` runs is too large to start without ``--yes``, or None.
+
+    Parameters
+    ----------
+    runs
+        Number of runs, counted from the study's axes.
+    estimate
+        The rough time of the runs, in words (said in the message).
+
+    Returns
+    -------
+    str or None
+        A message (without the study file) that says the count, the limit and the flag.
+    """
+    if runs <= MAX_STUDY_RUNS:
+        return None
+    return (
+        f"the study has {runs} runs, above the limit of {MAX_STUDY_RUNS} runs of one study "
+        f"({estimate}); give --yes to run it anyway, or shorten an axis"
     )

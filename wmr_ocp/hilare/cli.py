@@ -18,7 +18,7 @@ import sys
 import time
 
 from wmr_ocp import interrupts
-from wmr_ocp.errors import ConfigError, WmrOcpError
+from wmr_ocp.errors import ConfigError, FaultError, WmrOcpError
 from wmr_ocp.hilare.cli_args import (
     build_parser,
     finite_flag,
@@ -31,6 +31,7 @@ from wmr_ocp.hilare.cli_args import (
     workers_flag,
 )
 from wmr_ocp.hilare.cli_problem import run_problem_file, solve_problem_file
+from wmr_ocp.hilare.cli_study import study_command
 from wmr_ocp.hilare.config import load_scenario
 from wmr_ocp.jsonout import dumps_json
 from wmr_ocp.limits import intervals_problem, samples_problem
@@ -265,83 +266,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_study(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from wmr_ocp.hilare.study import load_study, run_study, write_report
-    from wmr_ocp.switched.solvers.result import row_failed
-
-    workers_flag(args.workers)
-    study = load_study(args.study)  # every error surfaces here, before any run
-    out = out_dir_flag(args.out, f"out/{study.name}")
-    workers = args.workers or min(2, os.cpu_count() or 1)
-    state = {"bar": None, "failed": 0}
-
-    def start(todo, skipped):
-        print(
-            f"study {study.name}: {todo + skipped} runs, {skipped} already stored in "
-            f"{out}/results.sqlite, {todo} to run on {workers} "
-            f"{'worker' if workers == 1 else 'workers'} ({args.executor})"
-        )
-        state["bar"] = tqdm(total=todo, unit="run", desc=study.name, disable=args.quiet)
-        state["bar"].set_postfix_str(f"running {min(workers, todo)}")
-
-    def result(row, done, todo):
-        state["failed"] += row_failed(row)
-        bar = state["bar"]
-        bar.set_postfix_str(
-            f"running {min(workers, todo - done)}, failed {state['failed']}; last: "
-            f"{row['method']} N={row['N']} {row['status']} {row['wall_time_s'] or 0:.1f}s"
-        )
-        bar.update(1)
-
-    try:
-        outcome = run_study(
-            study,
-            out,
-            workers=workers,
-            executor=args.executor,
-            address=args.address,
-            on_result=result,
-            on_start=start,
-            retry_failed=args.retry_failed,
-        )
-    except KeyboardInterrupt:
-        if state["bar"] is not None:
-            state["bar"].close()
-        print(
-            f"wmr-ocp: interrupted; the finished runs are in {out}/results.sqlite and are "
-            "skipped when the study is started again",
-            file=sys.stderr,
-        )
-        return 130
-    if state["bar"] is not None:
-        state["bar"].close()
-    report = write_report(study, outcome.rows, out) if not args.no_report else None
-    print(
-        f"{study.name}: {outcome.executed} runs now, {outcome.skipped} stored before, "
-        f"{outcome.failed} failed (not optimal or acceptable); {outcome.wall_time_s:.1f} s "
-        "wall. Wrote "
-        f"{out}/results.csv" + (f" and {report}" if report else "")
-    )
-    return 0
-
-
-COMMANDS = {"simulate": _cmd_simulate, "solve": _cmd_solve, "run": _cmd_run, "study": _cmd_study}
+COMMANDS = {"simulate": _cmd_simulate, "solve": _cmd_solve, "run": _cmd_run, "study": study_command}
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``wmr-ocp`` console script.
 
-    Exit status: 0 done, 1 a solve that did not succeed, 2 bad input (one line naming
-    the file or flag and the key), 130 interrupted by SIGINT or SIGTERM (the message says
-    what was kept; an interrupted solve is never stored or applied).
+    Exit status: 0 done, 1 a solve that did not succeed (a study of which every run
+    failed) or a fault (a worker process died, a file could not be written: one line
+    that says what was kept), 2 bad input (one line naming the file or flag and the key),
+    130 interrupted by SIGINT or SIGTERM (the message says what was kept; an interrupted
+    solve is never stored or applied).
     """
     args = build_parser().parse_args(argv)
     args.kept = "nothing was written"
     with interrupts.handled():
         try:
             return COMMANDS[args.command](args)
+        except FaultError as exc:  # the input was fine: the same command may succeed
+            print(f"wmr-ocp: error: {exc}", file=sys.stderr)
+            return 1
         except WmrOcpError as exc:
             print(f"wmr-ocp: error: {exc}", file=sys.stderr)
             return 2

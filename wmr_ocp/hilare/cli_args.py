@@ -13,7 +13,8 @@ from pathlib import Path
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.config import MODES
-from wmr_ocp.limits import workers_problem
+from wmr_ocp.limits import MAX_STUDY_RUNS, workers_problem
+from wmr_ocp.outpaths import broken_link
 
 
 def finite_flag(flag: str, value: float, unit: str = "") -> float:
@@ -67,11 +68,16 @@ def out_dir_flag(given: str | None, default: str) -> Path:
     """The output folder of ``--out`` (or its default), checked before anything runs.
 
     It may exist as a folder; neither it nor any folder above it may be an existing file
-    (``mkdir`` would fail with FileExistsError after the work is done).
+    or a symbolic link that leads nowhere (dangling, or in a loop): ``mkdir`` would fail
+    with FileExistsError after the work is done.
     """
     out = Path(given or default)
     which = "--out" if given else f"the default output folder {out} (choose one with --out)"
     for p in (out, *out.parents):
+        if problem := broken_link(p):
+            raise WmrOcpError(
+                f"{which} cannot be made: {problem}; remove the link or give another --out"
+            )
         if p.exists() and not p.is_dir():
             if given:
                 raise WmrOcpError(f"--out must name a folder, but {p} is an existing file")
@@ -234,6 +240,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--retry-failed", action="store_true", help="run again the stored runs that failed"
     )
     stu.add_argument("--no-report", action="store_true", help="skip the figures and report.md")
+    stu.add_argument(
+        "--yes",
+        action="store_true",
+        help=f"run a study of more than {MAX_STUDY_RUNS} runs (its size is said first)",
+    )
     stu.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 

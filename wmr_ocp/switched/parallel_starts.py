@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import time
 
-from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.errors import FaultError, WmrOcpError
 from wmr_ocp.switched.discretize import discretization
 from wmr_ocp.switched.points import load_by_name, values_by_name
 from wmr_ocp.switched.starts import StartRecord, better, make_record, one_start, start_plan
@@ -15,6 +15,7 @@ from wmr_ocp.switched.starts import StartRecord, better, make_record, one_start,
 
 def run_parallel(m, backend, formulation, c4, strategy, rebuild, workers, on_start):
     from concurrent.futures import as_completed
+    from concurrent.futures.process import BrokenProcessPool
 
     from wmr_ocp.pool import process_pool
 
@@ -36,7 +37,15 @@ def run_parallel(m, backend, formulation, c4, strategy, rebuild, workers, on_sta
         }
         for f in as_completed(futs):
             i = futs[f]
-            res, iters, seconds, values = f.result()
+            try:
+                res, iters, seconds, values = f.result()
+            except BrokenProcessPool as exc:
+                done = sum(r is not None for r in records)
+                raise FaultError(
+                    f"a start worker process died ({exc}) after {done} of {len(plan)} "
+                    f"starts; this solve has no result and nothing of it was written "
+                    "(fewer --workers if memory ran out)"
+                ) from None
             rec = make_record(i, plan[i][0], plan[i][1], N, res, iters, seconds)
             records[i] = rec
             results[i] = (res, values)

@@ -28,6 +28,7 @@ from wmr_ocp.hilare.controller import (
 )
 from wmr_ocp.hilare.plant import duty_cycle, simulate
 from wmr_ocp.hilare.study.spec import RunSpec
+from wmr_ocp.outpaths import reason
 from wmr_ocp.switched import set_formulation, set_mode_domain
 from wmr_ocp.switched.discretize import discretization
 from wmr_ocp.switched.solution import bang_bang_fraction
@@ -37,6 +38,7 @@ from wmr_ocp.switched.solvers.output import captured_output
 from wmr_ocp.switched.solvers.registry import solver_config
 from wmr_ocp.switched.solvers.result import SolveResult
 from wmr_ocp.switched.starts import parse_start, solve_with_start
+from wmr_ocp.switched.study.runner import WRITE_ERROR
 
 RESULT_COLUMNS = (
     "study",
@@ -279,7 +281,8 @@ def execute_run(payload: dict, log_dir: str | None = None) -> dict:
         A :class:`~wmr_ocp.hilare.study.spec.RunSpec` as a dict.
     log_dir
         Where the run's solver output is written (``<config_hash>.log``); nothing is
-        kept if None.
+        kept if None. A log that cannot be written leaves ``log`` empty and names the
+        file in the row's :data:`~wmr_ocp.switched.study.runner.WRITE_ERROR` key.
     """
     run = RunSpec(**payload)
     row: dict = {c: None for c in (*RESULT_COLUMNS, *EXTRA_COLUMNS)}
@@ -334,10 +337,13 @@ def execute_run(payload: dict, log_dir: str | None = None) -> dict:
         row["gap"] = (row["objective"] - row["J_E"]) / abs(row["J_E"])
     if log_dir is not None:
         path = Path(log_dir) / f"{run.config_hash}.log"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(
-            f"# {run.method} ({run.formulation}, {run.solver}) N={run.N} {run.scheme}\n"
-            f"# {asdict(run)}\n{cap.text}{res.log}"
-        )
-        row["log"] = str(path)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(
+                f"# {run.method} ({run.formulation}, {run.solver}) N={run.N} {run.scheme}\n"
+                f"# {asdict(run)}\n{cap.text}{res.log}"
+            )
+            row["log"] = str(path)
+        except OSError as exc:  # a full disk, a file where logs/ goes: the run is kept
+            row[WRITE_ERROR] = f"{path} ({reason(exc)})"
     return row

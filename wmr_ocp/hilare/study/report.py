@@ -17,8 +17,10 @@ import numpy as np
 import pandas as pd
 
 from wmr_ocp.hilare.study.jobs import EXTRA_COLUMNS, RESULT_COLUMNS
+from wmr_ocp.hilare.study.size import study_size
 from wmr_ocp.hilare.study.spec import StudySpec
 from wmr_ocp.hilare.study.table_ii import REL_TOL, growth_exponent, table_ii, time_notes
+from wmr_ocp.outpaths import writing
 from wmr_ocp.switched.plots import save_figure
 from wmr_ocp.switched.solvers.result import row_failed
 from wmr_ocp.switched.study.figures import (
@@ -44,7 +46,21 @@ def _table(header: list[str], rows: list[list]) -> str:
     return "\n".join(out)
 
 
-def _minlp_section(df: pd.DataFrame) -> list[str]:
+_MINLP_CLAIMS_ROBOT = (
+    "Bonmin's and MindtPy's optimality claims and bounds assume a convex problem; this "
+    "one is not, so they are local statements. SCIP's dual bound is the only valid "
+    "global lower bound here; SCIP is started from the rounded embedded solution and "
+    "given the model's own state bounds (see `wmr_ocp.hilare.controller.state_bounds`)."
+)
+_MINLP_CLAIMS_PROBLEM = (
+    "Bonmin's and MindtPy's optimality claims and bounds assume a convex problem; on a "
+    "nonconvex problem they are local statements. SCIP's dual bound is a valid global "
+    "lower bound; SCIP is started from the rounded embedded solution, with the bounds "
+    "that the problem file declares."
+)
+
+
+def _minlp_section(df: pd.DataFrame, robot: bool) -> list[str]:
     tab, notes = table_ii(df)
     out = ["## Table II: embedded against mixed-integer", ""]
     if tab.empty:
@@ -78,10 +94,7 @@ def _minlp_section(df: pd.DataFrame) -> list[str]:
         "embedded problem is also solved from each MINLP point (not part of any time): "
         "when it is below `J_E`, the start strategy missed that local optimum.",
         "",
-        "Bonmin's and MindtPy's optimality claims and bounds assume a convex problem; this "
-        "one is not, so they are local statements. SCIP's dual bound is the only valid "
-        "global lower bound here; SCIP is started from the rounded embedded solution and "
-        "given the model's own state bounds (see `wmr_ocp.hilare.controller.state_bounds`).",
+        _MINLP_CLAIMS_ROBOT if robot else _MINLP_CLAIMS_PROBLEM,
         "",
         _table(core, tab[core].values.tolist()),
         "",
@@ -116,6 +129,22 @@ def _switched_section(df: pd.DataFrame) -> list[str]:
     sub = df[df["formulation"].isin(["duty_cycle", "sur"])]
     if sub.empty:
         return []
+    # Only the robot's studies have duty-cycle runs (they simulate its exact plant); a
+    # problem file's study is told about its own methods only.
+    meaning = []
+    if (sub["formulation"] == "duty_cycle").any():
+        meaning.append(
+            "`duty_cycle`: the embedded plan's mode weights realized as sub-intervals "
+            "(paper III-E) and simulated on the exact hybrid plant; its cost is (20)-(21) "
+            "on the plant's trajectory, with the plant's exact friction, so it can fall "
+            "below `J_E` (the controller plans with the smoothed, dynamic-coefficient "
+            "friction)."
+        )
+    if (sub["formulation"] == "sur").any():
+        meaning.append(
+            "`sur`: sum-up rounding of alpha on the grid, then the continuous controls "
+            "re-solved with the rounded modes fixed (a feasible point of the MINLP)."
+        )
     rows = [
         [
             r["N"],
@@ -131,12 +160,7 @@ def _switched_section(df: pd.DataFrame) -> list[str]:
     return [
         "## Switched trajectories from the embedded solution",
         "",
-        "`duty_cycle`: the embedded plan's mode weights realized as sub-intervals "
-        "(paper III-E) and simulated on the exact hybrid plant; its cost is (20)-(21) on "
-        "the plant's trajectory, with the plant's exact friction, so it can fall below "
-        "`J_E` (the controller plans with the smoothed, dynamic-coefficient friction). "
-        "`sur`: sum-up rounding of alpha on the grid, then the continuous controls "
-        "re-solved with the rounded modes fixed (a feasible point of the MINLP).",
+        " ".join(meaning),
         "",
         _table(["N", "method", "J_E", "J", "gap [%]", "terminal error", "status"], rows),
         "",
@@ -301,16 +325,33 @@ def _failure_counts(df: pd.DataFrame) -> str:
     return f"{len(bad)} ({', '.join(f'{n} {k}' for k, n in by.items())})"
 
 
+REPORT_FILES = ("report.md", "time_vs_N.png", "switched_gaps.png", "configurations.png")
+"""The files :func:`write_report` may write in the output folder."""
+
+
+def _save(fig, path: Path) -> Path:
+    with writing(path):
+        return save_figure(fig, path)
+
+
 def write_report(study: StudySpec, rows: list[dict], out: str | Path) -> Path:
     """Write the figures and ``report.md`` of a study's rows into ``out``.
 
     Figures: ``time_vs_N.png`` (solve time against N, log scale, and objective against
     N per method; when the study has several N), ``switched_gaps.png`` (when it has
     duty-cycle or SUR runs) and ``configurations.png`` (time and iterations per run).
+    The text is of the robot for a scenario's study and of the problem for a problem
+    file's.
 
     Returns
     -------
     The path of ``report.md``.
+
+    Raises
+    ------
+    FaultError
+        A file that cannot be written (a full disk), named; the stored runs are not
+        touched.
     """
     out = Path(out)
     df = results_frame(rows, (*RESULT_COLUMNS, *EXTRA_COLUMNS))
@@ -318,20 +359,22 @@ def write_report(study: StudySpec, rows: list[dict], out: str | Path) -> Path:
     figures = []
     if not df.empty and df["N"].nunique() > 1:
         fig, _ = plot_study_scaling(df, title=f"{study.name}: {study.case}")
-        figures.append(save_figure(fig, out / "time_vs_N.png"))
+        figures.append(_save(fig, out / "time_vs_N.png"))
     if df["gap"].notna().any():
         fig, _ = plot_study_gaps(df)
-        figures.append(save_figure(fig, out / "switched_gaps.png"))
+        figures.append(_save(fig, out / "switched_gaps.png"))
     if not df.empty:
         fig, _ = plot_study_configs(df, title=f"{study.name}: time and iterations per run")
-        figures.append(save_figure(fig, out / "configurations.png"))
-    total = len(study.runs())
+        figures.append(_save(fig, out / "configurations.png"))
+    total = study_size(study).runs
+    robot = study.problem is None
+    what = "case" if robot else "problem"
     lines = [
         f"# Study `{study.name}`",
         "",
         study.description or "",
         "",
-        f"- case: `{study.case}` (T = {study.T:g} s), from `{study.scenario_file.name}`",
+        f"- {what}: `{study.case}` (T = {study.T:g} s), from `{study.scenario_file.name}`",
         f"- grid sizes N: {', '.join(map(str, study.N))}; schemes: "
         f"{', '.join(study.schemes)}; state equations: {', '.join(study.state_equations)}",
         f"- methods: {', '.join(f'{m.name} ({m.formulation}, {m.solver})' for m in study.methods)}",
@@ -347,7 +390,7 @@ def write_report(study: StudySpec, rows: list[dict], out: str | Path) -> Path:
             "",
         ]
     if (df["formulation"] == "minlp").any():
-        lines += _minlp_section(df)
+        lines += _minlp_section(df, robot)
     lines += _switched_section(df)
     lines += _ranking_section(df)
     lines += _pivot_section(df)
@@ -355,5 +398,6 @@ def write_report(study: StudySpec, rows: list[dict], out: str | Path) -> Path:
     if figures:
         lines += ["## Figures", "", *[f"![{p.stem}]({p.name})" for p in figures], ""]
     path = out / "report.md"
-    path.write_text("\n".join(lines))
+    with writing(path):
+        path.write_text("\n".join(lines))
     return path

@@ -160,7 +160,11 @@ class StudySpec:
         return self.problem.declaration().T if self.problem is not None else self.scenario.T
 
     def runs(self) -> list[RunSpec]:
-        """Every run of the study, each with its configuration hash."""
+        """Every run of the study, each with its configuration hash.
+
+        The list is made at once (a million runs take minutes and gigabytes):
+        :func:`~wmr_ocp.hilare.study.size.study_size` counts them first, from the axes.
+        """
         # The scenario's values, not where its file lies: the same case in another
         # folder resumes from the same stored runs (for a problem file: its text).
         if self.problem is not None:
@@ -359,6 +363,12 @@ def load_study(path: str | Path) -> StudySpec:
                 "duty_cycle simulates the robot's exact plant; a problem file's study has "
                 "embedded, minlp and sur",
             )
+    if all(m.N_max is not None and m.N_max < min(Ns) for m in methods):
+        raise top.error(
+            "N",
+            f"no run is left: every method's N_max ({', '.join(str(m.N_max) for m in methods)}) "
+            f"is below the smallest grid size N = {min(Ns)}",
+        )
     names = [m.name for m in methods]
     dup = {n for n in names if names.count(n) > 1}
     if dup:

@@ -4,7 +4,9 @@ The runner knows nothing of the problem: it gets the runs as plain data (each wi
 ``config_hash`` that identifies its configuration) and a *job*, a module-level function
 ``job(payload, log_dir) -> row`` that runs one of them and returns a plain dict (with the
 run's ``config_hash`` and ``study``). A job never raises for a failed solve: that is a
-row with a failed status.
+row with a failed status. A job that could not write a file of its own (its log) says so
+in the row's :data:`WRITE_ERROR` key; the runner takes that out of the row, stores the
+run and reports the file in :attr:`StudyOutcome.unwritten`.
 
 Executors:
 
@@ -15,7 +17,10 @@ Executors:
 * ``serial``: in this process, one run after the other (for debugging).
 
 Runs whose configuration hash is already in ``DIR/results.sqlite`` are skipped, so a
-stopped study resumes where it stopped.
+stopped study resumes where it stopped. What stands in the way of the outputs (a file
+where ``logs/`` goes, a folder where ``results.csv`` goes, a read-only store, a broken
+link) is said before the first run (:func:`check_out_folder`); a write that fails later
+(a full disk) never loses a stored run.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import os
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -31,12 +37,20 @@ from pathlib import Path
 
 import pandas as pd
 
-from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.errors import FaultError, WmrOcpError
+from wmr_ocp.outpaths import file_problem, folder_problem, reason
 from wmr_ocp.pool import process_pool
 from wmr_ocp.switched.solvers.result import row_failed
 from wmr_ocp.switched.study.store import RunStore, folder_lock
 
 EXECUTORS = ("processes", "dask", "serial")
+
+STORE, TABLE, LOCK, LOGS = "results.sqlite", "results.csv", ".lock", "logs"
+"""What the runner writes in the output folder: the store, the table, the lock file and
+the folder of the runs' logs."""
+
+WRITE_ERROR = "write_error"
+"""The row key in which a job names a file it could not write (``"<path> (<reason>)"``)."""
 
 
 @dataclass
@@ -62,6 +76,9 @@ class StudyOutcome:
         The output folder.
     columns : tuple of str
         The leading columns of the study's table.
+    unwritten : list of str
+        Files that could not be written, each ``"<path> (<reason>)"``: the table, or the
+        logs of runs (their runs are stored all the same).
     """
 
     total: int
@@ -72,6 +89,7 @@ class StudyOutcome:
     rows: list[dict] = field(default_factory=list)
     out: Path = Path(".")
     columns: tuple[str, ...] = ()
+    unwritten: list[str] = field(default_factory=list)
 
     def frame(self) -> pd.DataFrame:
         """The rows as a tidy table (the study's columns first)."""
@@ -89,6 +107,39 @@ def results_frame(rows: list[dict], columns: Sequence[str] = ()) -> pd.DataFrame
     return df[cols + [c for c in df.columns if c not in cols]]
 
 
+def check_out_folder(
+    out: str | Path, files: Sequence[str] = (), folders: Sequence[str] = ()
+) -> None:
+    """Say before the first run what would keep the runner from writing in ``out``.
+
+    Parameters
+    ----------
+    out
+        The output folder (it may be missing: it is made).
+    files, folders
+        Names of further files and folders written in ``out`` (a report, figures), beside
+        the runner's own (:data:`STORE`, :data:`TABLE`, :data:`LOCK` and :data:`LOGS`).
+
+    Raises
+    ------
+    WmrOcpError
+        Naming every path in the way and what is wrong with it: a file where a folder is
+        made, a folder where a file is written, a read-only file, a symbolic link that
+        leads nowhere, a folder without write permission.
+    """
+    out = Path(out)
+    problems = [folder_problem(out)]
+    if out.is_dir():
+        problems += [file_problem(out / f) for f in (STORE, TABLE, LOCK, *files)]
+        problems += [folder_problem(out / f) for f in (LOGS, *folders)]
+    problems = [p for p in problems if p]
+    if problems:
+        raise WmrOcpError(
+            f"cannot write the study's outputs in {out}: {'; '.join(problems)}; fix "
+            f"{'it' if len(problems) == 1 else 'them'} or give another --out"
+        )
+
+
 def run_jobs(
     runs: Sequence[tuple[str, dict]],
     job: Callable[[dict, str | None], dict],
@@ -101,6 +152,7 @@ def run_jobs(
     retry_failed: bool = False,
     columns: Sequence[str] = (),
     order: Callable[[dict], object] | None = None,
+    on_warning: Callable[[str], None] | None = None,
 ) -> StudyOutcome:
     """Run every unfinished run; store each at once; write ``results.csv``.
 
@@ -131,11 +183,20 @@ def run_jobs(
     order
         A sort key on the payloads for the execution order (for example the longest runs
         first, so that a pool ends together); the study's order by default.
+    on_warning
+        Called with a one-line message for what the runner works around: stored rows
+        that are not finished runs (they are run again). Default: :func:`warnings.warn`.
 
     Raises
     ------
     WmrOcpError
-        Bad executor settings. A run's own failure never raises: it is a row.
+        Bad executor settings, or an output folder that cannot be written
+        (:func:`check_out_folder`), before any run. A run's own failure never raises: it
+        is a row.
+    FaultError
+        A worker process died, or a finished run could not be stored; every run stored
+        before is kept. A table or log that cannot be written is not raised but listed
+        in :attr:`StudyOutcome.unwritten`.
     """
     if executor not in EXECUTORS:
         raise WmrOcpError(f"unknown executor {executor!r}; allowed: {', '.join(EXECUTORS)}")
@@ -147,15 +208,20 @@ def run_jobs(
         raise WmrOcpError(f"workers must be >= 1, got {workers}")
     t0 = time.perf_counter()
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    logs = str(out / "logs")
-    done_rows: dict[str, dict] = {}
-    with folder_lock(out), RunStore(out / "results.sqlite") as store:
+    check_out_folder(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise WmrOcpError(f"cannot make the output folder {out}: {reason(exc)}") from None
+    logs = str(out / LOGS)
+    unwritten: list[str] = []
+    with folder_lock(out), RunStore(out / STORE) as store:
         stored = store.finished()
         if retry_failed:
             bad = [h for h, r in stored.items() if row_failed(r)]
             store.delete(bad)
             stored = store.finished()
+        _warn_unusable(store, {h for h, _ in runs}, on_warning)
         todo = [(h, pl) for h, pl in runs if h not in stored]
         skipped = len(runs) - len(todo)
         if on_start is not None:
@@ -164,8 +230,9 @@ def run_jobs(
 
         def collect(row: dict) -> None:
             nonlocal executed
+            if problem := row.pop(WRITE_ERROR, None):
+                unwritten.append(problem)
             store.put(row)
-            done_rows[row["config_hash"]] = row
             executed += 1
             if on_result is not None:
                 on_result(row, executed, len(todo))
@@ -184,11 +251,15 @@ def run_jobs(
                 else:
                     _run_dask(job, payloads, workers, address, collect)
         finally:
+            # Also when the study stops early: the table shows what is stored. A table
+            # that cannot be written (a full disk) is reported, never raised here, where
+            # it would hide the exception that stopped the study.
             stored = store.finished()
             rows = [stored[h] for h, _ in runs if h in stored]
-            results_frame(rows, columns).to_csv(
-                out / "results.csv", index=False, float_format="%.10g"
-            )
+            try:
+                results_frame(rows, columns).to_csv(out / TABLE, index=False, float_format="%.10g")
+            except OSError as exc:
+                unwritten.insert(0, f"{out / TABLE} ({reason(exc)})")
     return StudyOutcome(
         total=len(runs),
         skipped=skipped,
@@ -198,7 +269,29 @@ def run_jobs(
         rows=rows,
         out=out,
         columns=tuple(columns),
+        unwritten=unwritten,
     )
+
+
+def _warn_unusable(store: RunStore, hashes: set[str], on_warning) -> None:
+    """One line on the stored rows of this study that are not finished runs."""
+    bad = {h: what for h, what in store.unusable.items() if h in hashes}
+    if not bad:
+        return
+    what = sorted(set(bad.values()))
+    first = ", ".join(list(bad)[:3]) + (", ..." if len(bad) > 3 else "")
+    if len(bad) == 1:
+        count, verb = "1 stored row is not a finished run", "it is"
+    else:
+        count, verb = f"{len(bad)} stored rows are not finished runs", "they are"
+    message = (
+        f"{store.path}: {count} ({' or '.join(what)} where a JSON object belongs; config "
+        f"hash {first}): {verb} run again"
+    )
+    if on_warning is None:
+        warnings.warn(message, RuntimeWarning, stacklevel=3)
+    else:
+        on_warning(message)
 
 
 def _run_processes(job, payloads, workers: int, collect) -> None:
@@ -212,7 +305,7 @@ def _run_processes(job, payloads, workers: int, collect) -> None:
                 try:
                     row = f.result()
                 except BrokenProcessPool as exc:
-                    raise WmrOcpError(
+                    raise FaultError(
                         f"a worker process died ({exc}); the finished runs are stored, and "
                         "the study resumes from them when started again (fewer --workers "
                         "if memory ran out)"

@@ -19,8 +19,25 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.errors import FaultError, WmrOcpError
 from wmr_ocp.jsonout import dumps_json
+from wmr_ocp.outpaths import reason
+
+_JSON_KINDS = {
+    list: "array",
+    str: "string",
+    int: "number",
+    float: "number",
+    bool: "boolean",
+    type(None): "null",
+}
+
+
+def _read_only(exc: sqlite3.Error) -> bool:
+    return getattr(exc, "sqlite_errorcode", None) == sqlite3.SQLITE_READONLY or (
+        "readonly" in str(exc)
+    )
+
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -43,36 +60,81 @@ class RunStore:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
+        self.unusable: dict[str, str] = {}
+        """Stored rows that are not finished runs, by hash, with what they are instead
+        (filled by :meth:`finished`)."""
         self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
             self._db = sqlite3.connect(self.path)
             self._db.execute(_SCHEMA)
             self._db.commit()
             self._db.execute("SELECT config_hash, row FROM runs LIMIT 1").fetchall()
+            # A write that changes nothing: a store that cannot be written is said now,
+            # not after the first run has been computed and cannot be kept.
+            self._db.execute("DELETE FROM runs WHERE 0")
+            self._db.commit()
         except sqlite3.DatabaseError as exc:
+            if _read_only(exc):
+                raise WmrOcpError(
+                    f"{self.path} is read-only ({exc}); a study stores every run there as "
+                    "it finishes: make it writable or give another --out"
+                ) from None
             raise WmrOcpError(
                 f"{self.path} is not a readable study store ({exc}); move it away to start "
                 "the study afresh, or give another --out"
             ) from None
 
     def finished(self) -> dict[str, dict]:
-        """All stored rows, by configuration hash."""
+        """All stored rows, by configuration hash.
+
+        A row that is not a JSON object (``[]``, a number, text that is not JSON) is not
+        a finished run: it is left out, so that it is run again, and listed in
+        :attr:`unusable`.
+        """
         try:
-            cur = self._db.execute("SELECT config_hash, row FROM runs")
-            return {h: json.loads(r) for h, r in cur.fetchall()}
-        except (sqlite3.DatabaseError, json.JSONDecodeError) as exc:
+            stored = self._db.execute("SELECT config_hash, row FROM runs").fetchall()
+        except sqlite3.DatabaseError as exc:
             raise WmrOcpError(
                 f"{self.path} is damaged ({exc}); move it away to start the study afresh"
             ) from None
+        rows: dict[str, dict] = {}
+        self.unusable = {}
+        for h, text in stored:
+            try:
+                row = json.loads(text)
+            except (TypeError, ValueError):
+                self.unusable[h] = "not JSON"
+                continue
+            if isinstance(row, dict):
+                rows[h] = row
+            else:
+                self.unusable[h] = f"a JSON {_JSON_KINDS.get(type(row), 'value')}"
+        return rows
 
     def put(self, row: dict) -> None:
-        """Store (or replace) one finished run, committed at once."""
-        self._db.execute(
-            "INSERT OR REPLACE INTO runs (config_hash, study, finished_at, row) "
-            "VALUES (?, ?, ?, ?)",
-            (row["config_hash"], row["study"], time.time(), dumps_json(row, indent=None)),
-        )
-        self._db.commit()
+        """Store (or replace) one finished run, committed at once.
+
+        Raises
+        ------
+        FaultError
+            If the store cannot be written (a full disk, a file-size limit, a store made
+            read-only while the study runs): the runs stored before are kept.
+        """
+        try:
+            self._db.execute(
+                "INSERT OR REPLACE INTO runs (config_hash, study, finished_at, row) "
+                "VALUES (?, ?, ?, ?)",
+                (row["config_hash"], row["study"], time.time(), dumps_json(row, indent=None)),
+            )
+            self._db.commit()
+        except sqlite3.DatabaseError as exc:
+            with contextlib.suppress(sqlite3.Error):
+                self._db.rollback()
+            raise FaultError(
+                f"cannot store a finished run in {self.path} ({exc}); the runs stored "
+                "before it are kept there, and the study resumes from them when started "
+                "again"
+            ) from None
 
     def delete(self, hashes) -> None:
         """Forget runs (to run them again)."""
@@ -105,7 +167,13 @@ def folder_lock(folder: str | Path) -> Iterator[None]:
         return
     path = Path(folder) / ".lock"
     path.parent.mkdir(parents=True, exist_ok=True)
-    fh = open(path, "a+")
+    try:
+        fh = open(path, "a+")
+    except OSError as exc:
+        raise WmrOcpError(
+            f"cannot open the study's lock file {path}: {reason(exc)}; move it away or give "
+            "another --out"
+        ) from None
     try:
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
