@@ -70,7 +70,9 @@ class Case:
     flag: str | None = None  # or the flag
     words: tuple[str, ...] = ()  # what is allowed, or what is wrong
     edit: tuple | None = None  # (file, old text, new text[, count]): replace once by default
-    setup: tuple[str, ...] = field(default=())  # files to create first (relative paths)
+    # Paths to create first (relative): "a/b" a file, "a/b/" a folder, "a -> t" a symbolic
+    # link to t (t as written, relative to the link's folder).
+    setup: tuple[str, ...] = field(default=())
 
 
 def _case(id_, argv, *, file=None, key=None, flag=None, words=(), edit=None, setup=()):
@@ -1135,7 +1137,119 @@ CLI_CASES = [
     ),
 ]
 
-ALL_CASES = ROBOT_CASES + SCENARIO_CASES + SOLVER_CASES + STUDY_CASES + CLI_CASES
+
+# -- issue 18: a study's size and its output folder, said before any run -------------------
+def _study_text(N, repetitions: int = 1, methods: str = EMBEDDED) -> str:
+    """A whole study file of case 1 (in studies/, so the scenario is ../models)."""
+    return (
+        'study = "minlp_vs_embedding"\nscenario = "../models/case1.toml"\n'
+        f"N = {list(N)}\nrepetitions = {repetitions}\n{methods}"
+    )
+
+
+SUR_N_MAX_1 = '[[method]]\nname = "sur"\nformulation = "sur"\nsolver = "ipopt"\nN_max = 1\n'
+
+
+def size(id_, edit, *words):
+    """A study too large to start without --yes (``edit``: the whole file, or old and new
+    text): the line names the file, the count and the flag."""
+    old, new = (None, edit) if isinstance(edit, str) else edit
+    return _case(
+        f"size-{id_}",
+        STUDY,
+        file=TABLE2,
+        words=("above the limit of 10000 runs", "--yes", *words),
+        edit=(TABLE2, old, new),
+    )
+
+
+def out_case(id_, *setup, words=(), argv=STUDY):
+    """Something in the way of a study's outputs in its --out folder (made by ``setup``)."""
+    return _case(f"out-{id_}", argv, words=words, setup=setup)
+
+
+STUDY_OUT_CASES = [
+    size("10001", _study_text(range(1, 74), 137), "the study has 10001 runs"),
+    size("3-million", _study_text(range(1, 3001), 1000), "3000000 runs", "years"),
+    size(
+        "N_max-counted",
+        _study_text(range(1, 201), 100, EMBEDDED + "N_max = 100\n" + SUR_N_MAX_1),
+        "10100 runs",
+    ),
+    size("repetitions-times-methods", ("repetitions = 1", "repetitions = 1000"), "49000 runs"),
+    study(
+        "N_max-leaves-no-run",
+        None,
+        _study_text([4, 8], 1, EMBEDDED + "N_max = 3\n" + SUR_N_MAX_1),
+        "N",
+        "no run is left",
+        "(3, 1)",
+    ),
+    out_case("logs-is-file", "out/logs", words=("out/logs is a file", "folder", "--out")),
+    out_case("results-csv-is-folder", "out/results.csv/", words=("out/results.csv is a folder",)),
+    out_case("lock-is-folder", "out/.lock/", words=("out/.lock is a folder",)),
+    out_case("report-is-folder", "out/report.md/", words=("out/report.md is a folder",)),
+    out_case("store-is-folder", "out/results.sqlite/", words=("out/results.sqlite is a folder",)),
+    out_case("figure-is-folder", "out/configurations.png/", words=("configurations.png is a",)),
+    out_case(
+        "two-in-the-way",
+        "out/logs",
+        "out/results.csv/",
+        words=("out/logs is a file", "out/results.csv is a folder", "fix them"),
+    ),
+    out_case(
+        "logs-dangling-link",
+        "out/",
+        "out/logs -> nowhere",
+        words=("out/logs is a symbolic link to nowhere, which does not exist",),
+    ),
+    out_case(
+        "csv-dangling-link",
+        "out/",
+        "out/results.csv -> gone/results.csv",
+        words=("out/results.csv is a symbolic link", "does not exist"),
+    ),
+    out_case(
+        "store-link-loop",
+        "out/",
+        "out/results.sqlite -> results.sqlite",
+        words=("out/results.sqlite is a symbolic link in a loop",),
+    ),
+    out_case(
+        "dangling-out",
+        "out -> missing",
+        words=("--out", "out is a symbolic link to missing, which does not exist"),
+    ),
+    out_case("out-link-loop", "out -> out", words=("--out", "symbolic link in a loop")),
+    out_case(
+        "out-two-link-loop", "out -> b", "b -> out", words=("--out", "symbolic link in a loop")
+    ),
+    out_case(
+        "out-below-dangling-link",
+        "link -> missing",
+        argv=(*STUDY[:3], "{tmp}/link/sub", *STUDY[4:]),
+        words=("--out", "link is a symbolic link to missing"),
+    ),
+    out_case("out-link-to-file", "afile", "out -> afile", words=("--out", "existing file")),
+    out_case("solve-dangling-out", "out -> missing", argv=SOLVE, words=("--out", "missing")),
+    out_case("run-out-link-loop", "out -> out", argv=RUN, words=("--out", "loop")),
+    out_case("simulate-out-link-loop", "out -> out", argv=SIM, words=("--out", "loop")),
+    out_case(
+        "default-out-dangling",
+        "out -> missing",
+        argv=("study", f"{{tmp}}/{TABLE2}", "--executor", "serial", "--quiet"),
+        words=("default output folder", "out is a symbolic link to missing"),
+    ),
+    flag(
+        "study-yes-still-checks-out",
+        (*STUDY, "--yes"),
+        "--out",
+        "existing file",
+        setup=("out",),
+    ),
+]
+
+ALL_CASES = ROBOT_CASES + SCENARIO_CASES + SOLVER_CASES + STUDY_CASES + CLI_CASES + STUDY_OUT_CASES
 
 
 @pytest.fixture
@@ -1167,6 +1281,19 @@ def no_work(monkeypatch):
         (wmr_ocp.hilare.study, "run_study"),
     ):
         monkeypatch.setattr(module, name, refuse)
+
+
+def _make(tree: Path, rel: str) -> None:
+    """Make one path of :attr:`Case.setup` (a file, a folder or a symbolic link)."""
+    rel, _, target = rel.partition(" -> ")
+    path = tree / rel.rstrip("/")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if target:
+        path.symlink_to(target)
+    elif rel.endswith("/"):
+        path.mkdir()
+    else:
+        path.write_text("not a folder\n")
 
 
 def run_main(argv: list[str]) -> int:
@@ -1201,9 +1328,8 @@ def test_malformed_input_is_one_clear_line(case: Case, tree: Path, no_work, caps
             data = path.read_bytes()
             assert old.encode() in data, f"{old!r} not in {rel}"
             path.write_bytes(data.replace(old.encode(), new, count))
-    for rel in case.setup:  # files standing where a folder is wanted
-        (tree / rel).parent.mkdir(parents=True, exist_ok=True)
-        (tree / rel).write_text("not a folder\n")
+    for rel in case.setup:  # files standing where a folder is wanted, and so on
+        _make(tree, rel)
     out_dir = tree / "out"
     existed = out_dir.exists()
     argv = [a.format(tmp=tree) for a in case.argv]
@@ -1245,6 +1371,126 @@ def test_out_folder_without_write_permission(tree, no_work, capsys, monkeypatch)
     code = run_main([a.format(tmp=tree) for a in SIM[:3]] + ["--out", str(tree / "locked/sim")])
     out, err = capsys.readouterr()
     assert_one_error_line(code, out, err, "--out", "no permission", "locked")
+
+
+class _Reached(Exception):
+    """run_study was called: every check before it passed."""
+
+
+@pytest.mark.parametrize(
+    ("text", "flags", "said"),
+    [
+        pytest.param(_study_text(range(1, 11), 1000), (), "10000 runs", id="10000-exactly"),
+        pytest.param(_study_text(range(1, 74), 137), ("--yes",), "10001 runs", id="10001-with-yes"),
+        pytest.param(
+            _study_text(range(1, 3001), 1000), ("--yes",), "3000000 runs", id="3-million-yes"
+        ),
+        pytest.param(
+            _study_text(range(1, 201), 100, EMBEDDED + "N_max = 100\n"),
+            (),
+            "10000 runs (the product of N: 200, schemes: 1, state_equations: 1, warm_start: "
+            "1, repetitions: 100 and 1 method, less 10000 above the methods' N_max)",
+            id="N_max-brings-it-to-10000",
+        ),
+    ],
+)
+def test_study_size_is_said_before_its_runs_are_listed(
+    tree, no_work, capsys, monkeypatch, text, flags, said
+):
+    """Up to the limit (or with --yes) the study starts, after one line with its size and
+    a rough time; the count is arithmetic on the axes, the runs are not listed for it."""
+    import wmr_ocp.hilare.study
+    from wmr_ocp.hilare.study.spec import StudySpec
+
+    def reached(*args, **kwargs):
+        raise _Reached
+
+    monkeypatch.setattr(wmr_ocp.hilare.study, "run_study", reached)
+    monkeypatch.setattr(StudySpec, "runs", lambda self: pytest.fail("runs listed to count"))
+    (tree / TABLE2).write_text(text)
+    with pytest.raises(_Reached):
+        run_main([a.format(tmp=tree) for a in (*STUDY, *flags)])
+    out, err = capsys.readouterr()
+    assert err == "" and out.count("\n") == 1, (out, err)
+    assert out.startswith("study minlp_vs_embedding: ") and said in out
+    assert "rough guess" in out and "on 1 worker" in out  # the serial executor
+
+
+def test_report_folder_is_no_obstacle_without_a_report(tree, no_work, monkeypatch, capsys):
+    """--no-report writes no report.md: a folder of that name is not in the way."""
+    import wmr_ocp.hilare.study
+
+    monkeypatch.setattr(wmr_ocp.hilare.study, "run_study", lambda *a, **k: _raise(_Reached))
+    (tree / "out/report.md").mkdir(parents=True)
+    with pytest.raises(_Reached):
+        run_main([a.format(tmp=tree) for a in (*STUDY, "--no-report")])
+    assert capsys.readouterr().err == ""
+
+
+def _raise(exc):
+    raise exc
+
+
+@pytest.mark.parametrize(
+    ("name", "words"),
+    [
+        ("results.sqlite", "out/results.sqlite is read-only"),
+        ("results.csv", "out/results.csv is read-only"),
+        ("report.md", "out/report.md is read-only"),
+        ("logs", "no permission to write in the folder"),
+    ],
+)
+def test_read_only_study_outputs_are_said_before_any_run(
+    tree, no_work, capsys, monkeypatch, name, words
+):
+    """A read-only store used to be found after the first run was computed (and lost),
+    as a traceback. Faked through os.access: the tests may run as root."""
+    import os
+
+    out = tree / "out"
+    out.mkdir()
+    target = out / name
+    if name == "logs":
+        target.mkdir()
+    else:
+        target.write_text("")
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: Path(p) != target and real(p, mode))
+    code = run_main([a.format(tmp=tree) for a in STUDY])
+    out_text, err = capsys.readouterr()
+    assert_one_error_line(code, out_text, err, words, "--out")
+
+
+@pytest.mark.parametrize(
+    "edit",
+    [
+        None,
+        ("repetitions = 1", "repetitions = 3"),
+        ('solver = "ipopt"\n', 'solver = "ipopt"\nN_max = 12\n', 1),
+        (
+            'formulation = "sur"\nsolver = "ipopt"',
+            'formulation = "sur"\nsolver = "ipopt"\nN_max = 4',
+        ),
+    ],
+    ids=["shipped", "repetitions", "N_max-12", "N_max-4"],
+)
+def test_study_size_counts_what_runs_lists(tree, edit):
+    """The count from the axes is the length of the list of runs (N_max respected)."""
+    from wmr_ocp.hilare.study import load_study
+    from wmr_ocp.hilare.study.size import study_size
+
+    shutil.copytree(ROOT / "examples", tree / "examples")  # the gallery study's problem
+    for rel in (TABLE2, COMPARISON, "studies/gallery_lotka_volterra.toml"):
+        path = tree / rel
+        if edit is not None:
+            path.write_text(path.read_text().replace(edit[0], edit[1], *edit[2:]))
+        study = load_study(path)
+        size = study_size(study)
+        runs = len(study.runs())
+        full = len(study.N) * len(study.schemes) * len(study.state_equations)
+        full *= len(study.warm_start) * study.repetitions * len(study.methods)
+        assert (size.runs, size.left_out) == (runs, full - runs), rel
+        assert size.seconds > 0
 
 
 def test_utf8_with_byte_order_mark_is_read(tree, capsys):
