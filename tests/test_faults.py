@@ -6,6 +6,7 @@ signals; they take a few seconds each and are marked ``slow`` (they run in CI).
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -245,3 +246,369 @@ def test_sigkill_of_the_study_leaves_no_worker_alive(tmp_path):
     proc.communicate(timeout=10)
     time.sleep(10.0)
     assert [w for w in workers if _alive(w)] == []
+
+
+# -- issue 18: study-layer faults ----------------------------------------------------------
+# A file that cannot be written (a full disk, a file-size limit) after the runs, a store
+# that cannot be written, rows that are not runs, a worker that dies: one line on stderr,
+# the documented exit status, and every finished run kept in results.sqlite. The solves
+# are real (N = 2 and 3, IPOPT from the straight line, in this process).
+def _cli_study(path: Path, out: Path, *flags: str, report: bool = False) -> int:
+    """The study command, serial; without the report (its figures take most of the time)
+    unless the test is about the report."""
+    flags = (*flags, *(() if report else ("--no-report",)))
+    return main(["study", str(path), "--out", str(out), "--executor", "serial", "--quiet", *flags])
+
+
+def _stored_rows(out: Path) -> dict[str, object]:
+    with sqlite3.connect(out / "results.sqlite") as db:
+        return {h: json.loads(r) for h, r in db.execute("SELECT config_hash, row FROM runs")}
+
+
+def _one_line(err: str, start: str = "wmr-ocp: error: ") -> str:
+    assert "Traceback" not in err, err
+    assert err.endswith("\n") and err.count("\n") == 1, f"not one line: {err!r}"
+    assert err.startswith(start), err
+    return err.rstrip("\n")
+
+
+def _disk_error(code: int) -> OSError:
+    return OSError(code, os.strerror(code))  # as write() raises it: no file name
+
+
+def _fail_write_text(monkeypatch, name_ends: str, code: int) -> None:
+    real = Path.write_text
+
+    def write_text(self, *args, **kwargs):
+        if self.name.endswith(name_ends):
+            raise _disk_error(code)
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", write_text)
+
+
+def _fail_table(monkeypatch, code: int = errno.ENOSPC) -> None:
+    real = pd.DataFrame.to_csv
+
+    def to_csv(self, path=None, *args, **kwargs):
+        if Path(str(path)).name == "results.csv":
+            raise _disk_error(code)
+        return real(self, path, *args, **kwargs)
+
+    monkeypatch.setattr(pd.DataFrame, "to_csv", to_csv)
+
+
+LINEAR = 'start = "linear"'
+
+
+@pytest.mark.parametrize("code", [errno.ENOSPC, errno.EFBIG], ids=["ENOSPC", "EFBIG"])
+def test_logs_that_cannot_be_written_keep_every_run(tmp_path, capsys, monkeypatch, code):
+    """A log that cannot be written used to lose its run (every run, when logs/ was a
+    file): now the run is stored without its log and the line names the logs."""
+    _fail_write_text(monkeypatch, ".log", code)
+    path, out = _study(tmp_path, [2, 3], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 1
+    captured = capsys.readouterr()
+    line = _one_line(captured.err)
+    assert "could not write the logs of 2 runs" in line and os.strerror(code) in line
+    assert f"{out}/logs/" in line and f"the 2 finished runs are kept in {out}" in line
+    rows = _stored_rows(out)
+    assert len(rows) == 2 and all(r["success"] and r["log"] is None for r in rows.values())
+    assert not any("write_error" in r for r in rows.values())  # not a column of the store
+    assert len(pd.read_csv(out / "results.csv")) == 2
+    assert f"Wrote {out}/results.csv" in captured.out
+
+
+def test_one_log_that_cannot_be_written_is_named(tmp_path, capsys, monkeypatch):
+    _fail_write_text(monkeypatch, ".log", errno.ENOSPC)
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 1
+    line = _one_line(capsys.readouterr().err)
+    (h,) = _stored_rows(out)
+    assert f"could not write {out}/logs/{h}.log (No space left on device)" in line
+    assert "writes its table and report" not in line  # they were written
+
+
+def test_log_failure_is_in_the_outcome_of_run_study(tmp_path, monkeypatch):
+    _fail_write_text(monkeypatch, ".log", errno.EFBIG)
+    study = load_study(_study(tmp_path, [2], EMBEDDED, LINEAR))
+    outcome = run_study(study, tmp_path / "out", executor="serial")
+    assert outcome.executed == 1 and outcome.failed == 0
+    assert len(outcome.unwritten) == 1 and "File too large" in outcome.unwritten[0]
+
+
+@pytest.mark.parametrize("code", [errno.ENOSPC, errno.EFBIG], ids=["ENOSPC", "EFBIG"])
+def test_table_that_cannot_be_written_keeps_the_runs(tmp_path, capsys, monkeypatch, code):
+    path, out = _study(tmp_path, [2, 3], EMBEDDED, LINEAR), tmp_path / "out"
+    with monkeypatch.context() as mp:
+        _fail_table(mp, code)
+        assert _cli_study(path, out) == 1
+    captured = capsys.readouterr()
+    line = _one_line(captured.err)
+    assert f"could not write {out}/results.csv ({os.strerror(code)})" in line
+    assert "the 2 finished runs are kept" in line and "without running them again" in line
+    assert len(_stored_rows(out)) == 2 and not (out / "results.csv").exists()
+    assert "Wrote" not in captured.out
+    # Started again with room on the disk: nothing runs, the table is written.
+    assert _cli_study(path, out) == 0
+    assert "0 runs now, 2 stored before" in capsys.readouterr().out
+    assert len(pd.read_csv(out / "results.csv")) == 2
+
+
+@pytest.mark.parametrize("code", [errno.ENOSPC, errno.EFBIG], ids=["ENOSPC", "EFBIG"])
+def test_report_that_cannot_be_written_keeps_the_runs(tmp_path, capsys, monkeypatch, code):
+    _fail_write_text(monkeypatch, "report.md", code)
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out, report=True) == 1
+    captured = capsys.readouterr()
+    line = _one_line(captured.err)
+    assert f"could not write {out}/report.md ({os.strerror(code)})" in line
+    assert len(_stored_rows(out)) == 1 and len(pd.read_csv(out / "results.csv")) == 1
+    assert f"Wrote {out}/results.csv" in captured.out and "report.md" not in captured.out
+
+
+def test_figure_that_cannot_be_written_is_named(tmp_path, capsys, monkeypatch):
+    from matplotlib.figure import Figure
+
+    def savefig(self, path, *args, **kwargs):
+        raise _disk_error(errno.ENOSPC)
+
+    monkeypatch.setattr(Figure, "savefig", savefig)
+    path, out = _study(tmp_path, [2, 3], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out, report=True) == 1
+    line = _one_line(capsys.readouterr().err)
+    assert f"could not write {out}/time_vs_N.png (No space left on device)" in line
+    assert len(_stored_rows(out)) == 2
+
+
+def test_table_and_report_that_cannot_be_written_are_one_line(tmp_path, capsys, monkeypatch):
+    _fail_table(monkeypatch)
+    _fail_write_text(monkeypatch, "report.md", errno.EFBIG)
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out, report=True) == 1
+    captured = capsys.readouterr()
+    line = _one_line(captured.err)
+    assert f"{out}/results.csv (No space left on device) and {out}/report.md (File too" in line
+    assert "Wrote" not in captured.out and len(_stored_rows(out)) == 1
+
+
+class _FullDisk:
+    """A sqlite3 connection whose inserts after the first fail as on a full disk."""
+
+    def __init__(self, db):
+        self._db, self._inserts = db, 0
+
+    def execute(self, sql, *args):
+        if sql.lstrip().startswith("INSERT"):
+            self._inserts += 1
+            if self._inserts > 1:
+                raise sqlite3.OperationalError("database or disk is full")
+        return self._db.execute(sql, *args)
+
+    def __getattr__(self, name):
+        return getattr(self._db, name)
+
+
+def test_store_that_fills_up_mid_study_keeps_the_runs_before(tmp_path, capsys, monkeypatch):
+    import wmr_ocp.switched.study.store as store
+
+    real = sqlite3.connect
+    monkeypatch.setattr(store.sqlite3, "connect", lambda p, *a, **k: _FullDisk(real(p)))
+    path, out = _study(tmp_path, [2, 3, 4], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 1
+    line = _one_line(capsys.readouterr().err)
+    assert f"cannot store a finished run in {out}/results.sqlite (database or disk is" in line
+    assert "the runs stored before it are kept" in line
+    monkeypatch.undo()
+    assert len(_stored_rows(out)) == 1 and len(pd.read_csv(out / "results.csv")) == 1
+
+
+def test_read_only_store_is_said_before_the_first_run(tmp_path, capsys, monkeypatch):
+    """Opened read-only (a sqlite read-only URI: chmod does not bind root), the store
+    used to take the first computed run and end in a traceback."""
+    import wmr_ocp.switched.study.store as store
+
+    out = tmp_path / "out"
+    assert _cli_study(_study(tmp_path, [2], EMBEDDED, LINEAR), out) == 0
+    capsys.readouterr()
+    real = sqlite3.connect
+    monkeypatch.setattr(
+        store.sqlite3, "connect", lambda p, *a, **k: real(f"file:{p}?mode=ro", uri=True)
+    )
+    assert _cli_study(_study(tmp_path, [2, 3], EMBEDDED, LINEAR), out) == 2
+    captured = capsys.readouterr()
+    line = _one_line(captured.err)
+    assert f"{out}/results.sqlite is read-only" in line and "--out" in line
+    assert "runs now" not in captured.out  # no run was computed
+    monkeypatch.undo()
+    assert len(_stored_rows(out)) == 1
+
+
+def _replace_row(out: Path, text: str) -> str:
+    with sqlite3.connect(out / "results.sqlite") as db:
+        (h,) = db.execute("SELECT config_hash FROM runs").fetchone()
+        db.execute("UPDATE runs SET row = ? WHERE config_hash = ?", (text, h))
+    return h
+
+
+@pytest.mark.parametrize(
+    ("text", "what"),
+    [
+        ("[]", "a JSON array"),
+        ("3", "a JSON number"),
+        ('"done"', "a JSON string"),
+        ("null", "a JSON null"),
+        ("{not json", "not JSON"),
+    ],
+    ids=["array", "number", "string", "null", "not-json"],
+)
+def test_stored_row_that_is_not_an_object_is_run_again(tmp_path, capsys, text, what):
+    """A row ``[]`` used to end in an AttributeError."""
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 0
+    h = _replace_row(out, text)
+    capsys.readouterr()
+    assert _cli_study(path, out) == 0
+    captured = capsys.readouterr()
+    line = _one_line(captured.err, "wmr-ocp: warning: ")
+    assert f"{out}/results.sqlite: 1 stored row is not a finished run ({what} where" in line
+    assert h in line and "it is run again" in line
+    assert "1 runs now, 0 stored before" in captured.out
+    assert _stored_rows(out)[h]["success"] is True
+
+
+def test_non_object_row_with_retry_failed(tmp_path, capsys):
+    path, out = _study(tmp_path, [2, 3], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 0
+    _replace_row(out, "[]")
+    capsys.readouterr()
+    assert _cli_study(path, out, "--retry-failed") == 0
+    captured = capsys.readouterr()
+    assert "1 runs now, 1 stored before" in captured.out
+    assert "not a finished run" in _one_line(captured.err, "wmr-ocp: warning: ")
+
+
+def test_non_object_row_is_a_python_warning_in_run_study(tmp_path):
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    run_study(load_study(path), out, executor="serial")
+    _replace_row(out, "[]")
+    with pytest.warns(RuntimeWarning, match="1 stored row is not a finished run"):
+        again = run_study(load_study(path), out, executor="serial")
+    assert again.executed == 1 and again.rows[0]["success"]
+
+
+MAX_ITER_1 = EMBEDDED.replace('solver = "ipopt"', 'solver = "ipopt"\noptions = { max_iter = 1 }')
+
+
+def test_study_of_which_every_run_failed_exits_1(tmp_path, capsys):
+    path, out = _study(tmp_path, [2, 3], MAX_ITER_1, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 1
+    captured = capsys.readouterr()
+    last = captured.out.strip().splitlines()[-1]
+    assert "2 failed (not optimal or acceptable; every run failed)" in last
+    assert captured.err == ""  # a failed result, said on the last line as by solve
+    assert _cli_study(path, out) == 1  # also when they were stored before
+    assert "0 runs now, 2 stored before, 2 failed" in capsys.readouterr().out
+
+
+def test_study_with_some_failed_runs_exits_0(tmp_path, capsys):
+    methods = EMBEDDED + MAX_ITER_1.replace('name = "embedded"', 'name = "capped"')
+    path, out = _study(tmp_path, [2], methods, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert "1 failed (not optimal or acceptable)" in last and "every run" not in last
+
+
+def test_interrupted_study_whose_table_cannot_be_written_exits_130(tmp_path, capsys, monkeypatch):
+    import wmr_ocp.hilare.study.run as run_module
+
+    def interrupted(payload, log_dir=None):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(run_module, "execute_run", interrupted)
+    _fail_table(monkeypatch)
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 130
+    line = _one_line(capsys.readouterr().err, "wmr-ocp: interrupted; ")
+    assert "results.sqlite" in line
+
+
+def test_run_study_says_what_is_in_the_way_before_any_run(tmp_path):
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    (out / "logs").parent.mkdir()
+    (out / "logs").write_text("a file\n")
+    (out / "report.md").mkdir()  # not the runner's: only the CLI checks it
+    with pytest.raises(WmrOcpError, match=r"out/logs is a file, where a folder is made"):
+        run_study(load_study(path), out, executor="serial")
+    assert not (out / "results.sqlite").exists()
+
+
+def test_lock_that_is_a_folder_is_a_clear_error(tmp_path):
+    (tmp_path / ".lock").mkdir()
+    with pytest.raises(WmrOcpError, match=r"cannot open the study's lock file .*\.lock: Is a"):
+        with folder_lock(tmp_path):
+            pass
+
+
+def _die(*args, **kwargs):
+    """A worker that is killed (as by the kernel when memory runs out)."""
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+@pytest.mark.slow
+def test_dead_start_worker_is_one_line_and_exit_1(tmp_path, capsys, monkeypatch):
+    """It used to be a BrokenProcessPool traceback."""
+    import wmr_ocp.switched.parallel_starts as parallel_starts
+
+    monkeypatch.setattr(parallel_starts, "_start_worker", _die)
+    out = tmp_path / "solve"
+    argv = ["solve", str(MODELS / "case1.toml"), "--N", "2", "--start", "multistart:6"]
+    assert main([*argv, "--workers", "2", "--out", str(out), "--no-plot"]) == 1
+    line = _one_line(capsys.readouterr().err)
+    assert "a start worker process died" in line and "of 6 starts" in line
+    assert "nothing of it was written" in line and not out.exists()
+
+
+@pytest.mark.slow
+def test_dead_study_worker_is_a_fault_exit_1(tmp_path, capsys, monkeypatch):
+    import wmr_ocp.hilare.study.run as run_module
+
+    monkeypatch.setattr(run_module, "execute_run", _die)
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    code = main(["study", str(path), "--out", str(out), "--workers", "1", "--quiet"])
+    assert code == 1
+    line = _one_line(capsys.readouterr().err)
+    assert "a worker process died" in line and "the finished runs are stored" in line
+
+
+def test_report_of_a_problem_file_describes_the_problem(tmp_path):
+    """The report of a problem file's study used to describe the robot's exact plant."""
+    from .conftest import ROOT
+
+    path = tmp_path / "lv.toml"
+    path.write_text(
+        f'study = "lv"\nproblem = "{(ROOT / "examples/lotka_volterra_fishing.py").as_posix()}"\n'
+        'N = [4]\nstart = "linear"\n' + EMBEDDED + '\n[[method]]\nname = "sur"\n'
+        'formulation = "sur"\nsolver = "ipopt"\n\n[[method]]\nname = "bonmin"\n'
+        'formulation = "minlp"\nsolver = "bonmin"\noptions = { time_limit = 20.0 }\n'
+    )
+    out = tmp_path / "out"
+    assert _cli_study(path, out, report=True) == 0
+    report = (out / "report.md").read_text()
+    assert "- problem: `Lotka-Volterra fishing (mintOC)`" in report
+    assert "`sur`: sum-up rounding" in report
+    for robot in ("plant", "friction", "robot", "duty_cycle", "hilare", "(20)-(21)"):
+        assert robot not in report, robot
+    assert "with the bounds that the problem file declares" in report
+
+
+def test_report_of_a_scenario_still_describes_the_robot(tmp_path):
+    methods = (
+        EMBEDDED + '\n[[method]]\nname = "duty_cycle"\nformulation = "duty_cycle"\n'
+        'solver = "ipopt"\n\n[[method]]\nname = "sur"\nformulation = "sur"\nsolver = "ipopt"\n'
+    )
+    path, out = _study(tmp_path, [2], methods, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out, report=True) == 0
+    report = (out / "report.md").read_text()
+    assert "- case: `case1`" in report and "the plant's exact friction" in report
+    assert "`sur`: sum-up rounding" in report
