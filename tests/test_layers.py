@@ -40,8 +40,8 @@ def test_switched_imports_nothing_from_hilare():
 
 
 def test_shared_modules_import_neither_layer():
-    """errors, tomlreader, interrupts, pool, jsonout, limits: tiny and shared."""
-    for name in ("errors", "tomlreader", "interrupts", "pool", "jsonout", "limits"):
+    """errors, tomlreader, interrupts, pool, jsonout, limits, outpaths: tiny and shared."""
+    for name in ("errors", "tomlreader", "interrupts", "pool", "jsonout", "limits", "outpaths"):
         mods = _imports(PACKAGE / f"{name}.py")
         assert not any(m.startswith(("wmr_ocp.hilare", "wmr_ocp.switched")) for m in mods), name
 

@@ -53,17 +53,17 @@ def study_command(args: argparse.Namespace) -> int:
     def start(todo, skipped):
         print(
             f"study {study.name}: {todo + skipped} runs, {skipped} already stored in "
-            f"{out}/{STORE}, {todo} to run on {workers} "
-            f"{'worker' if workers == 1 else 'workers'} ({args.executor})"
+            f"{out}/{STORE}, {todo} to run on {parallel} "
+            f"{'worker' if parallel == 1 else 'workers'} ({args.executor})"
         )
         state["bar"] = tqdm(total=todo, unit="run", desc=study.name, disable=args.quiet)
-        state["bar"].set_postfix_str(f"running {min(workers, todo)}")
+        state["bar"].set_postfix_str(f"running {min(parallel, todo)}")
 
     def result(row, done, todo):
         state["failed"] += row_failed(row)
         bar = state["bar"]
         bar.set_postfix_str(
-            f"running {min(workers, todo - done)}, failed {state['failed']}; last: "
+            f"running {min(parallel, todo - done)}, failed {state['failed']}; last: "
             f"{row['method']} N={row['N']} {row['status']} {row['wall_time_s'] or 0:.1f}s"
         )
         bar.update(1)
@@ -138,7 +138,9 @@ def _named(unwritten: list[str], path) -> bool:
 
 def _unwritten_line(unwritten: list[str], out, stored: int) -> str:
     """One line for every file a study could not write: its table, report, logs."""
-    logs = str(out / "logs") + os.sep
+    from wmr_ocp.switched.study.runner import LOGS, STORE
+
+    logs = str(out / LOGS) + os.sep
     log_failures = [u for u in unwritten if u.startswith(logs)]
     parts = [u for u in unwritten if not u.startswith(logs)]
     line_end = (
@@ -153,5 +155,5 @@ def _unwritten_line(unwritten: list[str], out, stored: int) -> str:
         parts.append(f"the logs of {len(log_failures)} runs (the first: {log_failures[0]})")
     return (
         f"could not write {' and '.join(parts)}; the {stored} finished runs are kept in "
-        f"{out}/results.sqlite{line_end}"
+        f"{out}/{STORE}{line_end}"
     )

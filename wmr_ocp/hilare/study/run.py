@@ -21,7 +21,8 @@ def run_study(study: StudySpec, out: str | Path, **options) -> StudyOutcome:
 
     ``options`` are those of :func:`~wmr_ocp.switched.study.runner.run_jobs`
     (``workers``, ``executor``, ``address``, ``on_result``, ``on_start``,
-    ``retry_failed``).
+    ``retry_failed``, ``on_warning``). Every run is listed first: count them with
+    :func:`~wmr_ocp.hilare.study.size.study_size` before a study of unknown size.
     """
     runs = [(r.config_hash, asdict(r)) for r in study.runs()]
     columns = (*RESULT_COLUMNS, *EXTRA_COLUMNS)

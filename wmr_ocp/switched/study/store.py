@@ -56,13 +56,22 @@ class RunStore:
     ----------
     path
         The sqlite file (created with its table if missing).
+
+    Attributes
+    ----------
+    unusable : dict of str to str
+        Stored rows that are not finished runs (by configuration hash) and what they are
+        instead, as :meth:`finished` last found them.
+
+    Raises
+    ------
+    WmrOcpError
+        If the file is not a study store, or cannot be written (said before any run).
     """
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self.unusable: dict[str, str] = {}
-        """Stored rows that are not finished runs, by hash, with what they are instead
-        (filled by :meth:`finished`)."""
         self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
             self._db = sqlite3.connect(self.path)
