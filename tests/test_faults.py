@@ -612,3 +612,38 @@ def test_report_of_a_scenario_still_describes_the_robot(tmp_path):
     report = (out / "report.md").read_text()
     assert "- case: `case1`" in report and "the plant's exact friction" in report
     assert "`sur`: sum-up rounding" in report
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("kib", "code", "words"),
+    [
+        (16, 1, (".png (File too large)", "the 2 finished runs are kept in")),
+        (2, 1, ("cannot write the study store", "file-size limit", "no run was started")),
+    ],
+    ids=["figure", "store"],
+)
+def test_real_file_size_limit(tmp_path, kib, code, words):
+    """A real RLIMIT_FSIZE in the real interpreter (EFBIG; Python ignores SIGXFSZ)."""
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (kib * 1024, kib * 1024))
+
+    path, out = _study(tmp_path, [2, 3], EMBEDDED, LINEAR), tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    argv = ["study", str(path), "--out", str(out), "--executor", "serial", "--quiet"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "wmr_ocp.cli", *argv],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        preexec_fn=limit,
+        timeout=120,
+    )
+    assert proc.returncode == code, proc.stderr
+    line = _one_line(proc.stderr)
+    assert all(w in line for w in words), line
+    if kib > 2:
+        assert len(_stored_rows(out)) == 2

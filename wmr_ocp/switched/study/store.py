@@ -33,10 +33,10 @@ _JSON_KINDS = {
 }
 
 
-def _read_only(exc: sqlite3.Error) -> bool:
-    return getattr(exc, "sqlite_errorcode", None) == sqlite3.SQLITE_READONLY or (
-        "readonly" in str(exc)
-    )
+def _code(exc: sqlite3.Error) -> int | None:
+    """The primary result code of ``exc`` (extended codes keep it in their low byte)."""
+    code = getattr(exc, "sqlite_errorcode", None)
+    return None if code is None else code & 0xFF
 
 
 _SCHEMA = """
@@ -83,10 +83,15 @@ class RunStore:
             self._db.execute("DELETE FROM runs WHERE 0")
             self._db.commit()
         except sqlite3.DatabaseError as exc:
-            if _read_only(exc):
+            if _code(exc) == sqlite3.SQLITE_READONLY or "readonly" in str(exc):
                 raise WmrOcpError(
                     f"{self.path} is read-only ({exc}); a study stores every run there as "
                     "it finishes: make it writable or give another --out"
+                ) from None
+            if _code(exc) in (sqlite3.SQLITE_IOERR, sqlite3.SQLITE_FULL):
+                raise FaultError(
+                    f"cannot write the study store {self.path} ({exc}; a full disk or a "
+                    "file-size limit?); no run was started"
                 ) from None
             raise WmrOcpError(
                 f"{self.path} is not a readable study store ({exc}); move it away to start "
