@@ -17,17 +17,22 @@ Every command that writes a folder (``simulate``, ``solve``, ``run``) does so in
 
 A fault of the disk or of the folder (full, a file-size limit, a folder where a file
 should be) ends the command with one line naming the path (:class:`OutputError`, exit
-status 1); what was written before it stays whole.
+status 1); what was written before it stays whole. What stands in the way of a path (a
+symbolic link that leads nowhere, a folder where a file goes, a read-only file) is found
+before the work by :func:`broken_link`, :func:`file_problem` and :func:`folder_problem`;
+:func:`writing` names the file of a write that fails anyway (``write()`` on a full disk
+does not set ``OSError.filename``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.errors import UnwrittenFileError, WmrOcpError
 
 OUTPUT_FILES = (
     "summary.json",
@@ -43,46 +48,92 @@ OUTPUT_FILES = (
 """The files the commands write into their folder (a study's folder has its own)."""
 
 
-class OutputError(WmrOcpError):
-    """A file of the output folder could not be written (exit status 1, not 2: the input
-    was fine)."""
+def broken_link(path: Path) -> str | None:
+    """Why ``path`` is a symbolic link that cannot be followed, or None.
 
-    exit_status = 1
+    Parameters
+    ----------
+    path
+        Any path; only a symbolic link can be broken.
+
+    Returns
+    -------
+    str or None
+        ``"<path> is a symbolic link to <target>, which does not exist"`` (or a loop, or
+        another reason), None if ``path`` is no link or one that leads somewhere.
+    """
+    if not path.is_symlink():
+        return None
+    try:
+        path.stat()
+    except OSError as exc:
+        target = os.readlink(path)
+        if exc.errno == errno.ELOOP:
+            return f"{path} is a symbolic link in a loop (it points to {target})"
+        if exc.errno in (errno.ENOENT, errno.ENOTDIR):
+            return f"{path} is a symbolic link to {target}, which does not exist"
+        return f"{path} is a symbolic link to {target}, which cannot be followed ({reason(exc)})"
+    return None
 
 
-def _why(exc: OSError) -> str:
-    return exc.strerror or type(exc).__name__
+def file_problem(path: Path) -> str | None:
+    """Why the file ``path`` cannot be written (created or replaced), or None.
+
+    Only what stands at ``path`` itself is checked (its folder is the caller's).
+    """
+    if problem := broken_link(path):
+        return problem
+    if path.is_dir():
+        return f"{path} is a folder, where a file is written"
+    if path.exists() and not os.access(path, os.W_OK):
+        return f"{path} is read-only"
+    return None
 
 
-def cannot_write(path: str | Path, exc: OSError) -> OutputError:
+def folder_problem(path: Path) -> str | None:
+    """Why files cannot be written into the folder ``path`` (made if missing), or None."""
+    if problem := broken_link(path):
+        return problem
+    if path.exists() and not path.is_dir():
+        return f"{path} is a file, where a folder is made"
+    if path.is_dir() and not os.access(path, os.W_OK | os.X_OK):
+        return f"no permission to write in the folder {path}"
+    return None
+
+
+def reason(exc: OSError) -> str:
+    """The operating system's words for ``exc`` ("No space left on device")."""
+    return exc.strerror or str(exc) or type(exc).__name__
+
+
+@contextlib.contextmanager
+def writing(path: str | Path) -> Iterator[None]:
+    """Turn an OSError of the block into an :class:`~wmr_ocp.errors.UnwrittenFileError`
+    (a fault) that names ``path``: ``cannot write <path>: <reason>``."""
+    try:
+        yield
+    except OSError as exc:
+        raise UnwrittenFileError(path, reason(exc)) from None
+
+
+OutputError = UnwrittenFileError
+"""A file of the output folder could not be written: a fault (exit status 1)."""
+
+
+def cannot_write(path: str | Path, exc: OSError) -> UnwrittenFileError:
     """The error for a failed write of ``path``."""
-    return OutputError(f"cannot write {path}: {_why(exc)}")
+    return UnwrittenFileError(path, reason(exc))
 
 
 def _make_folder(out: Path) -> None:
-    if out.is_symlink() and not out.exists():
-        try:
-            target = os.readlink(out)
-        except OSError:
-            target = "?"
-        what = "a loop" if _loops(out) else f"{target}, which does not exist"
-        raise WmrOcpError(f"--out {out} is a symbolic link to {what}")
+    if problem := folder_problem(out):
+        raise WmrOcpError(f"--out cannot be used: {problem}")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except FileExistsError:
         raise WmrOcpError(f"--out {out} exists and is not a folder") from None
     except OSError as exc:
-        raise WmrOcpError(f"--out {out} cannot be made: {_why(exc)}") from None
-
-
-def _loops(path: Path) -> bool:
-    try:
-        path.resolve(strict=True)
-    except RuntimeError:
-        return True
-    except OSError as exc:
-        return exc.errno == 40  # ELOOP
-    return False
+        raise WmrOcpError(f"--out {out} cannot be made: {reason(exc)}") from None
 
 
 @contextlib.contextmanager
@@ -112,7 +163,9 @@ def folder_lock(folder: str | Path, what: str = "a study") -> Iterator[None]:
         path.parent.mkdir(parents=True, exist_ok=True)
         fh = open(path, "a+")
     except OSError as exc:
-        raise WmrOcpError(f"cannot open the lock file {path}: {_why(exc)}") from None
+        raise WmrOcpError(
+            f"cannot open the lock file {path}: {reason(exc)}; move it away or give another --out"
+        ) from None
     try:
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -161,7 +214,7 @@ def output_folder(out: str | Path, command: str) -> Iterator[Path]:
                     stale.unlink(missing_ok=True)
                 except OSError as exc:
                     raise OutputError(
-                        f"cannot remove {stale} of an earlier run: {_why(exc)}"
+                        f"cannot remove {stale} of an earlier run: {reason(exc)}"
                     ) from None
         yield out
 
