@@ -6,6 +6,7 @@ signals; they take a few seconds each and are marked ``slow`` (they run in CI).
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -93,11 +94,11 @@ def test_second_study_on_one_folder_is_a_clear_error(tmp_path, capsys):
     path = _study(tmp_path, [2], EMBEDDED)
     out = tmp_path / "out"
     with folder_lock(out):
-        with pytest.raises(WmrOcpError, match="another study is running on"):
+        with pytest.raises(WmrOcpError, match="another command is running on"):
             run_study(load_study(path), out, workers=1, executor="serial")
         assert main(["study", str(path), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "another study is running" in err[0]
+    assert len(err) == 1 and "another command is running on" in err[0]
     # Released with the block: the study runs now.
     assert run_study(load_study(path), out, workers=1, executor="serial").executed == 1
 
@@ -245,3 +246,650 @@ def test_sigkill_of_the_study_leaves_no_worker_alive(tmp_path):
     proc.communicate(timeout=10)
     time.sleep(10.0)
     assert [w for w in workers if _alive(w)] == []
+
+
+# -- issue 18: honest success, whole output folders, disk faults ----------------------------
+def _solver_file(tmp_path: Path, name: str, body: str) -> Path:
+    path = tmp_path / f"{name}.toml"
+    path.write_text(f'solver = "{name}"\n[options]\n{body}\n')
+    return path
+
+
+def _error_line(err: str, *fragments: str) -> str:
+    assert "Traceback" not in err, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("wmr-ocp: error: "), err
+    for f in fragments:
+        assert f in lines[0], (f, lines[0])
+    return lines[0]
+
+
+@pytest.mark.parametrize(
+    ("solver", "options"), [("sqp", "max_iter = 1"), ("ipopt", "max_iter = 2")]
+)
+def test_a_capped_solve_is_a_failure(tmp_path, capsys, solver, options):
+    """sqp's capped solve used to be reported as "acceptable", success true, exit 0."""
+    cfg = _solver_file(tmp_path, solver, options)
+    out = tmp_path / "out"
+    argv = ["solve", str(MODELS / "case1.toml"), "--N", "4", "--start", "linear"]
+    code = main([*argv, "--solver", str(cfg), "--out", str(out), "--no-plot"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 1 and summary["status"] == "Maximum_Iterations_Exceeded"
+    assert summary["normalized"] == "iteration_limit" and summary["success"] is False
+    assert "Maximum_Iterations_Exceeded" in capsys.readouterr().out
+
+
+def test_a_capped_solve_of_a_problem_file_is_a_failure(tmp_path, capsys):
+    cfg = _solver_file(tmp_path, "sqp", "max_iter = 1")
+    out = tmp_path / "out"
+    lv = MODELS.parent / "examples" / "lotka_volterra_fishing.py"
+    code = main(["solve", str(lv), "--N", "20", "--solver", str(cfg), "--out", str(out)])
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 1 and summary["success"] is False and "relative_error" not in summary
+    assert summary["normalized"] == "iteration_limit"
+    assert "switched_objective" not in summary  # no rounding of a failed solve
+
+
+def test_a_capped_step_is_accepted_only_where_the_loop_asks_for_one():
+    from dataclasses import replace
+
+    from .conftest import one_third
+
+    cfg = solver_config("sqp", {"max_iter": 1})
+    m = one_third(10)
+    plain = cfg.backend().solve(m)
+    assert plain.normalized == "iteration_limit" and not plain.success
+    m = one_third(10)
+    capped = replace(cfg, capped_step=True).backend().solve(m)
+    assert capped.status == "Maximum_Iterations_Exceeded"
+    assert capped.normalized in ("acceptable", "error")  # judged by its step
+    assert "real-time iteration" in capped.message or "violated" in capped.message
+
+
+def test_a_study_stores_a_capped_solve_as_failed_and_retries_it(tmp_path):
+    methods = EMBEDDED.replace('solver = "ipopt"', 'solver = "sqp"\noptions = { max_iter = 1 }')
+    path = _study(tmp_path, [3], methods, extra='start = "linear"')
+    first = run_study(load_study(path), tmp_path / "out", workers=1, executor="serial")
+    assert first.failed == 1 and first.rows[0]["normalized"] == "iteration_limit"
+    again = run_study(
+        load_study(path), tmp_path / "out", workers=1, executor="serial", retry_failed=True
+    )
+    assert again.executed == 1
+
+
+STALE = ("summary.json", "solution.csv", "plan.png", "steps.csv", "trajectory.csv")
+
+
+@pytest.mark.parametrize("command", ["solve", "simulate"])
+def test_a_command_leaves_only_its_own_files(tmp_path, command):
+    """An earlier run's files are removed first; files that are not outputs stay."""
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in (*STALE, "closed_loop.gif", "summary.tmp.json", "events.csv"):
+        (out / name).write_text("stale\n")
+    (out / "notes.txt").write_text("mine\n")
+    argv = {
+        "solve": ["solve", str(MODELS / "case1.toml"), "--N", "3", "--start", "linear"],
+        "simulate": ["simulate", str(MODELS / "case1.toml"), "--duration", "0.2"],
+    }[command]
+    assert main([*argv, "--out", str(out), "--no-plot"]) == 0
+    left = {p.name for p in out.iterdir()} - {".lock"}
+    expected = {
+        "solve": {"summary.json", "solution.csv"},
+        "simulate": {"summary.json", "trajectory.csv", "events.csv"},
+    }[command]
+    assert left == expected | {"notes.txt"}
+    assert (out / "notes.txt").read_text() == "mine\n"
+    assert json.loads((out / "summary.json").read_text())  # the new, whole one
+
+
+@pytest.mark.parametrize("command", ["solve", "run", "simulate"])
+def test_a_second_command_on_one_folder_is_a_clear_error(tmp_path, capsys, command):
+    from wmr_ocp.outdir import folder_lock
+
+    out = tmp_path / "out"
+    argv = [command, str(MODELS / "case1.toml"), "--out", str(out), "--no-plot"]
+    with folder_lock(out, "wmr-ocp run"):
+        assert main(argv) == 2
+    _error_line(capsys.readouterr().err, "another command is running on", "wmr-ocp run (pid")
+
+
+@pytest.mark.parametrize("name", ["summary.json", "steps.csv"])
+def test_an_output_file_that_is_a_folder_is_a_clear_error(tmp_path, capsys, name):
+    out = tmp_path / "out"
+    (out / name).mkdir(parents=True)
+    argv = ["solve", str(MODELS / "case1.toml"), "--N", "2", "--out", str(out)]
+    assert main(argv) == 2
+    _error_line(capsys.readouterr().err, f"{out / name} is a folder")
+
+
+@pytest.mark.parametrize("kind", ["dangling", "loop"])
+@pytest.mark.parametrize("command", ["solve", "run", "simulate"])
+def test_a_broken_out_symlink_is_a_clear_error(tmp_path, capsys, kind, command):
+    out = tmp_path / "out"
+    if kind == "dangling":
+        out.symlink_to(tmp_path / "nowhere")
+    else:
+        out.symlink_to(tmp_path / "out2")
+        (tmp_path / "out2").symlink_to(out)
+    argv = [command, str(MODELS / "case1.toml"), "--out", str(out), "--no-plot"]
+    assert main(argv) == 2
+    _error_line(capsys.readouterr().err, str(out))
+    assert not (tmp_path / "nowhere").exists()
+
+
+def test_atomic_files_leave_nothing_half_written(tmp_path, monkeypatch):
+    """A write that fails (disk full) leaves the old file whole and no temporary."""
+    import errno
+
+    from wmr_ocp.outdir import OutputError, write_text
+
+    path = tmp_path / "summary.json"
+    write_text(path, '{"old": 1}\n')
+
+    def full(self, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device", str(self))
+
+    monkeypatch.setattr(Path, "write_text", full)
+    with pytest.raises(OutputError, match=r"cannot write .*summary\.json: No space left"):
+        write_text(path, '{"new": 2}\n')
+    monkeypatch.undo()
+    assert path.read_text() == '{"old": 1}\n'
+    assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
+
+
+def test_a_line_log_is_cut_back_to_its_last_whole_line(tmp_path, monkeypatch):
+    import errno
+
+    from wmr_ocp import outdir
+
+    log = outdir.LineLog(tmp_path / "steps.csv")
+    log.write("a,b\n1,2\n")
+    real = os.write
+
+    def half_then_full(fd, data):
+        if len(data) > 4:
+            return real(fd, data[:4])  # a partial write, as a filling disk gives
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(outdir.os, "write", half_then_full)
+    with pytest.raises(outdir.OutputError, match="No space left on device"):
+        log.write("3,4,5,6,7\n")
+    monkeypatch.undo()
+    log.write("8,9\n")
+    log.close()
+    assert (tmp_path / "steps.csv").read_text() == "a,b\n1,2\n8,9\n"
+
+
+def _limited(limit_bytes: int):
+    """A preexec function: a file-size limit (writes past it fail with EFBIG)."""
+    import resource
+
+    def apply():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+
+    return apply
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", ["run", "solve"])
+def test_a_file_size_limit_is_one_line_and_leaves_whole_lines(tmp_path, command):
+    out = tmp_path / "out"
+    argv = {
+        "run": ["run", str(MODELS / "case1.toml"), "--steps", "12", "--quiet"],
+        "solve": ["solve", str(MODELS / "case1.toml"), "--N", "40"],
+    }[command]
+    proc = subprocess.run(
+        [sys.executable, "-m", "wmr_ocp.cli", *argv, "--start", "linear", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+        preexec_fn=_limited(12_000),
+    )
+    assert proc.returncode == 1, proc.stderr
+    _error_line(proc.stderr, "cannot write", "File too large")
+    assert not (out / "summary.json").exists()  # the run did not finish
+    for csv_file in out.glob("*.csv"):
+        text = csv_file.read_text()
+        assert text == "" or text.endswith("\n"), csv_file  # whole lines only
+        if text:
+            pd.read_csv(csv_file)
+    assert not list(out.glob("*.tmp.*"))
+
+
+@pytest.mark.slow
+def test_a_killed_solve_leaves_no_summary_of_an_earlier_run(tmp_path):
+    out = tmp_path / "out"
+    argv = ["solve", str(MODELS / "case1.toml"), "--start", "linear", "--out", str(out)]
+    assert main([*argv[:2], "--N", "4", *argv[2:], "--no-plot"]) == 0
+    assert json.loads((out / "summary.json").read_text())["N"] == 4
+    proc = _cli(*argv, "--N", "80", cwd=tmp_path)
+    _wait_for(lambda: not (out / "summary.json").exists(), 60, proc)
+    time.sleep(1.0)  # inside the solve
+    proc.kill()
+    proc.communicate(timeout=10)
+    assert not (out / "summary.json").exists()  # not the N = 4 one beside new files
+
+
+def test_the_solve_summary_keeps_both_switch_counts(tmp_path):
+    from wmr_ocp.switched.commands import solve_problem
+    from wmr_ocp.switched.problemfile import load_problem
+
+    pf = load_problem(MODELS.parent / "examples" / "lotka_volterra_fishing.py")
+    s = solve_problem(pf, solver_config("ipopt"), tmp_path, N=40, plot=False)
+    assert s["success"] and isinstance(s["switches"], int)
+    assert isinstance(s["switched_switches"], int) and s["switched_switches"] >= s["switches"]
+
+
+@pytest.mark.slow
+def test_the_plant_benchmark_runs():
+    proc = subprocess.run(
+        [sys.executable, str(MODELS.parent / "benchmarks" / "bench_plant.py")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0 and "PASS" in proc.stdout, proc.stderr[-2000:]
+
+
+# -- issue 18: study-layer faults ----------------------------------------------------------
+# A file that cannot be written (a full disk, a file-size limit) after the runs, a store
+# that cannot be written, rows that are not runs, a worker that dies: one line on stderr,
+# the documented exit status, and every finished run kept in results.sqlite. The solves
+# are real (N = 2 and 3, IPOPT from the straight line, in this process).
+def _cli_study(path: Path, out: Path, *flags: str, report: bool = False) -> int:
+    """The study command, serial; without the report (its figures take most of the time)
+    unless the test is about the report."""
+    flags = (*flags, *(() if report else ("--no-report",)))
+    return main(["study", str(path), "--out", str(out), "--executor", "serial", "--quiet", *flags])
+
+
+def _stored_rows(out: Path) -> dict[str, object]:
+    with sqlite3.connect(out / "results.sqlite") as db:
+        return {h: json.loads(r) for h, r in db.execute("SELECT config_hash, row FROM runs")}
+
+
+def _one_line(err: str, start: str = "wmr-ocp: error: ") -> str:
+    assert "Traceback" not in err, err
+    assert err.endswith("\n") and err.count("\n") == 1, f"not one line: {err!r}"
+    assert err.startswith(start), err
+    return err.rstrip("\n")
+
+
+def _disk_error(code: int) -> OSError:
+    return OSError(code, os.strerror(code))  # as write() raises it: no file name
+
+
+def _fail_write_text(monkeypatch, name_ends: str, code: int) -> None:
+    real = Path.write_text
+
+    def write_text(self, *args, **kwargs):
+        if self.name.endswith(name_ends):
+            raise _disk_error(code)
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", write_text)
+
+
+def _fail_table(monkeypatch, code: int = errno.ENOSPC) -> None:
+    real = pd.DataFrame.to_csv
+
+    def to_csv(self, path=None, *args, **kwargs):
+        if Path(str(path)).name == "results.csv":
+            raise _disk_error(code)
+        return real(self, path, *args, **kwargs)
+
+    monkeypatch.setattr(pd.DataFrame, "to_csv", to_csv)
+
+
+LINEAR = 'start = "linear"'
+
+
+@pytest.mark.parametrize("code", [errno.ENOSPC, errno.EFBIG], ids=["ENOSPC", "EFBIG"])
+def test_logs_that_cannot_be_written_keep_every_run(tmp_path, capsys, monkeypatch, code):
+    """A log that cannot be written used to lose its run (every run, when logs/ was a
+    file): now the run is stored without its log and the line names the logs."""
+    _fail_write_text(monkeypatch, ".log", code)
+    path, out = _study(tmp_path, [2, 3], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 1
+    captured = capsys.readouterr()
+    line = _one_line(captured.err)
+    assert "could not write the logs of 2 runs" in line and os.strerror(code) in line
+    assert f"{out}/logs/" in line and f"the 2 finished runs are kept in {out}" in line
+    rows = _stored_rows(out)
+    assert len(rows) == 2 and all(r["success"] and r["log"] is None for r in rows.values())
+    assert not any("write_error" in r for r in rows.values())  # not a column of the store
+    assert len(pd.read_csv(out / "results.csv")) == 2
+    assert f"Wrote {out}/results.csv" in captured.out
+
+
+def test_one_log_that_cannot_be_written_is_named(tmp_path, capsys, monkeypatch):
+    _fail_write_text(monkeypatch, ".log", errno.ENOSPC)
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 1
+    line = _one_line(capsys.readouterr().err)
+    (h,) = _stored_rows(out)
+    assert f"could not write {out}/logs/{h}.log (No space left on device)" in line
+    assert "writes its table and report" not in line  # they were written
+
+
+def test_log_failure_is_in_the_outcome_of_run_study(tmp_path, monkeypatch):
+    _fail_write_text(monkeypatch, ".log", errno.EFBIG)
+    study = load_study(_study(tmp_path, [2], EMBEDDED, LINEAR))
+    outcome = run_study(study, tmp_path / "out", executor="serial")
+    assert outcome.executed == 1 and outcome.failed == 0
+    assert len(outcome.unwritten) == 1 and "File too large" in outcome.unwritten[0]
+
+
+@pytest.mark.parametrize("code", [errno.ENOSPC, errno.EFBIG], ids=["ENOSPC", "EFBIG"])
+def test_table_that_cannot_be_written_keeps_the_runs(tmp_path, capsys, monkeypatch, code):
+    path, out = _study(tmp_path, [2, 3], EMBEDDED, LINEAR), tmp_path / "out"
+    with monkeypatch.context() as mp:
+        _fail_table(mp, code)
+        assert _cli_study(path, out) == 1
+    captured = capsys.readouterr()
+    line = _one_line(captured.err)
+    assert f"could not write {out}/results.csv ({os.strerror(code)})" in line
+    assert "the 2 finished runs are kept" in line and "without running them again" in line
+    assert len(_stored_rows(out)) == 2 and not (out / "results.csv").exists()
+    assert "Wrote" not in captured.out
+    # Started again with room on the disk: nothing runs, the table is written.
+    assert _cli_study(path, out) == 0
+    assert "0 runs now, 2 stored before" in capsys.readouterr().out
+    assert len(pd.read_csv(out / "results.csv")) == 2
+
+
+@pytest.mark.parametrize("code", [errno.ENOSPC, errno.EFBIG], ids=["ENOSPC", "EFBIG"])
+def test_report_that_cannot_be_written_keeps_the_runs(tmp_path, capsys, monkeypatch, code):
+    _fail_write_text(monkeypatch, "report.md", code)
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out, report=True) == 1
+    captured = capsys.readouterr()
+    line = _one_line(captured.err)
+    assert f"could not write {out}/report.md ({os.strerror(code)})" in line
+    assert len(_stored_rows(out)) == 1 and len(pd.read_csv(out / "results.csv")) == 1
+    assert f"Wrote {out}/results.csv" in captured.out and "report.md" not in captured.out
+
+
+def test_figure_that_cannot_be_written_is_named(tmp_path, capsys, monkeypatch):
+    from matplotlib.figure import Figure
+
+    def savefig(self, path, *args, **kwargs):
+        raise _disk_error(errno.ENOSPC)
+
+    monkeypatch.setattr(Figure, "savefig", savefig)
+    path, out = _study(tmp_path, [2, 3], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out, report=True) == 1
+    line = _one_line(capsys.readouterr().err)
+    assert f"could not write {out}/time_vs_N.png (No space left on device)" in line
+    assert len(_stored_rows(out)) == 2
+
+
+def test_table_and_report_that_cannot_be_written_are_one_line(tmp_path, capsys, monkeypatch):
+    _fail_table(monkeypatch)
+    _fail_write_text(monkeypatch, "report.md", errno.EFBIG)
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out, report=True) == 1
+    captured = capsys.readouterr()
+    line = _one_line(captured.err)
+    assert f"{out}/results.csv (No space left on device) and {out}/report.md (File too" in line
+    assert "Wrote" not in captured.out and len(_stored_rows(out)) == 1
+
+
+class _FullDisk:
+    """A sqlite3 connection whose inserts after the first fail as on a full disk."""
+
+    def __init__(self, db):
+        self._db, self._inserts = db, 0
+
+    def execute(self, sql, *args):
+        if sql.lstrip().startswith("INSERT"):
+            self._inserts += 1
+            if self._inserts > 1:
+                raise sqlite3.OperationalError("database or disk is full")
+        return self._db.execute(sql, *args)
+
+    def __getattr__(self, name):
+        return getattr(self._db, name)
+
+
+def test_store_that_fills_up_mid_study_keeps_the_runs_before(tmp_path, capsys, monkeypatch):
+    import wmr_ocp.switched.study.store as store
+
+    real = sqlite3.connect
+    monkeypatch.setattr(store.sqlite3, "connect", lambda p, *a, **k: _FullDisk(real(p)))
+    path, out = _study(tmp_path, [2, 3, 4], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 1
+    line = _one_line(capsys.readouterr().err)
+    assert f"cannot store a finished run in {out}/results.sqlite (database or disk is" in line
+    assert "the runs stored before it are kept" in line
+    monkeypatch.undo()
+    assert len(_stored_rows(out)) == 1 and len(pd.read_csv(out / "results.csv")) == 1
+
+
+def test_read_only_store_is_said_before_the_first_run(tmp_path, capsys, monkeypatch):
+    """Opened read-only (a sqlite read-only URI: chmod does not bind root), the store
+    used to take the first computed run and end in a traceback."""
+    import wmr_ocp.switched.study.store as store
+
+    out = tmp_path / "out"
+    assert _cli_study(_study(tmp_path, [2], EMBEDDED, LINEAR), out) == 0
+    capsys.readouterr()
+    real = sqlite3.connect
+    monkeypatch.setattr(
+        store.sqlite3, "connect", lambda p, *a, **k: real(f"file:{p}?mode=ro", uri=True)
+    )
+    assert _cli_study(_study(tmp_path, [2, 3], EMBEDDED, LINEAR), out) == 2
+    captured = capsys.readouterr()
+    line = _one_line(captured.err)
+    assert f"{out}/results.sqlite is read-only" in line and "--out" in line
+    assert "runs now" not in captured.out  # no run was computed
+    monkeypatch.undo()
+    assert len(_stored_rows(out)) == 1
+
+
+def _replace_row(out: Path, text: str) -> str:
+    with sqlite3.connect(out / "results.sqlite") as db:
+        (h,) = db.execute("SELECT config_hash FROM runs").fetchone()
+        db.execute("UPDATE runs SET row = ? WHERE config_hash = ?", (text, h))
+    return h
+
+
+@pytest.mark.parametrize(
+    ("text", "what"),
+    [
+        ("[]", "a JSON array"),
+        ("3", "a JSON number"),
+        ('"done"', "a JSON string"),
+        ("null", "a JSON null"),
+        ("{not json", "not JSON"),
+    ],
+    ids=["array", "number", "string", "null", "not-json"],
+)
+def test_stored_row_that_is_not_an_object_is_run_again(tmp_path, capsys, text, what):
+    """A row ``[]`` used to end in an AttributeError."""
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 0
+    h = _replace_row(out, text)
+    capsys.readouterr()
+    assert _cli_study(path, out) == 0
+    captured = capsys.readouterr()
+    line = _one_line(captured.err, "wmr-ocp: warning: ")
+    assert f"{out}/results.sqlite: 1 stored row is not a finished run ({what} where" in line
+    assert h in line and "it is run again" in line
+    assert "1 runs now, 0 stored before" in captured.out
+    assert _stored_rows(out)[h]["success"] is True
+
+
+def test_non_object_row_with_retry_failed(tmp_path, capsys):
+    path, out = _study(tmp_path, [2, 3], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 0
+    _replace_row(out, "[]")
+    capsys.readouterr()
+    assert _cli_study(path, out, "--retry-failed") == 0
+    captured = capsys.readouterr()
+    assert "1 runs now, 1 stored before" in captured.out
+    assert "not a finished run" in _one_line(captured.err, "wmr-ocp: warning: ")
+
+
+def test_non_object_row_is_a_python_warning_in_run_study(tmp_path):
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    run_study(load_study(path), out, executor="serial")
+    _replace_row(out, "[]")
+    with pytest.warns(RuntimeWarning, match="1 stored row is not a finished run"):
+        again = run_study(load_study(path), out, executor="serial")
+    assert again.executed == 1 and again.rows[0]["success"]
+
+
+MAX_ITER_1 = EMBEDDED.replace('solver = "ipopt"', 'solver = "ipopt"\noptions = { max_iter = 1 }')
+
+
+def test_study_of_which_every_run_failed_exits_1(tmp_path, capsys):
+    path, out = _study(tmp_path, [2, 3], MAX_ITER_1, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 1
+    captured = capsys.readouterr()
+    last = captured.out.strip().splitlines()[-1]
+    assert "2 failed (not optimal or acceptable; every run failed)" in last
+    assert captured.err == ""  # a failed result, said on the last line as by solve
+    assert _cli_study(path, out) == 1  # also when they were stored before
+    assert "0 runs now, 2 stored before, 2 failed" in capsys.readouterr().out
+
+
+def test_study_with_some_failed_runs_exits_0(tmp_path, capsys):
+    methods = EMBEDDED + MAX_ITER_1.replace('name = "embedded"', 'name = "capped"')
+    path, out = _study(tmp_path, [2], methods, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert "1 failed (not optimal or acceptable)" in last and "every run" not in last
+
+
+def test_interrupted_study_whose_table_cannot_be_written_exits_130(tmp_path, capsys, monkeypatch):
+    import wmr_ocp.hilare.study.run as run_module
+
+    def interrupted(payload, log_dir=None):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(run_module, "execute_run", interrupted)
+    _fail_table(monkeypatch)
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out) == 130
+    line = _one_line(capsys.readouterr().err, "wmr-ocp: interrupted; ")
+    assert "results.sqlite" in line
+
+
+def test_run_study_says_what_is_in_the_way_before_any_run(tmp_path):
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    (out / "logs").parent.mkdir()
+    (out / "logs").write_text("a file\n")
+    (out / "report.md").mkdir()  # not the runner's: only the CLI checks it
+    with pytest.raises(WmrOcpError, match=r"out/logs is a file, where a folder is made"):
+        run_study(load_study(path), out, executor="serial")
+    assert not (out / "results.sqlite").exists()
+
+
+def test_lock_that_is_a_folder_is_a_clear_error(tmp_path):
+    (tmp_path / ".lock").mkdir()
+    with pytest.raises(WmrOcpError, match=r"cannot open the lock file .*\.lock: Is a"):
+        with folder_lock(tmp_path):
+            pass
+
+
+def _die(*args, **kwargs):
+    """A worker that is killed (as by the kernel when memory runs out)."""
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+@pytest.mark.slow
+def test_dead_start_worker_is_one_line_and_exit_1(tmp_path, capsys, monkeypatch):
+    """It used to be a BrokenProcessPool traceback."""
+    import wmr_ocp.switched.parallel_starts as parallel_starts
+
+    monkeypatch.setattr(parallel_starts, "_start_worker", _die)
+    out = tmp_path / "solve"
+    argv = ["solve", str(MODELS / "case1.toml"), "--N", "2", "--start", "multistart:6"]
+    assert main([*argv, "--workers", "2", "--out", str(out), "--no-plot"]) == 1
+    line = _one_line(capsys.readouterr().err)
+    assert "a start worker process died" in line and "of 6 starts" in line
+    assert "nothing of it was written" in line
+    assert {p.name for p in out.iterdir()} <= {".lock"}  # the folder is made first, empty
+
+
+@pytest.mark.slow
+def test_dead_study_worker_is_a_fault_exit_1(tmp_path, capsys, monkeypatch):
+    import wmr_ocp.hilare.study.run as run_module
+
+    monkeypatch.setattr(run_module, "execute_run", _die)
+    path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
+    code = main(["study", str(path), "--out", str(out), "--workers", "1", "--quiet"])
+    assert code == 1
+    line = _one_line(capsys.readouterr().err)
+    assert "a worker process died" in line and "the finished runs are stored" in line
+
+
+def test_report_of_a_problem_file_describes_the_problem(tmp_path):
+    """The report of a problem file's study used to describe the robot's exact plant."""
+    from .conftest import ROOT
+
+    path = tmp_path / "lv.toml"
+    path.write_text(
+        f'study = "lv"\nproblem = "{(ROOT / "examples/lotka_volterra_fishing.py").as_posix()}"\n'
+        'N = [4]\nstart = "linear"\n' + EMBEDDED + '\n[[method]]\nname = "sur"\n'
+        'formulation = "sur"\nsolver = "ipopt"\n\n[[method]]\nname = "bonmin"\n'
+        'formulation = "minlp"\nsolver = "bonmin"\noptions = { time_limit = 20.0 }\n'
+    )
+    out = tmp_path / "out"
+    assert _cli_study(path, out, report=True) == 0
+    report = (out / "report.md").read_text()
+    assert "- problem: `Lotka-Volterra fishing (mintOC)`" in report
+    assert "`sur`: sum-up rounding" in report
+    for robot in ("plant", "friction", "robot", "duty_cycle", "hilare", "(20)-(21)"):
+        assert robot not in report, robot
+    assert "with the bounds that the problem file declares" in report
+
+
+def test_report_of_a_scenario_still_describes_the_robot(tmp_path):
+    methods = (
+        EMBEDDED + '\n[[method]]\nname = "duty_cycle"\nformulation = "duty_cycle"\n'
+        'solver = "ipopt"\n\n[[method]]\nname = "sur"\nformulation = "sur"\nsolver = "ipopt"\n'
+    )
+    path, out = _study(tmp_path, [2], methods, LINEAR), tmp_path / "out"
+    assert _cli_study(path, out, report=True) == 0
+    report = (out / "report.md").read_text()
+    assert "- case: `case1`" in report and "the plant's exact friction" in report
+    assert "`sur`: sum-up rounding" in report
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("kib", "code", "words"),
+    [
+        (16, 1, (".png (File too large)", "the 2 finished runs are kept in")),
+        (2, 1, ("cannot write the study store", "file-size limit", "no run was started")),
+    ],
+    ids=["figure", "store"],
+)
+def test_real_file_size_limit(tmp_path, kib, code, words):
+    """A real RLIMIT_FSIZE in the real interpreter (EFBIG; Python ignores SIGXFSZ)."""
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (kib * 1024, kib * 1024))
+
+    path, out = _study(tmp_path, [2, 3], EMBEDDED, LINEAR), tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    argv = ["study", str(path), "--out", str(out), "--executor", "serial", "--quiet"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "wmr_ocp.cli", *argv],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        preexec_fn=limit,
+        timeout=120,
+    )
+    assert proc.returncode == code, proc.stderr
+    line = _one_line(proc.stderr)
+    assert all(w in line for w in words), line
+    if kib > 2:
+        assert len(_stored_rows(out)) == 2

@@ -11,14 +11,13 @@ Sub-commands:
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
 import time
 
 from wmr_ocp import interrupts
-from wmr_ocp.errors import ConfigError, WmrOcpError
+from wmr_ocp.errors import ConfigError, FaultError, WmrOcpError
 from wmr_ocp.hilare.cli_args import (
     build_parser,
     finite_flag,
@@ -31,9 +30,11 @@ from wmr_ocp.hilare.cli_args import (
     workers_flag,
 )
 from wmr_ocp.hilare.cli_problem import run_problem_file, solve_problem_file
+from wmr_ocp.hilare.cli_study import study_command
 from wmr_ocp.hilare.config import load_scenario
 from wmr_ocp.jsonout import dumps_json
 from wmr_ocp.limits import intervals_problem, samples_problem
+from wmr_ocp.outdir import output_folder, write_csv, write_text
 from wmr_ocp.switched.problemfile import is_problem_file
 
 
@@ -56,34 +57,26 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             "--sample-dt"
         )
     out = out_dir_flag(args.out, f"out/{sc.name}-simulate")
-    t0 = time.perf_counter()
-    res = simulate(
-        sc.robot,
-        sc.plant_friction,
-        sc.z0,
-        constant(args.mode, args.u1, args.u2, duration),
-        PlantOptions(sample_dt=args.sample_dt),
-    )
-    wall = time.perf_counter() - t0
-    res.save(out)
-    summary = json.loads((out / "summary.json").read_text())
-    summary |= {
-        "scenario": sc.name,
-        "mode": args.mode,
-        "u1": args.u1,
-        "u2": args.u2,
-        "duration": duration,
-        "wall_time_s": wall,
-    }
-    (out / "summary.json").write_text(dumps_json(summary) + "\n")
-    if not args.no_plot:
-        fig, _ = plot_simulation(
-            res.to_frame(),
-            res.events_frame(),
+    with output_folder(out, "wmr-ocp simulate"):
+        t0 = time.perf_counter()
+        res = simulate(
+            sc.robot,
             sc.plant_friction,
-            title=f"{sc.name}: open loop, mode {args.mode}, u = ({args.u1:g}, {args.u2:g}) N m",
+            sc.z0,
+            constant(args.mode, args.u1, args.u2, duration),
+            PlantOptions(sample_dt=args.sample_dt),
         )
-        save_figure(fig, out / "simulation.png")
+        wall = time.perf_counter() - t0
+        if not args.no_plot:
+            fig, _ = plot_simulation(
+                res.to_frame(),
+                res.events_frame(),
+                sc.plant_friction,
+                title=f"{sc.name}: open loop, mode {args.mode}, u = ({args.u1:g}, {args.u2:g}) N m",
+            )
+            save_figure(fig, out / "simulation.png")
+        extra = {"scenario": sc.name, "mode": args.mode, "u1": args.u1, "u2": args.u2}
+        res.save(out, extra | {"duration": duration, "wall_time_s": wall})
     print(f"simulated {duration:g} s of {sc.name} in {wall:.3f} s wall; wrote {out}/")
     for e in res.events:
         print(f"  t = {e.t:9.6f} s  wheel {e.wheel}: {e.from_} -> {e.to}")
@@ -113,6 +106,18 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
 
 def _solve_scenario(args: argparse.Namespace, strategy) -> int:
+
+    sc = load_scenario(args.scenario)
+    cfg = solver_for(args)
+    formulation = args.formulation or sc.formulation
+    if args.integer and formulation != "hard":
+        raise WmrOcpError("--integer solves the hard state equations; drop --formulation penalty")
+    out = out_dir_flag(args.out, f"out/{sc.name}-solve")
+    with output_folder(out, "wmr-ocp solve"):
+        return _solve_into(args, strategy, sc, cfg, formulation, out)
+
+
+def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
     import functools
 
     from wmr_ocp.hilare.controller import build_wmr_model, metrics, solution_table
@@ -121,12 +126,6 @@ def _solve_scenario(args: argparse.Namespace, strategy) -> int:
     from wmr_ocp.switched.discretize import discretization
     from wmr_ocp.switched.plots import save_figure
 
-    sc = load_scenario(args.scenario)
-    cfg = solver_for(args)
-    formulation = args.formulation or sc.formulation
-    if args.integer and formulation != "hard":
-        raise WmrOcpError("--integer solves the hard state equations; drop --formulation penalty")
-    out = out_dir_flag(args.out, f"out/{sc.name}-solve")
     t0 = time.perf_counter()
     m = build_wmr_model(sc, N=args.N, scheme=args.scheme)
     disc = discretization(m)
@@ -146,7 +145,6 @@ def _solve_scenario(args: argparse.Namespace, strategy) -> int:
         on_start=start_printer(disc.N),
     )
     res.metrics = metrics(m)
-    out.mkdir(parents=True, exist_ok=True)
     summary = res.to_dict() | {
         "scenario": sc.name,
         "N": disc.N,
@@ -157,9 +155,8 @@ def _solve_scenario(args: argparse.Namespace, strategy) -> int:
         "stages": [s.to_dict() for s in stages],
         **part,
     }
-    (out / "summary.json").write_text(dumps_json(summary) + "\n")
     df = solution_table(m, sc)
-    df.to_csv(out / "solution.csv", index=False, float_format="%.10g")
+    write_csv(out / "solution.csv", df)
     if not args.no_plot:
         fig, _ = plot_plan(
             df,
@@ -168,6 +165,7 @@ def _solve_scenario(args: argparse.Namespace, strategy) -> int:
             f"{disc.scheme}); J = {res.objective:.5g}",
         )
         save_figure(fig, out / "plan.png")
+    write_text(out / "summary.json", dumps_json(summary) + "\n")  # last: the run finished
     print(
         f"{res.status}: objective {res.objective:.6g}, terminal error "
         f"{res.metrics['terminal_error']:.4f}, max defect {res.metrics['max_defect']:.2e}, "
@@ -178,11 +176,6 @@ def _solve_scenario(args: argparse.Namespace, strategy) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from wmr_ocp.hilare.mpc import run_mpc, save_run
-    from wmr_ocp.hilare.plots import animate_run, plot_closed_loop
-    from wmr_ocp.switched.plots import save_figure
     from wmr_ocp.switched.solvers import solver_config
     from wmr_ocp.switched.solvers.registry import REGISTRY
 
@@ -211,6 +204,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.mode is None:  # real time where the solver allows it (see the README)
         args.mode = "budget" if REGISTRY[cfg.name].plugin in ("ipopt", "sqpmethod") else "converged"
     out = out_dir_flag(args.out, f"out/{sc.name}-run")
+    with output_folder(out, "wmr-ocp run"):
+        return _run_into(args, sc, cfg, start, out)
+
+
+def _run_into(args, sc, cfg, start, out) -> int:
+    from tqdm import tqdm
+
+    from wmr_ocp.hilare.mpc import run_mpc, run_tables, save_run
+    from wmr_ocp.hilare.plots import animate_run, plot_closed_loop
+    from wmr_ocp.switched.plots import save_figure
+
     bar = tqdm(
         total=sc.N if args.steps is None else min(args.steps, sc.N),
         unit="step",
@@ -242,7 +246,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         mode=args.mode,
     )
     bar.close()
-    traj, ev, summary = save_run(run, sc, out)
+    traj, ev = run_tables(run, sc)
     if not args.no_plot:
         fig, _ = plot_closed_loop(
             traj, ev, sc.plant_friction, title=f"{sc.name}: hybrid MPC against the exact plant"
@@ -250,6 +254,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         save_figure(fig, out / "closed_loop.png")
     if args.gif:
         animate_run(traj, out / "closed_loop.gif", sc.plant_friction, L=sc.robot.L)
+    _, _, summary = save_run(run, sc, out, tables=(traj, ev))  # summary.json last
     print(
         f"{sc.name}: final error {summary['final_error']:.4f}, position error "
         f"{summary['position_error']:.4f}, {summary['failed_steps']} failed steps, wall "
@@ -262,89 +267,38 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
         + f"; wrote {out}/"
     )
-    return 0
+    # Every step fell back (no plan was ever usable): the run is not a result.
+    return 1 if summary["failed_steps"] == summary["steps"] else 0
 
 
-def _cmd_study(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from wmr_ocp.hilare.study import load_study, run_study, write_report
-    from wmr_ocp.switched.solvers.result import row_failed
-
-    workers_flag(args.workers)
-    study = load_study(args.study)  # every error surfaces here, before any run
-    out = out_dir_flag(args.out, f"out/{study.name}")
-    workers = args.workers or min(2, os.cpu_count() or 1)
-    state = {"bar": None, "failed": 0}
-
-    def start(todo, skipped):
-        print(
-            f"study {study.name}: {todo + skipped} runs, {skipped} already stored in "
-            f"{out}/results.sqlite, {todo} to run on {workers} "
-            f"{'worker' if workers == 1 else 'workers'} ({args.executor})"
-        )
-        state["bar"] = tqdm(total=todo, unit="run", desc=study.name, disable=args.quiet)
-        state["bar"].set_postfix_str(f"running {min(workers, todo)}")
-
-    def result(row, done, todo):
-        state["failed"] += row_failed(row)
-        bar = state["bar"]
-        bar.set_postfix_str(
-            f"running {min(workers, todo - done)}, failed {state['failed']}; last: "
-            f"{row['method']} N={row['N']} {row['status']} {row['wall_time_s'] or 0:.1f}s"
-        )
-        bar.update(1)
-
-    try:
-        outcome = run_study(
-            study,
-            out,
-            workers=workers,
-            executor=args.executor,
-            address=args.address,
-            on_result=result,
-            on_start=start,
-            retry_failed=args.retry_failed,
-        )
-    except KeyboardInterrupt:
-        if state["bar"] is not None:
-            state["bar"].close()
-        print(
-            f"wmr-ocp: interrupted; the finished runs are in {out}/results.sqlite and are "
-            "skipped when the study is started again",
-            file=sys.stderr,
-        )
-        return 130
-    if state["bar"] is not None:
-        state["bar"].close()
-    report = write_report(study, outcome.rows, out) if not args.no_report else None
-    print(
-        f"{study.name}: {outcome.executed} runs now, {outcome.skipped} stored before, "
-        f"{outcome.failed} failed (not optimal or acceptable); {outcome.wall_time_s:.1f} s "
-        "wall. Wrote "
-        f"{out}/results.csv" + (f" and {report}" if report else "")
-    )
-    return 0
-
-
-COMMANDS = {"simulate": _cmd_simulate, "solve": _cmd_solve, "run": _cmd_run, "study": _cmd_study}
+COMMANDS = {"simulate": _cmd_simulate, "solve": _cmd_solve, "run": _cmd_run, "study": study_command}
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``wmr-ocp`` console script.
 
-    Exit status: 0 done, 1 a solve that did not succeed, 2 bad input (one line naming
-    the file or flag and the key), 130 interrupted by SIGINT or SIGTERM (the message says
-    what was kept; an interrupted solve is never stored or applied).
+    Exit status: 0 done, 1 a solve that did not succeed (a closed loop of which every
+    step fell back, a study of which every run failed) or a fault (a worker process died,
+    the disk or the output folder failed: one line naming the path and what was kept),
+    2 bad input (one line naming the file or flag and the key), 130 interrupted by SIGINT
+    or SIGTERM (the message says what was kept; an interrupted solve is never stored or
+    applied).
     """
     args = build_parser().parse_args(argv)
     args.kept = "nothing was written"
     with interrupts.handled():
         try:
             return COMMANDS[args.command](args)
+        except FaultError as exc:  # the input was fine: the same command may succeed
+            print(f"wmr-ocp: error: {exc}", file=sys.stderr)
+            return 1
         except WmrOcpError as exc:
             print(f"wmr-ocp: error: {exc}", file=sys.stderr)
             return 2
+        except OSError as exc:  # a fault of the disk or of a file outside our checks
+            where = f"{exc.filename}: " if exc.filename else ""
+            print(f"wmr-ocp: error: {where}{exc.strerror or exc}", file=sys.stderr)
+            return 1
         except KeyboardInterrupt:
             print(f"wmr-ocp: interrupted; {args.kept}", file=sys.stderr)
             return 130
