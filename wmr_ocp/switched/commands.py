@@ -159,10 +159,11 @@ def problem_plant(pf: ProblemFile) -> VectorFieldPlant:
 
     Raises
     ------
-    UserCodeError
-        For a vector field the plant cannot evaluate at its own time, naming the file.
+    WmrOcpError
+        For a vector field the plant cannot evaluate at its own time (a UserCodeError)
+        or a horizon it cannot sample, naming the file.
     """
-    with pf.user_code():
+    with pf.in_file():
         return VectorFieldPlant(pf.declaration())
 
 

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import pyomo.environ as pyo
 
-from wmr_ocp.errors import ConfigError, UserCodeError
+from wmr_ocp.errors import ConfigError, UserCodeError, WmrOcpError
 from wmr_ocp.limits import intervals_problem
 from wmr_ocp.switched.discretize import SCHEMES, discretize, initialize_linear
 from wmr_ocp.switched.problem import SwitchedOCP, build_model
@@ -80,7 +80,7 @@ class ProblemFile:
             and the line.
         """
         module = _load_module(self.path)
-        with self.user_code():
+        with self.in_file():
             return call("problem()", module.problem)
 
     def build(self, N: int | None = None, scheme: str | None = None) -> pyo.ConcreteModel:
@@ -94,22 +94,26 @@ class ProblemFile:
             any point of the grid), naming the file, the function and the line.
         """
         ocp = self.declaration()
-        with self.user_code(), quiet_pyomo():
+        N = self.N if N is None else N
+        with self.in_file(), quiet_pyomo():
             m = build_model(ocp)
-            discretize(m, self.N if N is None else N, self.scheme if scheme is None else scheme)
+            discretize(m, N, self.scheme if scheme is None else scheme)
         initialize_linear(m)
         return m
 
     @contextlib.contextmanager
-    def user_code(self) -> Iterator[None]:
-        """A block that runs the file's code: an error in it names the file first (the
-        user's exception stays the cause)."""
+    def in_file(self) -> Iterator[None]:
+        """A block that runs the file's code or works on its declaration: an error in it
+        names the file first (a UserCodeError stays one, with the user's exception as
+        its cause)."""
         try:
             yield
-        except UserCodeError as exc:
+        except WmrOcpError as exc:
             if str(exc).startswith(f"{self.path}: "):
                 raise
-            raise UserCodeError(f"{self.path}: {exc}") from (exc.__cause__ or exc)
+            if isinstance(exc, UserCodeError):
+                raise UserCodeError(f"{self.path}: {exc}") from (exc.__cause__ or exc)
+            raise WmrOcpError(f"{self.path}: {exc}") from exc
 
 
 def _load_module(path: Path):
@@ -214,7 +218,7 @@ def load_problem(path: str | Path) -> ProblemFile:
         raise ConfigError(path, "problem", f"must return a SwitchedOCP, got {type(ocp).__name__}")
     # The continuous-time model calls every function of the declaration at t = 0 and T:
     # an error in them is said now, before any output (a few ms; the grid comes later).
-    with pf.user_code():
+    with pf.in_file():
         build_model(ocp)
     return pf
 

@@ -26,6 +26,7 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from wmr_ocp import interrupts
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.limits import samples_problem
 from wmr_ocp.switched.problem import SwitchedOCP
@@ -72,6 +73,11 @@ class VectorFieldPlant:
         T = float(ocp.T)
         if sample_dt is None:
             sample_dt = T / SAMPLES_PER_HORIZON
+            if not sample_dt > 0:  # T of a few denormals
+                raise WmrOcpError(
+                    f"a horizon of T = {T:g} is too short to sample (T / "
+                    f"{SAMPLES_PER_HORIZON} is 0 in floating point); rescale time"
+                )
         elif not (isinstance(sample_dt, int | float) and 0 < sample_dt < math.inf):
             raise WmrOcpError(f"sample_dt must be a finite number > 0 [s], got {sample_dt!r}")
         if problem := samples_problem(T, sample_dt):
@@ -108,16 +114,20 @@ class VectorFieldPlant:
             if not t1 > t0 or abs(t0 - self.t) > 1e-9 * (t1 - t0):
                 raise WmrOcpError(f"piece [{t0}, {t1}] does not start at the plant's t = {self.t}")
             u = np.array([controls.get(c, 0.0) for c in self._controls[mode]], dtype=float)
-            f = self._f[mode]
-
-            def rhs(_t, y, f=f, u=u):
-                return np.asarray(f(y, u, self._params(_t))).ravel()
-
             if problem := samples_problem(t1 - t0, self.sample_dt):
                 raise WmrOcpError(f"piece [{t0}, {t1}] of mode {mode}: {problem}")
             n = max(1, int(np.ceil((t1 - t0) / self.sample_dt)))
             grid = np.linspace(t0, t1, n + 1)
-            sol = solve_ivp(rhs, (t0, t1), self.z, t_eval=grid, rtol=self.rtol, atol=self.atol)
+            # An overflow ends in a clear line (_Guard), not in numpy's warnings.
+            with np.errstate(over="ignore", invalid="ignore"):
+                sol = solve_ivp(
+                    _Guard(self, mode, u, t0, t1),
+                    (t0, t1),
+                    self.z,
+                    t_eval=grid,
+                    rtol=self.rtol,
+                    atol=self.atol,
+                )
             if not sol.success:
                 raise WmrOcpError(
                     f"integration of mode {mode} on [{t0}, {t1}] failed: {sol.message}"
@@ -135,3 +145,40 @@ class VectorFieldPlant:
         df.insert(0, "t", self._t)
         df["mode"] = self._mode
         return df
+
+
+MAX_EVALUATIONS = 1_000_000
+"""Most evaluations of the vector field in one piece (about a minute): an integration
+that needs more is one whose state overflows slowly, or a horizon far longer than the
+dynamics' time scale (T = 1e9 of an oscillator of period 1)."""
+
+
+class _Guard:
+    """The right-hand side of one piece, which stops a state that is no longer finite
+    and an integration that would not end (adaptive steps can creep for hours)."""
+
+    def __init__(self, plant: VectorFieldPlant, mode: str, u: np.ndarray, t0, t1) -> None:
+        self.plant, self.mode, self.u, self.t0, self.t1 = plant, mode, u, t0, t1
+        self.f = plant._f[mode]
+        self.left = MAX_EVALUATIONS
+        # CasADi runs Python's signal handlers inside its calls and drops the
+        # KeyboardInterrupt they raise: the interrupt is read from the record instead.
+        self.interrupt = interrupts.solver_call().__enter__()
+
+    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
+        self.left -= 1
+        where = f"integrating mode {self.mode!r} on [{self.t0:g}, {self.t1:g}]"
+        if not np.all(np.isfinite(y)):
+            raise WmrOcpError(
+                f"{where}: the state is no longer finite at t = {t:g} (an overflow, or a "
+                "vector field that is not defined there); rescale the problem"
+            )
+        if self.left < 0:
+            raise WmrOcpError(
+                f"{where}: more than {MAX_EVALUATIONS} evaluations of the vector field "
+                f"(at t = {t:g}): the piece is far longer than the dynamics' time scale; "
+                "rescale time"
+            )
+        dz = np.asarray(self.f(y, self.u, self.plant._params(t)), dtype=float).ravel()
+        self.interrupt.check()
+        return dz
