@@ -1559,3 +1559,443 @@ def _env() -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
     return env
+
+
+# -- issue 18: errors in the user's own problem file -----------------------------------------
+# A problem file whose own code fails is the user's error, said as such: one line that
+# names the file, the function (problem, vector_field, running_cost, path_cost, declare,
+# terminal_cost) and the exception (type and message), and the user's own line, the
+# innermost frame in the file (not the toolkit's or Pyomo's). A function that returns
+# what is not a value is named with the line where it is defined. Each case edits one
+# line of a small valid file; "# HERE" marks the line the error must name.
+USER_FILE = """\
+import math
+import sys
+
+import numpy as np
+import pyomo.environ as pyo
+
+from wmr_ocp.switched import Mode, SwitchedOCP
+
+
+def helper(x):
+    return x  # HELPER
+
+
+def vector_field(m, k, t, z, u):
+    return [helper(z["v"]), u["u"] if k == "up" else -z["v"]]  # FIELD
+
+
+def running_cost(m, k, t, z, u):
+    return u["u"] ** 2 if k == "up" else 0.0  # COST
+
+
+def declare(m):
+    m.gain = pyo.Param(initialize=1.0, mutable=True)  # DECLARE
+
+
+def problem():  # SIGNATURE
+    states = ("x", "v")  # PROBLEM
+    return SwitchedOCP(
+        states=states,
+        modes=(Mode("up", {"u": (-1.0, 1.0)}), Mode("brake")),
+        vector_field=vector_field,
+        running_cost=running_cost,
+        declare=declare,
+        z0=(0.0, 0.0),
+        T=2.0,
+        target=(0.5, 0.0),  # EXTRA
+    )
+
+
+META = {"N": 4}  # META
+"""
+
+SOLVE_FILE = ("solve", "{file}", "--start", "linear", "--no-plot", "--out", OUT)
+RUN_FILE = ("run", "{file}", "--start", "linear", "--no-plot", "--quiet", "--out", OUT)
+
+
+@dataclass(frozen=True)
+class UserCase:
+    """One broken line of :data:`USER_FILE` and what the error line must say."""
+
+    marker: str  # the line to replace: the one that ends in "# <marker>"
+    line: str  # its new text (the marker comment is kept)
+    words: tuple[str, ...]
+    at: str | None = None  # the marker of the line named "(at FILE:LINE)"
+    defined: str | None = None  # or the function named "(defined at FILE:LINE)"
+    argv: tuple[str, ...] = SOLVE_FILE
+    started: bool = False  # the error comes after the solve started (stdout has a line)
+
+
+def user(id_, marker, line, *words, at=None, defined=None, argv=SOLVE_FILE, started=False):
+    return pytest.param(
+        UserCase(marker, line, tuple(words), at, defined, argv, started), id=f"user-{id_}"
+    )
+
+
+def field(id_, line, *words, **kw):
+    """A vector field whose body is ``line`` (the error names the field and its line)."""
+    kw.setdefault("at", "FIELD")
+    return user(id_, "FIELD", line, "SwitchedOCP.vector_field", *words, **kw)
+
+
+def field_returns(id_, value, *words, **kw):
+    """A vector field that returns ``value`` (the error names where it is defined)."""
+    return user(
+        id_,
+        "FIELD",
+        f"return {value}",
+        "SwitchedOCP.vector_field",
+        *words,
+        defined="def vector_field",
+        **kw,
+    )
+
+
+VF = "mode 'up' at t = 0"
+USER_CASES = [
+    # the vector field raises
+    field("field-raises", 'raise ValueError("boom")', VF, "raised ValueError: boom"),
+    field(
+        "field-math-sqrt",
+        'return [math.sqrt(z["v"]), 0.0]',
+        "raised TypeError: Implicit conversion of Pyomo numeric value",
+        "pyo.sqrt",
+    ),
+    field(
+        "field-math-exp-of-control",
+        'return [z["v"], math.exp(u["u"]) if k == "up" else 0.0]',
+        "raised TypeError: Implicit conversion",
+        "not math's",
+    ),
+    field(
+        "field-if-on-state",
+        'return [z["v"], 1.0 if z["x"] > 0 else -1.0]',
+        "raised PyomoException: Cannot convert non-constant Pyomo expression",
+        "pyo.Expr_if",
+    ),
+    field(
+        "field-numpy-sqrt",
+        'return [np.sqrt(z["v"]), 0.0]',
+        "raised",
+        "Error",
+    ),
+    field(
+        "field-key-error-state",
+        'return [z["speed"], 0.0]',
+        "raised KeyError: 'speed'",
+        "z has the keys 'x', 'v'",
+    ),
+    field(
+        "field-key-error-control",
+        'return [z["v"], u["torque"] if k == "up" else 0.0]',
+        "raised KeyError: 'torque'",
+        "u has 'u'",
+    ),
+    field(
+        "field-control-of-another-mode",
+        'return [z["v"], u["u"]]',
+        "mode 'brake' at t = 0",
+        "raised KeyError: 'u'",
+        "u is empty in this mode",
+    ),
+    field("field-zero-division", "return [z['v'], 1 / 0]", "raised ZeroDivisionError"),
+    field(
+        "field-attribute-error",
+        'return [z["v"], m.no_such_param]',
+        "raised AttributeError",
+        "no_such_param",
+    ),
+    field("field-name-error", "return [z['v'], undefined_name]", "raised NameError"),
+    field("field-sys-exit", "sys.exit(3)", "called sys.exit(3)"),
+    field("field-multiline-message", 'raise ValueError("one\\ntwo\\n three")', "one two three"),
+    user(
+        "field-helper-raises",
+        "HELPER",
+        'raise RuntimeError("deep inside")',
+        "SwitchedOCP.vector_field",
+        "raised RuntimeError: deep inside",
+        at="HELPER",
+    ),
+    field(
+        "field-error-at-an-inner-point",
+        'return [z["v"], 1 / (t - 1.0)]',
+        "mode 'up' at t = 1",
+        "raised ZeroDivisionError",
+        started=True,
+    ),
+    # the vector field returns what is not a list of values
+    field_returns("field-returns-none", "None", VF, "returned None", "a list of 2 entries"),
+    field_returns("field-returns-string", '"fast"', "returned 'fast' (a str)"),
+    field_returns("field-returns-dict", '{"x": 1.0, "v": 0.0}', "(a dict)", "in the order"),
+    field_returns("field-returns-number", "1.0", "returned 1.0 (a float)"),
+    field_returns("field-returns-short-list", '[z["v"]]', "returned 1 entries for 2 states"),
+    field_returns("field-returns-long-list", '[z["v"], 0.0, 1.0]', "returned 3 entries"),
+    field_returns("field-returns-none-entry", "[None, 0.0]", "returned None as dx/dt"),
+    field_returns("field-returns-string-entry", '[z["v"], "a"]', "'a' (a str) as dv/dt"),
+    field_returns("field-returns-comparison", '[z["v"] >= 0, 0.0]', "a comparison"),
+    field_returns("field-returns-nan", '[float("nan"), 0.0]', "nan, not a finite number"),
+    field_returns("field-returns-bool", "[True, 0.0]", "True (a bool)"),
+    field_returns("field-returns-indexed-var", "[m.z, 0.0]", "the whole indexed component z"),
+    field_returns("field-returns-generator", '(e for e in [z["v"], 0.0])', "returned a generator"),
+    # the running cost, path cost, terminal cost, declare
+    user(
+        "cost-returns-none",
+        "COST",
+        "return None",
+        "SwitchedOCP.running_cost",
+        VF,
+        "returned None",
+        "a number or a Pyomo expression",
+        defined="def running_cost",
+    ),
+    user(
+        "cost-returns-string",
+        "COST",
+        'return "cheap"',
+        "SwitchedOCP.running_cost",
+        "'cheap' (a str)",
+        defined="def running_cost",
+    ),
+    user(
+        "cost-returns-list",
+        "COST",
+        "return [1.0]",
+        "SwitchedOCP.running_cost",
+        "[1.0] (a list)",
+        defined="def running_cost",
+    ),
+    user(
+        "cost-raises",
+        "COST",
+        'raise ArithmeticError("no cost")',
+        "SwitchedOCP.running_cost",
+        VF,
+        "raised ArithmeticError: no cost",
+        at="COST",
+    ),
+    user(
+        "cost-math-exp",
+        "COST",
+        'return math.exp(u["u"]) if k == "up" else 0.0',
+        "SwitchedOCP.running_cost",
+        "raised TypeError: Implicit conversion",
+        at="COST",
+    ),
+    user(
+        "path-cost-raises",
+        "EXTRA",
+        'target=(0.5, 0.0), path_cost=lambda m, t, z: z["speed"] ** 2,',
+        "SwitchedOCP.path_cost",
+        "at t = 0",
+        "raised KeyError: 'speed'",
+        at="EXTRA",
+    ),
+    user(
+        "path-cost-returns-none",
+        "EXTRA",
+        "target=(0.5, 0.0), path_cost=lambda m, t, z: None,",
+        "SwitchedOCP.path_cost",
+        "returned None",
+        defined="EXTRA",
+    ),
+    user(
+        "terminal-cost-returns-string",
+        "EXTRA",
+        'target=(0.5, 0.0), terminal_cost=lambda m, z: "far",',
+        "SwitchedOCP.terminal_cost",
+        "returned 'far' (a str)",
+        defined="EXTRA",
+    ),
+    user(
+        "terminal-cost-raises",
+        "EXTRA",
+        "target=(0.5, 0.0), terminal_cost=lambda m, z: z[0],",
+        "SwitchedOCP.terminal_cost",
+        "raised KeyError: 0",
+        "z has the keys 'x', 'v'",
+        at="EXTRA",
+    ),
+    user(
+        "declare-raises",
+        "DECLARE",
+        "m.gain = pyo.Param(initialize=undefined_value)",
+        "SwitchedOCP.declare",
+        "raised NameError",
+        "undefined_value",
+        at="DECLARE",
+    ),
+    user(
+        "declare-takes-a-builder-name",
+        "DECLARE",
+        "m.f = pyo.Param(initialize=1.0)",
+        "SwitchedOCP.declare",
+        "adds m.f",
+        "a name the builder or the discretization uses later",
+        defined="def declare",
+    ),
+    user(
+        "declare-replaces-a-builder-component",
+        "DECLARE",
+        "m.z0 = pyo.Param(initialize=1.0)",
+        "SwitchedOCP.declare",
+        "replaces m.z0",
+        defined="def declare",
+    ),
+    # problem() itself
+    user(
+        "problem-raises",
+        "PROBLEM",
+        'raise LookupError("no such case")',
+        "problem() raised LookupError: no such case",
+        at="PROBLEM",
+    ),
+    user(
+        "problem-sys-exit", "PROBLEM", "sys.exit(0)", "problem() called sys.exit(0)", at="PROBLEM"
+    ),
+    user(
+        "problem-bad-declaration",
+        "PROBLEM",
+        'states = ("x", "x")',
+        "SwitchedOCP.states: names must be unique; repeated: x",
+        "(at {file}:",  # the SwitchedOCP(...) call in problem(), not the dataclass's code
+    ),
+    user(
+        "problem-state-named-t",
+        "PROBLEM",
+        'states = ("t", "v")',
+        "SwitchedOCP.states: the state 't' collides with the time column",
+    ),
+    user(
+        "problem-needs-an-argument",
+        "SIGNATURE",
+        "def problem(case):",
+        "key 'problem'",
+        "must take no arguments",
+        "problem(case)",
+        defined="def problem",
+    ),
+    # the import
+    user(
+        "import-sys-exit-0",
+        "META",
+        'META = {"N": 4}\nsys.exit(0)',
+        "calls sys.exit(0) on import",
+        "defines problem() and META",
+    ),
+    user(
+        "import-raises",
+        "META",
+        'META = {"N": 4}\nraise RuntimeError("not\\nnow")',
+        "fails on import: RuntimeError: not now",
+    ),
+    user("import-syntax-error", "META", "META = {'N': 4", "fails on import: SyntaxError"),
+    # the closed loop's plant: a field that changes with t in Python code
+    field(
+        "run-field-branches-on-t",
+        'return [z["v"], 1.0 if t < 1.0 else -1.0]',
+        "mode 'up' changes with t",
+        "cannot evaluate it at its own time",
+        "raised PyomoException",
+        argv=RUN_FILE,
+    ),
+    field(
+        "run-field-math-sin-of-t",
+        'return [z["v"], math.sin(t)]',
+        "changes with t",
+        "raised TypeError: Implicit conversion",
+        argv=RUN_FILE,
+    ),
+    user(
+        "run-field-reads-the-value-of-t",
+        "FIELD",
+        'return [z["v"], pyo.value(t)]',
+        "changes with t",
+        "other values than with t a number",
+        argv=RUN_FILE,
+    ),
+    field("run-field-raises", 'raise ValueError("boom")', "raised ValueError: boom", argv=RUN_FILE),
+]
+
+
+def _user_file(case: UserCase) -> tuple[str, dict[str, int]]:
+    """The edited file and the line numbers of its markers (and of its ``def`` lines)."""
+    lines = USER_FILE.splitlines()
+    (i,) = [n for n, text in enumerate(lines) if text.endswith(f"# {case.marker}")]
+    indent = lines[i][: len(lines[i]) - len(lines[i].lstrip())]
+    new = [indent + part if part else part for part in case.line.split("\n")]
+    new[-1] += f"  # {case.marker}"
+    lines[i : i + 1] = new
+    where = {}
+    for n, text in enumerate(lines, start=1):
+        if "  # " in text:
+            where.setdefault(text.rsplit("  # ", 1)[1], n)
+        if text.startswith("def "):
+            where[text.split("(")[0]] = n
+    return "\n".join(lines) + "\n", where
+
+
+@pytest.mark.parametrize("case", USER_CASES)
+def test_problem_file_error_is_the_users(case: UserCase, tmp_path, monkeypatch, capsys):
+    if not case.started:
+        from wmr_ocp.switched import commands
+
+        def refuse(*args, **kwargs):
+            raise AssertionError("the broken problem file got as far as solving")
+
+        monkeypatch.setattr(commands, "solve_problem", refuse)
+        monkeypatch.setattr(commands, "run_problem", refuse)
+    monkeypatch.chdir(tmp_path)
+    text, where = _user_file(case)
+    path = tmp_path / "user_problem.py"
+    path.write_text(text)
+    argv = [a.format(file=path, tmp=tmp_path) for a in case.argv]
+    code = run_main(argv)
+    out, err = capsys.readouterr()
+    fragments = [str(path), *(w.format(file=path) for w in case.words)]
+    if case.at:
+        fragments.append(f"(at {path}:{where[case.at]})")
+    if case.defined:
+        fragments.append(f"(defined at {path}:{where[case.defined]})")
+    assert_one_error_line(code, out, err, *fragments)
+    if not case.started:
+        assert out == "" and not (tmp_path / "out").exists()
+
+
+def test_problem_file_corpus_size():
+    """Issue 18 asks for at least 40 cases of user code and its neighbours."""
+    assert len(USER_CASES) >= 40
+    ids = [p.id for p in USER_CASES]
+    assert len(set(ids)) == len(ids), "case ids must be unique"
+
+
+def test_keyboard_interrupt_in_a_problem_file_stays_an_interrupt(tmp_path, capsys):
+    """A KeyboardInterrupt raised while the file is imported cannot be told from a Ctrl-C
+    during the import: it stays one (exit 130, one line), as everywhere else."""
+    path = tmp_path / "interrupts.py"
+    path.write_text("raise KeyboardInterrupt\n")
+    code = run_main(["solve", str(path), "--out", str(tmp_path / "out")])
+    out, err = capsys.readouterr()
+    assert code == 130 and out == "" and "Traceback" not in err
+    assert err == "wmr-ocp: interrupted; nothing was written\n"
+
+
+def test_study_of_a_broken_problem_file_is_the_users(tmp_path, capsys):
+    """A study names the problem file; the file's own error names its function and line."""
+    case = UserCase("FIELD", 'raise ValueError("boom")', ())
+    text, where = _user_file(case)
+    (tmp_path / "p.py").write_text(text)
+    study = tmp_path / "s.toml"
+    study.write_text(f'problem = "p.py"\nN = [4]\n{EMBEDDED}')
+    code = run_main(["study", str(study), "--out", str(tmp_path / "out"), "--quiet"])
+    out, err = capsys.readouterr()
+    assert_one_error_line(
+        code,
+        out,
+        err,
+        str(tmp_path / "p.py"),
+        "SwitchedOCP.vector_field",
+        "raised ValueError: boom",
+        f"(at {tmp_path / 'p.py'}:{where['FIELD']})",
+    )

@@ -32,7 +32,7 @@ import pyomo.environ as pyo
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.columns import column_collision, column_name_problem
 from wmr_ocp.switched.usercode import (
-    call,
+    call_declare,
     cost_value,
     keys_hint,
     quiet_pyomo,
@@ -251,6 +251,14 @@ def _clip(x: float, bounds) -> float:
     return x
 
 
+LATER_COMPONENTS = (
+    *("f", "rhs", "defect", "ode", "mode_sum", "init", "running", "terminal_cost", "mayer"),
+    *("terminal_con", "obj", "obj_penalty", "interval_on", "dz_disc_eq", "t_plant"),
+)
+"""The components the builder makes after ``declare(m)``, the discretization's and the
+closed-loop plant's: names ``declare`` may not take."""
+
+
 def build_model(ocp: SwitchedOCP) -> pyo.ConcreteModel:
     """The embedded problem of ``ocp`` as a continuous-time Pyomo DAE model.
 
@@ -310,7 +318,7 @@ def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
     fixed = [s for s, v in zip(ocp.states, target, strict=True) if v is not None]
 
     if ocp.declare is not None:
-        call("SwitchedOCP.declare", ocp.declare, m)
+        call_declare(ocp.declare, m, LATER_COMPONENTS)
 
     def zmap(m, t):
         return {s: m.zc[s, t] for s in m.S}

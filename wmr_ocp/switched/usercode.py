@@ -27,7 +27,7 @@ import os
 import site
 import sys
 import sysconfig
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -72,7 +72,7 @@ def _library_dirs() -> tuple[str, ...]:
 
 @functools.cache
 def _is_library(filename: str) -> bool:
-    if filename.startswith("<frozen"):
+    if filename.startswith("<"):  # frozen modules, and code made by exec (dataclasses)
         return True
     real = os.path.realpath(filename)
     return any(real == d or real.startswith(d + os.sep) for d in _library_dirs())
@@ -173,9 +173,14 @@ def returned(name: str, fn, context: str, problem: str) -> UserCodeError:
 
 
 def describe(value) -> str:
-    """A value for an error line: its short repr and its type."""
+    """A value for an error line: its short repr and its type (the type alone for an
+    object whose repr is only its address)."""
     text = one_line(repr(value), limit=60)
-    return text if value is None else f"{text} (a {type(value).__name__})"
+    if value is None:
+        return text
+    if text.startswith("<"):
+        return f"a {type(value).__name__}"
+    return f"{text} (a {type(value).__name__})"
 
 
 def not_a_value(value) -> str | None:
@@ -258,6 +263,38 @@ def cost_value(name: str, fn, context: str, *args, key_hint: str = ""):
             f"returned {problem}; it must return a number or a Pyomo expression",
         )
     return e
+
+
+def call_declare(fn, m, later: Collection[str]) -> None:
+    """The user's ``declare(m)``: what it adds must not replace one of the builder's
+    components, nor take a name the builder or the discretization gives one later
+    (``later``); Pyomo would replace them with a warning of its own, and the model would
+    quietly lose the user's component or the builder's."""
+    before = {c.local_name: c for c in m.component_objects(descend_into=False)}
+    replacing = _DropReplacing()
+    logger = logging.getLogger("pyomo.core")
+    logger.addFilter(replacing)
+    try:
+        call("SwitchedOCP.declare", fn, m)
+    finally:
+        logger.removeFilter(replacing)
+    after = {c.local_name: c for c in m.component_objects(descend_into=False)}
+    replaced = sorted(n for n, c in before.items() if after.get(n) is not c)
+    taken = sorted((set(after) - set(before)) & set(later))
+    if replaced:
+        problem = f"replaces m.{replaced[0]}, one of the builder's components"
+    elif taken:
+        problem = f"adds m.{taken[0]}, a name the builder or the discretization uses later"
+    else:
+        return
+    raise returned("SwitchedOCP.declare", fn, "", problem + "; choose another name")
+
+
+class _DropReplacing(logging.Filter):
+    """Drops Pyomo's warning about a component that replaces another (said as an error)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith("Implicitly replacing the Component")
 
 
 class _DropEchoes(logging.Filter):
