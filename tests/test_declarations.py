@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+import pandas as pd
 import pyomo.environ as pyo
 import pytest
 
@@ -126,3 +128,224 @@ def test_general_terminal_cost():
     res, _ = solve_esocp(m, solver_config("ipopt").backend())
     assert res.success and pyo.value(m.z["x", m.t.last()]) > 0.1
     assert res.objective == pytest.approx(pyo.value(m.obj))
+
+
+# -- issue 18: names that collide with output columns, and the user's code ---------------------
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"states": ("t", "v")}, r"SwitchedOCP.states: the state 't' collides with the column 't'"),
+        ({"states": ("x", "mode")}, r"the state 'mode' collides with the column 'mode' of traj"),
+        ({"states": ("x", "active_mode")}, r"the state 'active_mode' collides"),
+        ({"states": ("x", "solve_status")}, r"the state 'solve_status' collides"),
+        ({"states": ("x", "solve_fallback")}, r"the state 'solve_fallback' collides"),
+        ({"states": ("alpha_up", "v")}, r"the state 'alpha_up' collides .*the weight of mode 'up'"),
+        ({"states": ("u_up", "v")}, r"the state 'u_up' collides .*control 'u' of mode 'up'"),
+        (
+            {"modes": (Mode("up", {"alpha": (0.0, 1.0)}), Mode("down"))},
+            r"SwitchedOCP.modes\['up'\].controls\['alpha'\]: its column 'alpha_up' .*weight",
+        ),
+        (
+            {"modes": (Mode("a_b", {"u": (0.0, 1.0)}), Mode("b", {"u_a": (0.0, 1.0)}))},
+            r"modes\['b'\].controls\['u_a'\]: its column 'u_a_b' .*control 'u' of mode 'a_b'",
+        ),
+        (
+            {"modes": (Mode("time_s", {"solve": (0.0, 1.0)}), Mode("down"))},
+            r"controls\['solve'\]: its column 'solve_time_s' of steps.csv collides with",
+        ),
+        ({"states": ("x", "")}, r"SwitchedOCP.states: a state name must be a non-empty string"),
+        ({"states": ("x", "a,b")}, r"'a,b' cannot name a column .* no commas or line breaks"),
+        ({"states": ("x", "a\nb")}, r"cannot name a column"),
+        ({"states": ("x", 3)}, r"a state name must be a non-empty string, got 3"),
+        ({"states": "xv"}, r"SwitchedOCP.states: must be a list or tuple, got 'xv'"),
+        (
+            {"modes": (Mode("a,b"), Mode("down"))},
+            r"SwitchedOCP.modes: a mode name 'a,b' cannot name a column",
+        ),
+        ({"modes": (Mode("up\r"), Mode("down"))}, r"a mode name 'up\\r' cannot name a column"),
+        (
+            {"modes": (Mode("up", {"": (0.0, 1.0)}), Mode("down"))},
+            r"controls\[''\]: a control name must be a non-empty string",
+        ),
+        (
+            {"modes": (Mode("up", {"u,v": (0.0, 1.0)}), Mode("down"))},
+            r"controls\['u,v'\]: a control name 'u,v' cannot name a column",
+        ),
+        (
+            {"modes": (Mode("up", [("u", (0.0, 1.0))]), Mode("down"))},
+            r"SwitchedOCP.modes\['up'\].controls: must be a dict",
+        ),
+        ({"modes": Mode("up")}, r"SwitchedOCP.modes: a switched problem needs at least one Mode"),
+        ({"z0": 0.0}, r"SwitchedOCP.z0: must be a list or tuple, got 0.0"),
+        ({"target": 1.0}, r"SwitchedOCP.target: must be a list or tuple"),
+        ({"state_bounds": [("x", (0, 1))]}, r"SwitchedOCP.state_bounds: must be a dict"),
+        (
+            {"state_bounds": {"x": (1.0, 2.0)}},
+            r"SwitchedOCP.z0: the initial value 0.0 of 'x' is outside state_bounds\['x'\]",
+        ),
+        (
+            {"state_bounds": {"x": (None, 0.5)}, "terminal": "hard"},
+            r"SwitchedOCP.target: the hard target 1.0 of 'x' is outside state_bounds\['x'\]",
+        ),
+    ],
+)
+def test_names_and_shapes_that_would_write_wrong_tables_are_refused(changes, message):
+    with pytest.raises(WmrOcpError, match=message):
+        _ok(**changes)
+
+
+def test_a_soft_target_outside_the_bounds_is_allowed():
+    """A soft target is only a penalty: outside the bounds it is a choice, not an error."""
+    assert _ok(state_bounds={"x": (None, 0.5)}).terminal == "soft"
+
+
+def test_output_columns_are_the_ones_the_check_knows(tmp_path):
+    """The check's tables are those a solve and a closed loop write (solution.csv,
+    trajectory.csv, steps.csv), column for column."""
+    from wmr_ocp.switched.columns import TABLES, control_column, weight_column
+    from wmr_ocp.switched.horizon import run_closed_loop
+    from wmr_ocp.switched.solution import Solution
+    from wmr_ocp.switched.vfplant import VectorFieldPlant
+
+    ocp = _ok()
+    m = build_model(ocp)
+    discretize(m, 2)
+    initialize_linear(m)
+    backend = solver_config("ipopt", warm_start=True).backend()
+    run_closed_loop(m, backend, VectorFieldPlant(ocp), steps=1, start="linear", out_dir=tmp_path)
+    made = {
+        "solution.csv": list(Solution.from_model(m).to_dataframe().columns),
+        "trajectory.csv": list(pd.read_csv(tmp_path / "trajectory.csv").columns),
+        "steps.csv": list(pd.read_csv(tmp_path / "steps.csv").columns),
+    }
+    names = {
+        "states": list(ocp.states),
+        "weights": [weight_column(k.name) for k in ocp.modes],
+        "controls": [control_column(k.name, c) for k in ocp.modes for c in k.controls],
+    }
+    for table, columns in TABLES.items():
+        assert made[table] == [n for c in columns for n in names.get(c, [c])], table
+
+
+def _field(f, **changes) -> SwitchedOCP:
+    return _ok(vector_field=f, **changes)
+
+
+def test_a_raising_vector_field_is_the_users_error_with_its_cause():
+    """The Python API: a WmrOcpError subclass with the line, the original as __cause__."""
+    from wmr_ocp.errors import UserCodeError
+
+    def f(m, k, t, z, u):
+        raise ValueError("boom")  # this line
+
+    with pytest.raises(UserCodeError) as info:
+        build_model(_field(f))
+    line = f.__code__.co_firstlineno + 1
+    assert str(info.value) == (
+        f"SwitchedOCP.vector_field: mode 'up' at t = 0 raised ValueError: boom "
+        f"(at {__file__}:{line})"
+    )
+    assert isinstance(info.value.__cause__, ValueError)
+
+
+@pytest.mark.parametrize("when", ["build", "discretize"])
+def test_pyomo_says_nothing_of_a_rule_that_raised(when, capfd):
+    """Pyomo logs "Rule failed ..." (and an empty ERROR line from a DAE transformation)
+    before it passes a rule's error on: the user's one error is the only thing said."""
+    from wmr_ocp.errors import UserCodeError
+    from wmr_ocp.switched.usercode import quiet_pyomo
+
+    def f(m, k, t, z, u):
+        if when == "build" or 0 < t < 1:
+            raise RuntimeError("inner")
+        return [z["v"], 0.0]
+
+    with pytest.raises(UserCodeError, match=r"raised RuntimeError: inner"):
+        with quiet_pyomo():
+            discretize(build_model(_field(f)), 4)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
+def test_states_and_controls_start_inside_their_bounds(capfd):
+    """A lower bound above 0 used to print Pyomo's W1002 warning for every point (and in
+    every worker): the states start at z0, the controls at 0, clipped into their bounds."""
+    import logging
+
+    records = []
+    handler = logging.Handler()
+    handler.emit = records.append
+    logger = logging.getLogger("pyomo")
+    logger.addHandler(handler)
+    try:
+        ocp = _ok(
+            modes=(Mode("up", {"u": (1.0, 2.0)}), Mode("down", {"w": (None, -0.5)})),
+            vector_field=lambda m, k, t, z, u: [z["v"], u["u"] if k == "up" else u["w"]],
+            running_cost=lambda m, k, t, z, u: 0.0,
+            z0=(1.5, 0.0),
+            state_bounds={"x": (1.0, 3.0)},
+            target=(2.0, None),
+        )
+        m = build_model(ocp)
+        discretize(m, 5)
+        initialize_linear(m)
+        res, _ = solve_esocp(m, solver_config("ipopt").backend())
+    finally:
+        logger.removeHandler(handler)
+    assert res.success
+    assert not [r for r in records if "W1002" in r.getMessage()], records
+    assert "W1002" not in "".join(capfd.readouterr())
+    m2 = build_model(ocp)
+    assert all(m2.z["x", t].value == 1.5 for t in m2.t)
+    assert {v.value for k, c, t in m2.u for v in [m2.u[k, c, t]]} == {1.0, -0.5}
+
+
+@pytest.mark.parametrize(
+    ("declare", "message"),
+    [
+        (lambda m: setattr(m, "f", pyo.Param(initialize=1.0)), r"adds m.f, a name the builder"),
+        (lambda m: setattr(m, "obj", pyo.Param(initialize=1.0)), r"adds m.obj"),
+        (lambda m: setattr(m, "z", pyo.Param(initialize=1.0)), r"replaces m.z, one of the build"),
+        (lambda m: m.undefined_thing, r"SwitchedOCP.declare raised AttributeError"),
+    ],
+)
+def test_declare_may_not_replace_or_take_the_builders_names(declare, message, capfd):
+    with pytest.raises(WmrOcpError, match=message):
+        build_model(_ok(declare=declare))
+    assert "Implicitly replacing" not in "".join(capfd.readouterr())
+
+
+def test_declare_adds_what_the_vector_field_reads():
+    """A Param that declare adds is the field's to use (the documented way)."""
+
+    def declare(m):
+        m.gain = pyo.Param(initialize=2.0, mutable=True)
+
+    ocp = _ok(
+        declare=declare,
+        vector_field=lambda m, k, t, z, u: [z["v"], m.gain * u["u"] if k == "up" else -1.0],
+    )
+    from pyomo.core.expr.visitor import identify_mutable_parameters
+
+    m = build_model(ocp)
+    params = identify_mutable_parameters(m.f["up", "v", m.t.last()].expr)
+    assert [q.name for q in params] == ["gain"]
+
+
+@pytest.mark.parametrize(
+    ("f", "message"),
+    [
+        (lambda m, k, t, z, u: np.array([z["v"], 0.0]), None),  # a 1-D array is a list
+        (lambda m, k, t, z, u: (z["v"], np.float64(0.5)), None),  # numpy numbers too
+        (lambda m, k, t, z, u: [z["v"], np.int64(2)], None),
+        (lambda m, k, t, z, u: [z["v"], 1j], r"returned 1j \(a complex\) as dv/dt"),
+        (lambda m, k, t, z, u: [z["v"], float("inf")], r"inf, not a finite number as dv/dt"),
+        (lambda m, k, t, z, u: np.zeros((2, 1)), r"returned .* \(a ndarray\)"),
+    ],
+)
+def test_what_a_vector_field_may_return(f, message):
+    if message is None:
+        build_model(_field(f))
+    else:
+        with pytest.raises(WmrOcpError, match=r"SwitchedOCP.vector_field: mode 'up' .*" + message):
+            build_model(_field(f))

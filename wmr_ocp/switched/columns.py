@@ -1,29 +1,41 @@
 """The column names of the output tables, and the names a declaration therefore may not use.
 
-A declaration's names become columns: ``solution.csv``
-(:meth:`~wmr_ocp.switched.solution.Solution.to_dataframe`) has ``t``, the states,
-``alpha_<mode>``, ``<control>_<mode>`` and ``active_mode``; ``trajectory.csv`` of a closed
-loop has the plant's ``t``, states and ``mode``
-(:meth:`~wmr_ocp.switched.vfplant.VectorFieldPlant.frame`), then ``alpha_<mode>``,
-``solve_status`` and ``solve_fallback`` (:func:`~wmr_ocp.switched.horizon.step_frame`).
-Two names that make one column would overwrite each other without a word (a state ``t``
-replaces the time in ``solution.csv``; a state ``mode`` is replaced by mode names in
-``trajectory.csv``), so the declaration's check refuses them, and names that cannot be a
-column at all (empty, or with a comma or a line break).
+A declaration's names become columns:
+
+* ``solution.csv`` (:meth:`~wmr_ocp.switched.solution.Solution.to_dataframe`): ``t``, the
+  states, ``alpha_<mode>``, ``<control>_<mode>``, ``active_mode``;
+* ``trajectory.csv`` of a closed loop: the plant's ``t``, states and ``mode``
+  (:meth:`~wmr_ocp.switched.vfplant.VectorFieldPlant.frame`), then ``alpha_<mode>``,
+  ``solve_status`` and ``solve_fallback`` (:func:`~wmr_ocp.switched.horizon.step_frame`);
+* ``steps.csv``: :data:`~wmr_ocp.switched.horizon.BASE_COLUMNS`, ``alpha_<mode>``,
+  ``<control>_<mode>``.
+
+Two names that make one column of a table would overwrite each other without a word (a
+state ``t`` replaces the time in ``solution.csv``; a state ``mode`` is replaced by mode
+names in ``trajectory.csv``; a control ``solve`` of a mode ``time_s`` would be written as
+the solve times of ``steps.csv``), so the declaration's check refuses them, and names that
+cannot be a column at all (empty, or with a comma or a line break).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
-FIXED_COLUMNS = {
-    "t": "the time column 't' of solution.csv and trajectory.csv",
-    "active_mode": "the column 'active_mode' of solution.csv (the dominant mode)",
-    "mode": "the column 'mode' of trajectory.csv (the plant's mode)",
-    "solve_status": "the column 'solve_status' of trajectory.csv",
-    "solve_fallback": "the column 'solve_fallback' of trajectory.csv",
+TABLES = {
+    "solution.csv": ("t", "states", "weights", "controls", "active_mode"),
+    "trajectory.csv": ("t", "states", "mode", "weights", "solve_status", "solve_fallback"),
+    "steps.csv": (
+        *("step", "t", "status", "normalized", "iterations", "solve_time_s", "objective"),
+        *("fallback", "solve", "weights", "controls"),
+    ),
 }
-"""The columns that are not made from the declaration's names, and what they hold."""
+"""Each table's columns in order: a column's own name, or ``states``, ``weights``
+(``alpha_<mode>``) and ``controls`` (``<control>_<mode>``) for the declaration's."""
+
+FIXED_COLUMNS = sorted(
+    {c for cols in TABLES.values() for c in cols} - {"states", "weights", "controls"}
+)
+"""The columns that are not made from the declaration's names."""
 
 
 def weight_column(mode: str) -> str:
@@ -51,7 +63,7 @@ def column_name_problem(name) -> str | None:
 def column_collision(
     states: Sequence[str], modes: Sequence[tuple[str, Sequence[str]]]
 ) -> tuple[str, str] | None:
-    """The first two names that make one column: ``(field, message)``, or None.
+    """The first two names that make one column of a table: ``(field, message)``, or None.
 
     Parameters
     ----------
@@ -68,23 +80,38 @@ def column_collision(
         claimed in the order fixed columns, weights, controls, states, and the later
         claim is blamed (a state before a control, a control before a mode).
     """
-    owner = dict(FIXED_COLUMNS)
-    for k, _ in modes:
-        owner[weight_column(k)] = (
-            f"the column {weight_column(k)!r} of solution.csv and trajectory.csv "
-            f"(the weight of mode {k!r})"
-        )
-    for k, controls in modes:
-        for c in controls:
-            col = control_column(k, c)
-            if col in owner:
-                return (
-                    f"modes[{k!r}].controls[{c!r}]",
-                    f"its column {col!r} of solution.csv collides with {owner[col]}; "
-                    "choose another name",
-                )
-            owner[col] = f"the column {col!r} of solution.csv (control {c!r} of mode {k!r})"
-    for s in states:
-        if s in owner:
-            return ("states", f"the state {s!r} collides with {owner[s]}; choose another name")
+    order = ("fixed", "weights", "controls", "states")
+    for table, columns in TABLES.items():
+        claims: dict[str, list[tuple[str, str, str]]] = {kind: [] for kind in order}
+        for c in columns:
+            if c not in ("states", "weights", "controls"):
+                claims["fixed"].append((c, "", f"the column {c!r} of {table}"))
+        if "weights" in columns:
+            for k, _ in modes:
+                col = weight_column(k)
+                what = f"the column {col!r} of {table} (the weight of mode {k!r})"
+                claims["weights"].append((col, "", what))
+        if "controls" in columns:
+            for k, controls in modes:
+                for c in controls:
+                    col = control_column(k, c)
+                    what = f"the column {col!r} of {table} (control {c!r} of mode {k!r})"
+                    claims["controls"].append((col, f"modes[{k!r}].controls[{c!r}]", what))
+        if "states" in columns:
+            claims["states"] = [(s, "states", f"the state {s!r}") for s in states]
+        owner: dict[str, str] = {}
+        for kind in order:
+            for col, field, what in claims[kind]:
+                if col in owner:
+                    if kind == "states":
+                        return (
+                            field,
+                            f"the state {col!r} collides with {owner[col]}; choose another name",
+                        )
+                    return (
+                        field,
+                        f"its column {col!r} of {table} collides with {owner[col]}; "
+                        "choose another name",
+                    )
+                owner[col] = what
     return None
