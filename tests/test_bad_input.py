@@ -1865,7 +1865,7 @@ USER_CASES = [
         "problem-state-named-t",
         "PROBLEM",
         'states = ("t", "v")',
-        "SwitchedOCP.states: the state 't' collides with the time column",
+        "SwitchedOCP.states: the state 't' collides with the column 't' of solution.csv",
     ),
     user(
         "problem-needs-an-argument",
