@@ -893,3 +893,368 @@ def test_real_file_size_limit(tmp_path, kib, code, words):
     assert all(w in line for w in words), line
     if kib > 2:
         assert len(_stored_rows(out)) == 2
+
+
+# -- issue 18: user code -------------------------------------------------------------------
+# A user's problem file at run time: a vector field that reads its time argument, mode
+# names the user chose, bounds that keep the states away from 0, horizons of any scale.
+# The closed loops and solves here are real (IPOPT through CasADi, a few intervals).
+from wmr_ocp import interrupts  # noqa: E402
+from wmr_ocp.errors import UserCodeError  # noqa: E402
+from wmr_ocp.switched import Mode, SwitchedOCP  # noqa: E402
+from wmr_ocp.switched import vfplant as vfplant_module  # noqa: E402
+from wmr_ocp.switched.vfplant import VectorFieldPlant  # noqa: E402
+
+USER_PROBLEM = """\
+import math
+
+import pyomo.environ as pyo
+
+from wmr_ocp.switched import Mode, SwitchedOCP
+
+
+def problem():
+    return SwitchedOCP(
+        states={states},
+        modes={modes},
+        vector_field=lambda m, k, t, z, u: {field},
+        running_cost=lambda m, k, t, z, u: {cost},
+        z0={z0},
+        T={T},
+        target={target},
+        state_bounds={bounds},
+    )
+
+
+META = {{"N": {N}}}
+"""
+
+
+def _problem_file(tmp_path, name="user", **fields) -> Path:
+    """A problem file of one state x by default, with ``dx/dt`` = ``field``."""
+    values = {
+        "states": '("x",)',
+        "modes": '(Mode("a"),)',
+        "field": "[t]",
+        "cost": "0.0",
+        "z0": "(0.0,)",
+        "T": "1.0",
+        "target": "(None,)",
+        "bounds": "None",
+        "N": 4,
+    } | fields
+    path = tmp_path / f"{name}.py"
+    path.write_text(USER_PROBLEM.format(**values))
+    return path
+
+
+def _cli_line(argv, capsys) -> tuple[int, str]:
+    """Run the command line; its status and its one stderr line."""
+    code = main([str(a) for a in argv])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return code, err
+
+
+def _ocp(field, modes=None, **kw) -> SwitchedOCP:
+    base = dict(
+        states=("x",),
+        modes=modes or (Mode("a"),),
+        vector_field=field,
+        running_cost=lambda m, k, t, z, u: 0.0,
+        z0=(0.0,),
+        T=1.0,
+        target=(None,),
+    )
+    return SwitchedOCP(**(base | kw))
+
+
+def test_closed_loop_of_a_time_varying_field_integrates_it_at_the_plants_time(tmp_path, capsys):
+    """dx/dt = t from 0 on [0, 1]: x(1) = 0.5. The plant used to evaluate the field at
+    t = T for every time and ended at x = 1."""
+    path = _problem_file(tmp_path)
+    out = tmp_path / "run"
+    args = ["run", path, "--start", "linear", "--no-plot", "--quiet", "--out", out]
+    code, err = _cli_line(args, capsys)
+    assert code == 0, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["final_state"]["x"] == pytest.approx(0.5, abs=1e-6)
+    traj = pd.read_csv(out / "trajectory.csv")
+    assert traj["x"].to_numpy() == pytest.approx(0.5 * traj["t"].to_numpy() ** 2, abs=1e-6)
+    # The open loop agrees (Gauss-Legendre evaluates the field at the intervals' middles).
+    out = tmp_path / "solve"
+    args = ["solve", path, "--start", "linear", "--no-plot", "--scheme", "legendre1"]
+    assert main([str(a) for a in [*args, "--out", out]]) == 0
+    x = pd.read_csv(out / "solution.csv")["x"].to_numpy()
+    assert x[-1] == pytest.approx(0.5, abs=1e-6)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the midpoint rule evaluates f at t_{j+1} with z at the midpoint (midpoint.py): "
+    "dx/dt = t gives (N + 1) / (2 N), first order in a field's time",
+)
+def test_midpoint_rule_evaluates_a_time_varying_field_at_the_midpoint(tmp_path):
+    out = tmp_path / "solve"
+    args = ["solve", _problem_file(tmp_path), "--start", "linear", "--no-plot", "--out", out]
+    assert main([str(a) for a in args]) == 0
+    assert pd.read_csv(out / "solution.csv")["x"].iloc[-1] == pytest.approx(0.5, abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("field", "final"),
+    [
+        (lambda m, k, t, z, u: [pyo.sin(t)], 1 - math.cos(2.0)),
+        (lambda m, k, t, z, u: [pyo.Expr_if(t <= 1.0, 1.0, -1.0)], 0.0),
+        (lambda m, k, t, z, u: [t * z["x"] + 1.0], None),  # x' = t x + 1, checked below
+        (lambda m, k, t, z, u: [-z["x"] + 0 * t], 0.0),  # reads t, does not depend on it
+    ],
+)
+def test_plant_evaluates_a_field_of_t_at_its_own_time(field, final):
+    from scipy.integrate import solve_ivp
+
+    plant = VectorFieldPlant(_ocp(field, T=2.0))
+    plant.apply([("a", 0.0, 0.7, {}), ("a", 0.7, 2.0, {})])
+    if final is None:
+        ref = solve_ivp(lambda t, y: t * y + 1.0, (0, 2), [0.0], rtol=1e-11, atol=1e-12)
+        final = ref.y[0, -1]
+    assert plant.state()[0] == pytest.approx(final, abs=1e-6)
+    assert plant.t == 2.0
+
+
+@pytest.mark.parametrize(
+    ("field", "words"),
+    [
+        (lambda m, k, t, z, u: [1.0 if t < 0.5 else 0.0], "raised PyomoException"),
+        (lambda m, k, t, z, u: [math.sin(t)], "raised TypeError: Implicit conversion"),
+        (lambda m, k, t, z, u: [pyo.value(t)], "other values than with t a number"),
+        (lambda m, k, t, z, u: [t if isinstance(t, int | float) else None], "returned None"),
+    ],
+)
+def test_plant_refuses_a_field_of_t_it_cannot_evaluate_at_its_time(field, words):
+    with pytest.raises(UserCodeError) as info:
+        VectorFieldPlant(_ocp(field))
+    line = str(info.value)
+    assert "mode 'a' changes with t" in line and words in line and "\n" not in line
+
+
+def test_plant_keeps_an_autonomous_field_that_indexes_by_t():
+    """A Param over the time set read as m.p[t] cannot take a Param index; its values do
+    not change with t, so the field is autonomous and the plant evaluates it as before."""
+
+    def declare(m):
+        m.rate = pyo.Param(m.t, initialize=lambda m, t: -2.0, mutable=True)
+
+    plant = VectorFieldPlant(_ocp(lambda m, k, t, z, u: [m.rate[t]], declare=declare))
+    plant.apply([("a", 0.0, 1.0, {})])
+    assert plant.state()[0] == pytest.approx(-2.0)
+
+
+@pytest.mark.parametrize("name", ["gear-1", "a b", "a.b", "wheel(left)", "ß", "2nd", "a/b"])
+def test_plant_takes_any_mode_name(name):
+    """CasADi functions are named by number: a user's mode name is not an identifier."""
+    ocp = _ocp(lambda m, k, t, z, u: [u["u"] if k == name else -1.0],
+               modes=(Mode(name, {"u": (0.0, 2.0)}), Mode("brake")))  # fmt: skip
+    plant = VectorFieldPlant(ocp)
+    plant.apply([(name, 0.0, 0.5, {"u": 2.0}), ("brake", 0.5, 1.0, {})])
+    assert plant.state()[0] == pytest.approx(0.5)
+    assert list(plant.frame()["mode"].iloc[1:].unique()) == [name, "brake"]
+
+
+def test_closed_loop_with_a_mode_name_casadi_refuses(tmp_path, capsys):
+    path = _problem_file(
+        tmp_path,
+        modes='(Mode("gear-1", {"u": (0.0, 1.0)}), Mode("brake, hard"[:5]))',
+        field='[u["u"] if k == "gear-1" else -z["x"]]',
+        cost='u["u"] ** 2 if k == "gear-1" else 0.0',
+        target="(0.5,)",
+    )
+    out = tmp_path / "run"
+    code, err = _cli_line(
+        ["run", path, "--start", "linear", "--no-plot", "--quiet", "--out", out], capsys
+    )
+    assert code == 0, err
+    steps = pd.read_csv(out / "steps.csv")
+    assert {"alpha_gear-1", "alpha_brake", "u_gear-1"} <= set(steps.columns)
+
+
+def test_bounds_away_from_zero_print_no_pyomo_warning(tmp_path, capfd):
+    """state_bounds with a lower bound above 0 (and controls that cannot be 0) used to
+    flood stderr with W1002 for every point: solve and closed loop say nothing."""
+    path = _problem_file(
+        tmp_path,
+        modes='(Mode("up", {"u": (1.0, 2.0)}), Mode("down"))',
+        field='[u["u"] if k == "up" else -z["x"]]',
+        z0="(1.5,)",
+        target="(2.0,)",
+        bounds='{"x": (1.0, 3.0)}',
+    )
+    capfd.readouterr()
+    for cmd, extra in (
+        ("solve", ["--start", "multistart:2", "--workers", "1"]),
+        ("run", ["--quiet"]),
+    ):
+        args = [cmd, path, *extra, "--no-plot", "--out", tmp_path / cmd]
+        if cmd == "run":
+            args += ["--start", "linear"]
+        assert main([str(a) for a in args]) == 0
+    out, err = capfd.readouterr()
+    assert "W1002" not in out + err and err == "", err
+
+
+def test_plant_samples_the_horizon_whatever_its_scale():
+    """The default spacing is T / 2000: T = 1e9 used to ask for 1e11 samples (37 GiB)."""
+    for T in (1e-9, 1.0, 1e9):
+        plant = VectorFieldPlant(_ocp(lambda m, k, t, z, u, T=T: [1.0 / T], T=T))
+        assert plant.sample_dt == T / vfplant_module.SAMPLES_PER_HORIZON
+        plant.apply([("a", 0.0, T / 2, {}), ("a", T / 2, T, {})])
+        # 2000 samples and the start (one more per piece where T / 2 / dt rounds up)
+        assert abs(len(plant.frame()) - vfplant_module.SAMPLES_PER_HORIZON - 1) <= 2
+        assert plant.state()[0] == pytest.approx(1.0, rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("sample_dt", "words"),
+    [
+        (1e-9, "samples, above the limit of 1000000"),
+        (0.0, "sample_dt must be a finite number > 0"),
+        (float("nan"), "sample_dt must be a finite number > 0"),
+        (-1.0, "sample_dt must be a finite number > 0"),
+    ],
+)
+def test_plant_sample_spacing_is_checked_before_anything_runs(sample_dt, words):
+    with pytest.raises(WmrOcpError, match=words):
+        VectorFieldPlant(_ocp(lambda m, k, t, z, u: [1.0], T=10.0), sample_dt=sample_dt)
+
+
+def test_plant_piece_far_past_the_horizon_is_checked():
+    plant = VectorFieldPlant(_ocp(lambda m, k, t, z, u: [1.0]))
+    with pytest.raises(WmrOcpError, match=r"piece \[0.0, 1000000.0\] of mode a: .* samples"):
+        plant.apply([("a", 0.0, 1e6, {})])
+
+
+@pytest.mark.parametrize(
+    ("T", "field", "words"),
+    [
+        ("1e9", "[1e-9]", {}),  # x(T) = 1
+        ("1e-9", "[1e9]", {}),
+        ("1e300", '[z["x"]]', {"run": "is no longer finite from t = 70"}),  # e^(1e300)
+        (
+            "5e-324",
+            "[1.0]",
+            {"solve": "cannot be cut into N = 4 intervals", "run": "too short to sample"},
+        ),
+    ],
+)
+@pytest.mark.parametrize("cmd", ["solve", "run"])
+def test_huge_or_tiny_horizon_in_a_problem_file(tmp_path, capsys, T, field, words, cmd):
+    """A horizon of any scale is a correct run or one clear line, never a hang."""
+    path = _problem_file(tmp_path, T=T, field=field, z0="(1.0,)" if "z" in field else "(0.0,)")
+    args = [cmd, path, "--start", "linear", "--no-plot", "--out", tmp_path / "out"]
+    args += ["--quiet"] if cmd == "run" else []
+    t0 = time.time()
+    code, err = _cli_line(args, capsys)
+    assert time.time() - t0 < 30
+    if cmd in words:
+        assert code == 2 and err.count("\n") == 1, err
+        assert words[cmd] in err and f"{path.resolve()}: " in err, err
+    elif T == "1e300":  # IPOPT on e^(1e300): a failed solve, said so (status 1)
+        assert code == 1 and err == ""
+    else:
+        assert code == 0, err
+        if cmd == "run":
+            s = json.loads((tmp_path / "out" / "summary.json").read_text())
+            assert s["final_state"]["x"] == pytest.approx(1.0, rel=1e-6)
+        else:
+            x = pd.read_csv(tmp_path / "out" / "solution.csv")["x"]
+            assert x.iloc[-1] == pytest.approx(1.0, rel=1e-6)
+
+
+def test_plant_stops_an_integration_that_would_not_end(monkeypatch):
+    """An oscillator over a horizon 1e7 times its period used to creep for hours."""
+    monkeypatch.setattr(vfplant_module, "MAX_EVALUATIONS", 2000)
+    ocp = SwitchedOCP(
+        states=("x", "v"),
+        modes=(Mode("a"),),
+        vector_field=lambda m, k, t, z, u: [z["v"], -z["x"]],
+        running_cost=lambda m, k, t, z, u: 0.0,
+        z0=(1.0, 0.0),
+        T=1e7,
+    )
+    plant = VectorFieldPlant(ocp)
+    with pytest.raises(WmrOcpError, match=r"more than 2000 evaluations of the vector field"):
+        plant.apply([("a", 0.0, 1e7, {})])
+
+
+def test_plant_state_that_leaves_the_numbers_is_one_line(capfd):
+    """sqrt of a state that turns negative: NaN, said at once, without numpy's warnings."""
+    plant = VectorFieldPlant(_ocp(lambda m, k, t, z, u: [pyo.sqrt(z["x"]) - 1.0], z0=(0.1,)))
+    with pytest.raises(WmrOcpError, match=r"is no longer finite from t = 0.1.*sqrt of a negative"):
+        plant.apply([("a", 0.0, 1.0, {})])
+    assert capfd.readouterr().err == ""
+
+
+def test_an_interrupt_during_the_plants_integration_is_one(monkeypatch):
+    """CasADi runs the signal handler inside its call and drops the KeyboardInterrupt: the
+    plant reads the record (a signal that arrives as the field is evaluated)."""
+    plant = VectorFieldPlant(_ocp(lambda m, k, t, z, u: [1.0]))
+    calls = []
+    f = plant._f["a"]
+
+    def field_with_a_signal(*args):
+        if len(calls) == 5:
+            interrupts._pending.append(signal.SIGTERM)  # what the handler records
+        calls.append(1)
+        return f(*args)
+
+    plant._f["a"] = field_with_a_signal
+    with pytest.raises(KeyboardInterrupt):
+        plant.apply([("a", 0.0, 1.0, {})])
+    assert len(calls) == 6
+
+
+@pytest.mark.slow
+def test_sigterm_during_a_long_integration_exits_130(tmp_path):
+    """The real signal in the real interpreter, while the plant integrates (an oscillator
+    over 1e9 s: about a minute of evaluations before the budget would stop it)."""
+    path = _problem_file(
+        tmp_path, states='("x", "v")', field='[z["v"], -z["x"]]', z0="(1.0, 0.0)",
+        T="1e9", target="(None, None)", N=2,
+    )  # fmt: skip
+    out = tmp_path / "run"
+    proc = _cli(
+        "run",
+        str(path),
+        "--start",
+        "linear",
+        "--no-plot",
+        "--quiet",
+        "--out",
+        str(out),
+        cwd=tmp_path,
+    )
+    time.sleep(8.0)  # the first plan takes well under a second; then the plant runs
+    assert proc.poll() is None
+    t_sig = time.time()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert time.time() - t_sig < 3.0 and "interrupted" in err and "Traceback" not in err
+
+
+def test_python_api_errors_of_a_problem_file_name_it(tmp_path):
+    """ProblemFile.build and the plant: UserCodeError with the file, the cause kept."""
+    from wmr_ocp.switched.commands import problem_plant
+    from wmr_ocp.switched.problemfile import load_problem
+
+    path = _problem_file(tmp_path, field="[1 / (t - 0.5)]")
+    pf = load_problem(path)  # t = 0 and T are fine
+    with pytest.raises(UserCodeError) as info:
+        pf.build(N=4)  # t = 0.5 is not
+    assert str(info.value).startswith(
+        f"{path.resolve()}: SwitchedOCP.vector_field: mode 'a' at t = 0.5"
+    )
+    assert isinstance(info.value.__cause__, ZeroDivisionError)
+    path = _problem_file(tmp_path, name="branch", field="[1.0 if t < 0.5 else 0.0]")
+    with pytest.raises(UserCodeError, match=r"branch.py: SwitchedOCP.vector_field: mode 'a' chan"):
+        problem_plant(load_problem(path))

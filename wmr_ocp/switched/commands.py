@@ -186,17 +186,18 @@ def run_problem(
     ocp = pf.declaration()
     plant = problem_plant(pf) if plant is None else plant
     m = pf.build()
-    run = run_closed_loop(
-        m,
-        cfg.backend(),
-        plant,
-        steps=steps,
-        window=window,
-        realization=realization,
-        start=strategy or "linear",
-        on_step=on_step,
-        out_dir=out,
-    )
+    with pf.in_file():  # the plant's integration of the file's field, for one
+        run = run_closed_loop(
+            m,
+            cfg.backend(),
+            plant,
+            steps=steps,
+            window=window,
+            realization=realization,
+            start=strategy or "linear",
+            on_step=on_step,
+            out_dir=out,
+        )
     z = plant.state()
     target = ocp.target or (None,) * len(ocp.states)
     err = [z[i] - v for i, v in enumerate(target) if v is not None]

@@ -105,7 +105,8 @@ class ProblemFile:
     def in_file(self) -> Iterator[None]:
         """A block that runs the file's code or works on its declaration: an error in it
         names the file first (a UserCodeError stays one, with the user's exception as
-        its cause)."""
+        its cause). Errors of their own kind (a ConfigError names its file, a
+        FaultError is not bad input) pass as they are."""
         try:
             yield
         except WmrOcpError as exc:
@@ -113,7 +114,9 @@ class ProblemFile:
                 raise
             if isinstance(exc, UserCodeError):
                 raise UserCodeError(f"{self.path}: {exc}") from (exc.__cause__ or exc)
-            raise WmrOcpError(f"{self.path}: {exc}") from exc
+            if type(exc) is WmrOcpError:
+                raise WmrOcpError(f"{self.path}: {exc}") from exc
+            raise
 
 
 def _load_module(path: Path):

@@ -119,9 +119,10 @@ class VectorFieldPlant:
             n = max(1, int(np.ceil((t1 - t0) / self.sample_dt)))
             grid = np.linspace(t0, t1, n + 1)
             # An overflow ends in a clear line (_Guard), not in numpy's warnings.
+            rhs = _Guard(self, mode, u, t0, t1)
             with np.errstate(over="ignore", invalid="ignore"):
                 sol = solve_ivp(
-                    _Guard(self, mode, u, t0, t1),
+                    rhs,
                     (t0, t1),
                     self.z,
                     t_eval=grid,
@@ -129,9 +130,14 @@ class VectorFieldPlant:
                     atol=self.atol,
                 )
             if not sol.success:
-                raise WmrOcpError(
-                    f"integration of mode {mode} on [{t0}, {t1}] failed: {sol.message}"
-                )
+                why = sol.message
+                if rhs.nonfinite is not None:
+                    why = (
+                        f"the state or the vector field is no longer finite from t = "
+                        f"{rhs.nonfinite:g} (an overflow, or a field that is not defined "
+                        f"there, such as the sqrt of a negative number); {why}"
+                    )
+                raise WmrOcpError(f"integration of mode {mode} on [{t0}, {t1}] failed: {why}")
             self._t += sol.t[1:].tolist()
             self._z += [y for y in sol.y.T[1:]]
             self._mode += [mode] * (len(sol.t) - 1)
@@ -154,31 +160,31 @@ dynamics' time scale (T = 1e9 of an oscillator of period 1)."""
 
 
 class _Guard:
-    """The right-hand side of one piece, which stops a state that is no longer finite
-    and an integration that would not end (adaptive steps can creep for hours)."""
+    """The right-hand side of one piece. It stops an integration that would not end
+    (adaptive steps can creep for hours), notes where the state or the field stopped
+    being finite (the integration then fails: a step is never accepted with them; a
+    trial step may still recover), and reads an interrupt."""
 
     def __init__(self, plant: VectorFieldPlant, mode: str, u: np.ndarray, t0, t1) -> None:
         self.plant, self.mode, self.u, self.t0, self.t1 = plant, mode, u, t0, t1
         self.f = plant._f[mode]
         self.left = MAX_EVALUATIONS
+        self.nonfinite: float | None = None
         # CasADi runs Python's signal handlers inside its calls and drops the
         # KeyboardInterrupt they raise: the interrupt is read from the record instead.
         self.interrupt = interrupts.solver_call().__enter__()
 
     def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
         self.left -= 1
-        where = f"integrating mode {self.mode!r} on [{self.t0:g}, {self.t1:g}]"
-        if not np.all(np.isfinite(y)):
-            raise WmrOcpError(
-                f"{where}: the state is no longer finite at t = {t:g} (an overflow, or a "
-                "vector field that is not defined there); rescale the problem"
-            )
         if self.left < 0:
             raise WmrOcpError(
-                f"{where}: more than {MAX_EVALUATIONS} evaluations of the vector field "
-                f"(at t = {t:g}): the piece is far longer than the dynamics' time scale; "
-                "rescale time"
+                f"integrating mode {self.mode!r} on [{self.t0:g}, {self.t1:g}]: more than "
+                f"{MAX_EVALUATIONS} evaluations of the vector field (at t = {t:g}): the "
+                "piece is far longer than the dynamics' time scale, or its state overflows "
+                "slowly; rescale time"
             )
         dz = np.asarray(self.f(y, self.u, self.plant._params(t)), dtype=float).ravel()
+        if self.nonfinite is None and not (np.isfinite(y).all() and np.isfinite(dz).all()):
+            self.nonfinite = t
         self.interrupt.check()
         return dz

@@ -282,6 +282,8 @@ class ExprGraph:
                 return vid
             if type(e) in native:
                 return constant(float(e))
+            if type(e) is bool:  # a condition Python decided: Expr_if(t <= 1, a, b), t a number
+                return constant(float(e))
             kind = kinds.get(type(e))
             if kind is None:
                 kind = kinds[type(e)] = _classify(e)
