@@ -102,7 +102,9 @@ class SwitchedOCP:
     ------
     WmrOcpError
         For a field that is not valid (duplicate state or mode names, inverted control
-        bounds, a z0 of the wrong length, ...), naming the field.
+        bounds, a z0 of the wrong length or outside the state bounds, a name that would
+        write over a column of the output tables, see :mod:`wmr_ocp.switched.columns`,
+        ...), naming the field.
     """
 
     states: tuple[str, ...]

@@ -16,6 +16,13 @@ A problem file defines a function ``problem()`` that returns a
 problem), ``wmr-ocp run FILE.py`` runs it in closed loop against a plant that integrates
 its own vector field, and a study file may name it as ``problem = "FILE.py"``. Every
 check of the file names the file and the key.
+
+The file's own code is the user's: an error in it (on import, in ``problem()`` or in a
+function of the declaration, which :func:`load_problem` calls once on the continuous-time
+model, at t = 0 and T, before any output) names the file, the function, the exception
+and the line of the file (:mod:`wmr_ocp.switched.usercode`). ``sys.exit()`` on import is
+an error (exit 0 would end the command as if it had worked); a ``KeyboardInterrupt`` stays
+an interrupt, which the command line ends with status 130 as for a Ctrl-C.
 """
 
 from __future__ import annotations

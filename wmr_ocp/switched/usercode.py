@@ -9,6 +9,10 @@ package (Pyomo, CasADi) nor the standard library. The user's exception is its
 ``__cause__``. :func:`not_a_value` says what is wrong with a value the user returned,
 :func:`defined_at` where a function that returned it is written.
 
+The builder calls the declaration's functions through :func:`vector_field_values` (a
+list of one value per state), :func:`cost_value` (one value) and :func:`call_declare`
+(which may neither replace the builder's components nor take the names it uses later).
+
 Pyomo logs an error of its own when a rule raises ("Rule failed when generating
 expression ...", and an empty ``ERROR:`` line from a DAE transformation) before it passes
 the exception on. Inside :func:`quiet_pyomo` those records are dropped while a
