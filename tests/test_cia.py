@@ -341,3 +341,36 @@ def test_zero_switches_is_always_feasible():
         assert r.status == "optimal" and r.switches == 0
         best = min(evaluate_schedule([k] * 12, alpha, 0.1)[0] for k in range(3))
         assert r.deviation == pytest.approx(best)
+
+
+def exact_two_mode_dp(alpha: np.ndarray, h: float, max_switches: int) -> float:
+    """The least deviation for two modes on a uniform grid by dynamic programming: the
+    deviation after interval j depends only on how many intervals were in mode 0, so
+    the states are (count, last mode, switches used)."""
+    N = len(alpha)
+    A0 = np.cumsum(alpha[:, 0] * h)
+    c = np.arange(N + 2)
+    V = np.full((N + 2, 2, max_switches + 1), np.inf)
+    V[1, 0, 0], V[0, 1, 0] = abs(A0[0] - h), abs(A0[0])
+    for j in range(1, N):
+        d = np.abs(A0[j] - h * c)
+        W = np.full_like(V, np.inf)
+        for s in range(max_switches + 1):
+            into0 = V[:-1, 1, s - 1] if s else np.inf
+            into1 = V[:, 0, s - 1] if s else np.inf
+            W[1:, 0, s] = np.maximum(np.minimum(V[:-1, 0, s], into0), d[1:])
+            W[:, 1, s] = np.maximum(np.minimum(V[:, 1, s], into1), d)
+        V = W
+    return float(V.min())
+
+
+def test_bnb_is_exact_on_long_grids_against_dynamic_programming():
+    """Where the MILP cannot prove optimality in a test's time (N = 150, a switch
+    limit), an exact dynamic program for two modes on a uniform grid can."""
+    rng = np.random.default_rng(21)
+    for _ in range(3):
+        alpha = relaxed(rng, 150, 2, smooth=True)
+        for limit in (0, 1, 3, 6):
+            r = cia_bnb(alpha, 0.08, CIAConstraints(max_switches=limit), time_limit=20)
+            assert r.status == "optimal"
+            assert r.deviation == pytest.approx(exact_two_mode_dp(alpha, 0.08, limit), abs=1e-12)

@@ -156,9 +156,11 @@ class _TimeArgument:
                 raise
             except Exception as second:
                 raise WmrOcpError(
-                    f"SwitchedOCP.{self.name} fails on the switching-time model: with the "
-                    f"time as an expression: {type(first).__name__}: {first}; with the point "
-                    f"label: {type(second).__name__}: {second}"
+                    f"SwitchedOCP.{self.name} fails on the switching-time model with the time "
+                    f"t as an expression ({type(first).__name__}: {first}) and with t as a "
+                    f"point label ({type(second).__name__}: {second}); a function that indexes "
+                    "components by t cannot also compute with t here, since the time of a "
+                    "point moves with the stage durations"
                 ) from second
             self.mode = "label"
             return out
@@ -258,6 +260,13 @@ def build_sto_model(
             f"{sum(n)} times max_step >= T = {T:g}), got {max_step!r}"
         )
     upper = [min(T, n[s] * max_step) for s in range(S)]
+    for s in range(S):
+        if d0[s] > upper[s] * (1 + 1e-9):
+            raise WmrOcpError(
+                f"stage {s} starts at {d0[s]:g}, longer than its {n[s]} sub-intervals of at "
+                f"most max_step = {max_step:g}"
+            )
+        upper[s] = max(upper[s], float(d0[s]))  # (a rounding error above the bound)
     controls = {k.name: k.controls for k in ocp.modes}
 
     m = pyo.ConcreteModel(name="STO")
