@@ -23,6 +23,61 @@ within the file's ``rtol`` of the published relaxed value (as SUR's is), and on 
 fishing problem with 2 switches the STO value within 0.5 % of mintOC's 1.38276 or better.
 
 Run: python benchmarks/bench_cia.py [--bnb-time S] [--milp-time S] [names ...]
+
+Measured (one run, about 2 minutes, 90 s of it the MILP's time limits). Switched costs
+on the file's grid, and in parentheses integrated in continuous time:
+
+| problem | limit | CIA B&B dev. (sw.) | MILP, 10 s | switched cost | after STO | STO, cont. |
+|---|---|---|---|---|---|---|
+| fishing | 2 | 0.2017 (2), optimal | optimal | 1.528816 (1.52927) | 1.382666 | 1.382755 |
+| fishing | 4 | 0.1167 (4), optimal | gap 0.90 | 1.442424 | 1.349509 | 1.349674 |
+| fishing | 8 | 0.06432 (8), optimal | gap 0.84 | 1.372992 | 1.345122 | 1.345295 |
+| fishing | 16 | 0.03707 (16), optimal | gap 0.68 | 1.344991 | 1.344195 | 1.344376 |
+| fishing | none | 0.01487 (48), optimal | optimal | 1.344289 (1.344467) | 1.343934 | 1.344114 |
+| multimode | 2 | 1.566 (2), optimal | gap 0.83 | 15.66393 | 6.447825 (1) | 6.450718 |
+| multimode | 4 | 0.4191 (4), optimal, 7 s | gap 0.78 | 1.979080 | 1.843997 | 1.844115 |
+| multimode | 8 | 0.1004 (8), optimal, 4 s | gap 0.90 | 1.831441 | 1.828974 | 1.829146 |
+| multimode | 16 | 0.04287 (16), optimal | gap 0.69 | 1.828867 | 1.828557 | 1.828750 |
+| multimode | none | 0.01684 (47), optimal | optimal | 1.828552 (1.828760) | 1.828500 | 1.828705 |
+| catalyst | 2 | 0.05331 (2), optimal | optimal | -0.04292152 | -0.04494746 (1) | -0.04494261 |
+| catalyst | 16 | 0.008781 (15), optimal | optimal | -0.04803719 | -0.04803672 | -0.0480277 |
+| catalyst | none | 0.004867 (27), optimal | optimal | -0.04806076 | -0.04805537 | -0.04804692 |
+
+What the numbers say:
+
+* The branch and bound proves every case optimal in at most 7.4 s (the multimode
+  problem with 4 switches: 559,208 nodes); the B&B optima for two modes agree to 1e-15
+  with an exact dynamic program over (count of mode-0 intervals, last mode, switches)
+  on the uniform grid. HiGHS proves the unlimited cases at once, and some limits, but
+  stops at its 10 s with gaps of 0.7-0.9 on most switch-limited ones: the LP
+  relaxation of CIA is 0 (``w = alpha``), so its bound rises slowly. (Its column
+  depends on the wall clock: catalyst mixing with 4 switches ends near 10 s, optimal
+  in one run and at the limit with gap 0.36 in another.)
+* Unlimited, the CIA optimum has SUR's deviation on all three problems (the deviation
+  is set by an early interval that every schedule must miss by that much; the max norm
+  is flat there) and the schedule is SUR's: the same switched cost, within 1.1-1.6e-4
+  of the published relaxed values (rtol 1e-3).
+* Fishing, 2 switches: mintOC's 1.38276. The CIA schedule alone costs 1.5288 (its
+  switches sit where the integrated weights are best matched, not where the cost is
+  least); after STO (idle, fish on [2.612, 4.341], idle) 1.382666 on the stage grid and
+  1.382755 in continuous time: mintOC's value to its 6 digits (-0.007 % on the grid).
+* Fishing, unlimited: mintOC's 56-switch value 1.34416; here 48 switches, 1.344467 in
+  continuous time before STO and 1.344114 after, 2.5e-5 above the continuous relaxed
+  optimum 1.34408.
+* Multimode, unlimited: mintOC's CIA value 1.82878681 (n_u = 400, integrated on
+  n_t = 12000 steps). The CIA schedule here costs 1.828552 on the midpoint grid, lower
+  by the midpoint rule's error (the relaxed values differ by the same 2.3e-4), and
+  1.828760 integrated in continuous time: 1.5e-5 below mintOC's CIA value (both are
+  deviation-optimal schedules of slightly different relaxed solutions, and the
+  max norm has many optima).
+* Few switches can be far off: on the multimode problem the 2-switch deviation-optimal
+  schedule costs 15.66 and STO only brings its sequence to 6.45 (one stage vanishes).
+  CIA measures the distance to the relaxed weights, not the cost; with two switches
+  that distance is large (1.57) and the approximation theorem says nothing useful.
+* STO values are on the stage grid; the continuous-time column is the fair one (the
+  midpoint rule's error is 1e-4 here). On catalyst mixing with 16 switches STO gains
+  nothing in continuous time: the CIA schedule is already at a local optimum of its
+  sequence.
 """
 
 from __future__ import annotations
