@@ -989,16 +989,34 @@ def test_closed_loop_of_a_time_varying_field_integrates_it_at_the_plants_time(tm
     assert x[-1] == pytest.approx(0.5, abs=1e-6)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the midpoint rule evaluates f at t_{j+1} with z at the midpoint (midpoint.py): "
-    "dx/dt = t gives (N + 1) / (2 N), first order in a field's time",
-)
 def test_midpoint_rule_evaluates_a_time_varying_field_at_the_midpoint(tmp_path):
+    """dx/dt = t: the midpoint rule is exact for it when the field gets the interval's
+    midpoint time (with the interval's end it gave (N + 1) / (2 N), first order)."""
     out = tmp_path / "solve"
     args = ["solve", _problem_file(tmp_path), "--start", "linear", "--no-plot", "--out", out]
     assert main([str(a) for a in args]) == 0
-    assert pd.read_csv(out / "solution.csv")["x"].iloc[-1] == pytest.approx(0.5, abs=1e-6)
+    assert pd.read_csv(out / "solution.csv")["x"].iloc[-1] == pytest.approx(0.5, abs=1e-9)
+
+
+def test_midpoint_rule_keeps_the_points_of_a_field_that_indexes_by_t():
+    """A declaration whose field reads its own components at t (the robot's friction
+    Expressions) cannot be given a time between the points: it keeps the labels."""
+    from wmr_ocp.switched import build_model, discretize
+    from wmr_ocp.switched.discretize import discretization
+
+    def declare(m):
+        m.gain = pyo.Expression(m.t, rule=lambda m, t: 1.0)
+
+    ocp = _ocp(lambda m, k, t, z, u: [m.gain[t]], declare=declare)
+    m = build_model(ocp)
+    discretize(m, 4)
+    assert discretization(m).field_time == "point"
+    m = build_model(_ocp(lambda m, k, t, z, u: [t]))
+    discretize(m, 4)
+    assert discretization(m).field_time == "midpoint"
+    m = build_model(_ocp(lambda m, k, t, z, u: [t]))
+    discretize(m, 4, "backward_euler")  # implicit Euler evaluates at the interval's end
+    assert discretization(m).field_time == "point"
 
 
 @pytest.mark.parametrize(

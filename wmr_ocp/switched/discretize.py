@@ -79,6 +79,11 @@ class Discretization:
     switchable : bool
         Whether intervals can be switched off by ``m.interval_on`` (the midpoint rule):
         what a shrinking MPC horizon needs.
+    field_time : str
+        The ``t`` the declaration's functions get at a collocation point: ``"point"``,
+        the point itself; ``"midpoint"``, the interval's midpoint (the midpoint rule,
+        which evaluates them at the midpoint state; a declaration that indexes its own
+        components by ``t`` gets the points instead).
     """
 
     N: int
@@ -88,6 +93,7 @@ class Discretization:
     elements: tuple[tuple[float, float, tuple[float, ...]], ...]
     quadrature: tuple[tuple[float, float], ...]
     switchable: bool
+    field_time: str = "point"
 
     @property
     def first_points(self) -> list[float]:
@@ -208,6 +214,7 @@ def discretize(m: pyo.ConcreteModel, N: int, scheme: str = "midpoint") -> pyo.Co
         elements=elements,
         quadrature=tuple(quad),
         switchable=switchable,
+        field_time=m.t.get_discretization_info().get("switched_field_time", "point"),
     )
     if switchable:  # intervals that can be switched off (a shrinking MPC horizon)
         integral = sum(

@@ -20,6 +20,8 @@ import itertools
 import pyomo.environ as pyo
 from pyomo.core.base.transformation import Transformation, TransformationFactory
 
+from wmr_ocp.switched.problem import retime
+
 
 @TransformationFactory.register(
     "wmr_ocp.midpoint", doc="Implicit midpoint rule (32) of Yunt et al. on a uniform grid"
@@ -51,3 +53,8 @@ class MidpointTransformation(Transformation):
                 model.defect[s, t].set_value(
                     (model.z[s, t] - model.z[s, prev]) / h - model.rhs[s, t]
                 )
+        # The fields and costs are evaluated at the midpoint state, so at the midpoint
+        # time too (a declaration that indexes its components by t keeps the labels).
+        midpoints = {t: prev + 0.5 * h for prev, t in itertools.pairwise(times)}
+        retimed = retime(model, midpoints)
+        wrt.get_discretization_info()["switched_field_time"] = "midpoint" if retimed else "point"

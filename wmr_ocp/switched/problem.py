@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import pyomo.dae as dae
 import pyomo.environ as pyo
 
-from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.errors import UserCodeError, WmrOcpError
 from wmr_ocp.switched.columns import column_collision, column_name_problem
 from wmr_ocp.switched.usercode import (
     call_declare,
@@ -322,12 +322,6 @@ def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
     if ocp.declare is not None:
         call_declare(ocp.declare, m, LATER_COMPONENTS)
 
-    def zmap(m, t):
-        return {s: m.zc[s, t] for s in m.S}
-
-    def umap(m, k, t):
-        return {c: m.u[k, c, t] for (kk, c) in m.KU if kk == k}
-
     # One call of the vector field per mode and time point: its entries then share the
     # subexpressions they have in common (sin(theta), friction laws ...).
     fields: dict = {}
@@ -335,7 +329,7 @@ def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
 
     def f_rule(m, k, s, t):
         if (k, t) not in fields:
-            fields[(k, t)] = vector_field_values(ocp, m, k, t, zmap(m, t), umap(m, k, t))
+            fields[(k, t)] = _field_at(m, k, t, t)
         return fields[(k, t)][index[s]]
 
     m.f = pyo.Expression(m.K, m.S, m.t, rule=f_rule)
@@ -353,20 +347,7 @@ def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
     m.mode_sum = pyo.Constraint(m.t, rule=lambda m, t: sum(m.alpha[k, t] for k in m.K) == 1.0)
     m.init = pyo.Constraint(m.S, rule=lambda m, s: m.z[s, m.t.first()] == m.z0[s])
 
-    def running_rule(m, t):
-        z = zmap(m, t)
-        e = 0.0
-        for k in m.K:
-            u = umap(m, k, t)
-            where, keys = f"mode {k!r} at {time_text(t)}", keys_hint(z, u)
-            f0 = cost_value("running_cost", ocp.running_cost, where, m, k, t, z, u, key_hint=keys)
-            e = e + m.alpha[k, t] * f0
-        if ocp.path_cost is not None:
-            where = f"at {time_text(t)}"
-            e = e + cost_value("path_cost", ocp.path_cost, where, m, t, z, key_hint=keys_hint(z))
-        return e
-
-    m.running = pyo.Expression(m.t, rule=running_rule)
+    m.running = pyo.Expression(m.t, rule=lambda m, t: _running_at(m, t, t))
 
     def terminal_rule(m):
         tf = m.t.last()
@@ -390,3 +371,71 @@ def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
         c.local_name for c in m.component_objects(descend_into=False)
     )
     return m
+
+
+def _zmap(m, t) -> dict:
+    return {s: m.zc[s, t] for s in m.S}
+
+
+def _umap(m, k, t) -> dict:
+    return {c: m.u[k, c, t] for (kk, c) in m.KU if kk == k}
+
+
+def _field_at(m, k: str, point, time) -> list:
+    """Mode ``k``'s vector field at the model's point ``point`` (its state and controls),
+    the declaration given ``time`` as its ``t``."""
+    return vector_field_values(m.ocp, m, k, time, _zmap(m, point), _umap(m, k, point))
+
+
+def _running_at(m, point, time):
+    """The embedded running cost at ``point``, the declaration given ``time`` as ``t``."""
+    ocp, z = m.ocp, _zmap(m, point)
+    e = 0.0
+    for k in m.K:
+        u = _umap(m, k, point)
+        where, keys = f"mode {k!r} at {time_text(time)}", keys_hint(z, u)
+        f0 = cost_value("running_cost", ocp.running_cost, where, m, k, time, z, u, key_hint=keys)
+        e = e + m.alpha[k, point] * f0
+    if ocp.path_cost is not None:
+        where = f"at {time_text(time)}"
+        e = e + cost_value("path_cost", ocp.path_cost, where, m, time, z, key_hint=keys_hint(z))
+    return e
+
+
+def retime(m: pyo.ConcreteModel, times: dict) -> bool:
+    """Give the declaration's functions another time than the point's own, where a scheme
+    evaluates them elsewhere: the midpoint rule evaluates at ``(z_{j-1} + z_j) / 2``, so
+    its time is ``t_j - h / 2``, not the label ``t_j`` of the point that carries the
+    interval (a field ``dx/dt = t`` would otherwise be integrated to first order only).
+
+    Parameters
+    ----------
+    m
+        A built model.
+    times
+        ``{point: time}``: the time the functions get at each point.
+
+    Returns
+    -------
+    bool
+        True if the vector fields and running costs were rebuilt with these times; False
+        if the declaration indexes its own components by ``t`` (a ``KeyError`` for a
+        time that is not a point of ``m.t``): it then keeps the points' labels.
+    """
+    fields, running = {}, {}
+    try:
+        with quiet_pyomo():
+            for point, time in times.items():
+                for k in m.K:
+                    fields[k, point] = _field_at(m, k, point, time)
+                running[point] = _running_at(m, point, time)
+    except UserCodeError as exc:
+        if isinstance(exc.__cause__, KeyError):
+            return False
+        raise
+    for (k, point), values in fields.items():
+        for s, v in zip(m.S, values, strict=True):
+            m.f[k, s, point].set_value(v)
+    for point, e in running.items():
+        m.running[point].set_value(e)
+    return True

@@ -10,8 +10,8 @@ name, as in :func:`~wmr_ocp.switched.problem.build_model`; the model has ``m.S``
 midpoint average at which the fields are evaluated), ``m.u[k, c, t]`` (the active mode's
 controls), and the Params ``m.z0``, ``m.z_target``, ``m.w_terminal``, ``m.c4``;
 ``declare(m)`` is called on it. The time ``t`` handed to a function is the physical time
-of the sub-interval's end (as the midpoint rule of ``discretize`` hands the interval's end
-point), a Pyomo expression of the durations. A function that indexes model components by
+of the sub-interval's midpoint, where its state ``m.zc`` is (as the midpoint rule of
+``discretize`` hands it), a Pyomo expression of the durations (``m.field_time[p]``). A function that indexes model components by
 ``t`` (components built by ``declare`` over ``m.t``) gets the point label instead; such a
 function, or a ``declare`` that computes with ``t``, must not use ``t`` as a number: that
 is refused with a :class:`~wmr_ocp.errors.WmrOcpError`, since the time of a point moves
@@ -78,9 +78,10 @@ class _TimeArgument:
     def call(self, fn: Callable, m, p: _Point, *args):
         """``fn(m, k, t, z, u)`` for ``args = (k, z, u)``, ``fn(m, t, z)`` for ``(z,)``."""
         if self.mode is not None:
-            return self._call_with(fn, m, m.time[p] if self.mode == "expression" else p, args)
+            t = m.field_time[p] if self.mode == "expression" else p
+            return self._call_with(fn, m, t, args)
         try:
-            out = self._call_with(fn, m, m.time[p], args)
+            out = self._call_with(fn, m, m.field_time[p], args)
             self.mode = "expression"
             return out
         except WmrOcpError:
@@ -239,6 +240,12 @@ def build_sto_model(
     m.time = pyo.Expression(
         m.t,
         rule=lambda m, p: 0.0 if p is first else start[p.s] + m.d[p.s] * (p.j / n[p.s]),
+    )
+    # The time at which a sub-interval's field is evaluated: its midpoint (its state is
+    # the midpoint average, m.zc below).
+    m.field_time = pyo.Expression(
+        m.t,
+        rule=lambda m, p: 0.0 if p is first else start[p.s] + m.d[p.s] * ((p.j - 0.5) / n[p.s]),
     )
     sb = dict(ocp.state_bounds or {})
     m.z = pyo.Var(m.S, m.t, initialize=0.0, bounds=lambda m, s, p: sb.get(s, (None, None)))
