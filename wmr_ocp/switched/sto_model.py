@@ -12,10 +12,11 @@ controls), and the Params ``m.z0``, ``m.z_target``, ``m.w_terminal``, ``m.c4``;
 ``declare(m)`` is called on it. The time ``t`` handed to a function is the physical time
 of the sub-interval's midpoint, where its state ``m.zc`` is (as the midpoint rule of
 ``discretize`` hands it), a Pyomo expression of the durations (``m.field_time[p]``).
-A function that indexes model components by ``t`` (components built by ``declare`` over ``m.t``) gets the point label instead; such a
-function, or a ``declare`` that computes with ``t``, must not use ``t`` as a number: that
-is refused with a :class:`~wmr_ocp.errors.WmrOcpError`, since the time of a point moves
-with the durations.
+A function that indexes model components by ``t`` (components built by ``declare``
+over ``m.t``) gets the point label instead; such a function, or a ``declare`` that
+computes with ``t``, must not use ``t`` as a number: that is refused with a
+:class:`~wmr_ocp.errors.WmrOcpError`, since the time of a point moves with the
+durations.
 """
 
 from __future__ import annotations
