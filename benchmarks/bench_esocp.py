@@ -40,7 +40,7 @@ What the cold total was made of: the translation, 0.56 / 1.32 / 2.81 s for N = 8
 / 320, when the rest of the project's total was below the reference's. Profiled, it was
 one SWIG call per Pyomo node to build CasADi SX node by node (10-20 us each, argument
 conversion: about 0.3 s at N = 80) and ``ca.cse`` on the result (0.04-0.08 s). The
-translation now (:mod:`wmr_ocp.switched.solvers.exprdag`) walks the expressions in pure
+translation now (:mod:`wmr_ocp.switched.backends.exprdag`) walks the expressions in pure
 Python into one hash-consed graph (equal subexpressions are one node, so ``ca.cse`` is
 not needed) and builds it in CasADi with one elementwise call per level and operation
 of that graph (about 130 calls, whatever N: CasADi makes the N copies of the structure
@@ -75,10 +75,10 @@ from wmr_ocp import load_scenario
 from wmr_ocp.hilare import equations as hilare
 from wmr_ocp.hilare.config import MODES
 from wmr_ocp.hilare.controller import build_wmr_model
-from wmr_ocp.switched.discretize import discretization
-from wmr_ocp.switched.points import interpolate_solution
-from wmr_ocp.switched.solve import solve_esocp
-from wmr_ocp.switched.solvers import solver_config, translate
+from wmr_ocp.switched.backends import solver_config, translate
+from wmr_ocp.switched.model.discretize import discretization
+from wmr_ocp.switched.model.points import interpolate_solution
+from wmr_ocp.switched.solve.continuation import solve_formulation
 
 ROOT = Path(__file__).resolve().parents[1]
 IPOPT = {"print_level": 0, "sb": "yes", "tol": 1e-8, "max_iter": 3000}
@@ -173,7 +173,7 @@ def run_project(sc, N: int, start_from=None, scheme="midpoint", formulation="har
     if start_from is not None:
         interpolate_solution(start_from, m)
     t1 = time.perf_counter()
-    res, _ = solve_esocp(
+    res, _ = solve_formulation(
         m, solver_config("ipopt", IPOPT, local_files=False).backend(), formulation, sc.c4
     )
     t2 = time.perf_counter()
@@ -245,8 +245,8 @@ def main() -> None:
     # solution with 1 % noise, seeded), so that both converge to that optimum.
     coarse = build_wmr_model(sc, N=N)
     ipopt = solver_config("ipopt", IPOPT, local_files=False).backend()
-    solve_esocp(coarse, ipopt, "penalty", sc.c4)
-    solve_esocp(coarse, ipopt, "hard")
+    solve_formulation(coarse, ipopt, "penalty", sc.c4)
+    solve_formulation(coarse, ipopt, "hard")
     rng = np.random.default_rng(0)
     for v in list(coarse.z.values()) + list(coarse.u.values()) + list(coarse.alpha.values()):
         if v.value is not None:

@@ -32,7 +32,7 @@ import numpy as np
 
 from wmr_ocp import load_scenario
 from wmr_ocp.hilare.mpc import run_mpc, run_summary
-from wmr_ocp.switched.solvers import solver_config
+from wmr_ocp.switched.backends import solver_config
 
 ROOT = Path(__file__).resolve().parents[1]
 

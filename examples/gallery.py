@@ -3,7 +3,7 @@
 Every other file of this folder is a *problem file*: it declares one switched optimal
 control problem from the literature, a function ``problem()`` returning a
 :class:`~wmr_ocp.switched.SwitchedOCP` and a dict ``META`` with the grid and the
-published values (:mod:`wmr_ocp.switched.problemfile`). For each, :func:`run`
+published values (:mod:`wmr_ocp.switched.files.problemfile`). For each, :func:`run`
 
 1. builds and discretizes the embedded problem on ``META["N"]`` intervals with
    ``META["scheme"]`` and solves it with IPOPT from the constant initial state;
@@ -22,10 +22,11 @@ import sys
 import time
 from pathlib import Path
 
-from wmr_ocp.switched.problemfile import ProblemFile, load_problem
-from wmr_ocp.switched.solution import Solution
-from wmr_ocp.switched.solve import round_and_resolve, solve_esocp
-from wmr_ocp.switched.solvers import solver_config
+from wmr_ocp.switched.backends import solver_config
+from wmr_ocp.switched.files.problemfile import ProblemFile, load_problem
+from wmr_ocp.switched.results.solution import Solution
+from wmr_ocp.switched.solve.continuation import solve_formulation
+from wmr_ocp.switched.solve.resolve import round_and_resolve
 
 HERE = Path(__file__).resolve().parent
 
@@ -40,7 +41,7 @@ def run(pf: ProblemFile, backend=None) -> dict:
     backend = backend or solver_config("ipopt", local_files=False).backend()
     t0 = time.perf_counter()
     m = pf.build()
-    relaxed, _ = solve_esocp(m, backend)
+    relaxed, _ = solve_formulation(m, backend)
     t1 = time.perf_counter()
     switched, _, switches = round_and_resolve(m, backend)
     t2 = time.perf_counter()

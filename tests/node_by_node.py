@@ -1,6 +1,6 @@
 """The node-by-node translation (one CasADi call per Pyomo node, then ``ca.cse``) that
-:mod:`wmr_ocp.switched.solvers.translate` made before its graph walk
-(:mod:`wmr_ocp.switched.solvers.exprdag`): the reference the faster one is checked
+:mod:`wmr_ocp.switched.backends.translate` made before its graph walk
+(:mod:`wmr_ocp.switched.backends.exprdag`): the reference the faster one is checked
 against, entry by entry."""
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import pyomo.environ as pyo
 from pyomo.core.expr.numvalue import native_numeric_types
 
 from wmr_ocp.errors import WmrOcpError
-from wmr_ocp.switched.solvers.exprdag import _UNARY
-from wmr_ocp.switched.solvers.translate import Translation, structure_signature
+from wmr_ocp.switched.backends.exprdag import _UNARY
+from wmr_ocp.switched.backends.translate import Translation, structure_signature
 
 
 class _Translator:

@@ -1939,7 +1939,7 @@ def _user_file(case: UserCase) -> tuple[str, dict[str, int]]:
 @pytest.mark.parametrize("case", USER_CASES)
 def test_problem_file_error_is_the_users(case: UserCase, tmp_path, monkeypatch, capsys):
     if not case.started:
-        from wmr_ocp.switched import commands
+        from wmr_ocp.switched.files import commands
 
         def refuse(*args, **kwargs):
             raise AssertionError("the broken problem file got as far as solving")

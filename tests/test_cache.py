@@ -11,8 +11,8 @@ import pyomo.environ as pyo
 import pytest
 
 from wmr_ocp.hilare.controller import build_wmr_model
-from wmr_ocp.switched.solvers import solver_config, translate
-from wmr_ocp.switched.solvers.cache import cache_key, load
+from wmr_ocp.switched.backends import solver_config, translate
+from wmr_ocp.switched.backends.cache import cache_key, load
 
 from .conftest import ROOT
 
@@ -43,7 +43,7 @@ def test_a_solve_writes_the_cache_and_another_process_reads_it(case1, tmp_path, 
     code = (
         "from wmr_ocp import load_scenario\n"
         "from wmr_ocp.hilare.controller import build_wmr_model\n"
-        "from wmr_ocp.switched.solvers import solver_config\n"
+        "from wmr_ocp.switched.backends import solver_config\n"
         f"m = build_wmr_model(load_scenario({str(ROOT / 'models' / 'case1.toml')!r}), N=6)\n"
         "r = solver_config('ipopt').backend().solve(m)\n"
         "print(r.objective, r.translate_s)\n"

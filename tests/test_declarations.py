@@ -11,9 +11,9 @@ import pytest
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched import Mode, SwitchedOCP, build_model, discretize, initialize_linear
-from wmr_ocp.switched.discretize import discretization
-from wmr_ocp.switched.solve import solve_esocp
-from wmr_ocp.switched.solvers import solver_config
+from wmr_ocp.switched.backends import solver_config
+from wmr_ocp.switched.model.discretize import discretization
+from wmr_ocp.switched.solve.continuation import solve_formulation
 
 
 def _ok(**changes) -> SwitchedOCP:
@@ -85,7 +85,7 @@ def test_bad_vector_field_is_named_at_build(field, message):
 def test_solving_before_discretizing_is_a_clear_error():
     m = build_model(_ok())
     with pytest.raises(WmrOcpError, match="not discretized yet: call discretize"):
-        solve_esocp(m, solver_config("ipopt").backend())
+        solve_formulation(m, solver_config("ipopt").backend())
     with pytest.raises(WmrOcpError, match="not discretized yet"):
         discretization(m)
 
@@ -115,7 +115,7 @@ def test_bounds_set_by_hand_before_discretizing_are_kept_on_new_points():
     discretize(m2, 10)
     assert all(m2.z["v", t].ub == 0.8 for t in m2.t)
     initialize_linear(m2)
-    res, _ = solve_esocp(m2, solver_config("ipopt").backend())
+    res, _ = solve_formulation(m2, solver_config("ipopt").backend())
     assert res.success and max(pyo.value(m2.z["v", t]) for t in m2.t) <= 0.8 + 1e-8
 
 
@@ -125,7 +125,7 @@ def test_general_terminal_cost():
     m = build_model(ocp)
     discretize(m, 20)
     initialize_linear(m)
-    res, _ = solve_esocp(m, solver_config("ipopt").backend())
+    res, _ = solve_formulation(m, solver_config("ipopt").backend())
     assert res.success and pyo.value(m.z["x", m.t.last()]) > 0.1
     assert res.objective == pytest.approx(pyo.value(m.obj))
 
@@ -202,10 +202,10 @@ def test_a_soft_target_outside_the_bounds_is_allowed():
 def test_output_columns_are_the_ones_the_check_knows(tmp_path):
     """The check's tables are those a solve and a closed loop write (solution.csv,
     trajectory.csv, steps.csv), column for column."""
-    from wmr_ocp.switched.columns import TABLES, control_column, weight_column
-    from wmr_ocp.switched.horizon import run_closed_loop
-    from wmr_ocp.switched.solution import Solution
-    from wmr_ocp.switched.vfplant import VectorFieldPlant
+    from wmr_ocp.switched.loop.closed_loop import run_closed_loop
+    from wmr_ocp.switched.loop.plants import VectorFieldPlant
+    from wmr_ocp.switched.model.columns import TABLES, control_column, weight_column
+    from wmr_ocp.switched.results.solution import Solution
 
     ocp = _ok()
     m = build_model(ocp)
@@ -253,7 +253,7 @@ def test_pyomo_says_nothing_of_a_rule_that_raised(when, capfd):
     """Pyomo logs "Rule failed ..." (and an empty ERROR line from a DAE transformation)
     before it passes a rule's error on: the user's one error is the only thing said."""
     from wmr_ocp.errors import UserCodeError
-    from wmr_ocp.switched.usercode import quiet_pyomo
+    from wmr_ocp.switched.model.usercode import quiet_pyomo
 
     def f(m, k, t, z, u):
         if when == "build" or 0 < t < 1:
@@ -289,7 +289,7 @@ def test_states_and_controls_start_inside_their_bounds(capfd):
         m = build_model(ocp)
         discretize(m, 5)
         initialize_linear(m)
-        res, _ = solve_esocp(m, solver_config("ipopt").backend())
+        res, _ = solve_formulation(m, solver_config("ipopt").backend())
     finally:
         logger.removeHandler(handler)
     assert res.success

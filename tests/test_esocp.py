@@ -14,9 +14,9 @@ from wmr_ocp.hilare.cli import main
 from wmr_ocp.hilare.config import MODES
 from wmr_ocp.hilare.controller import build_wmr_model, hilare_ocp, metrics
 from wmr_ocp.switched import build_model, discretize, initialize_linear
-from wmr_ocp.switched.discretize import discretization
-from wmr_ocp.switched.solve import solve_esocp
-from wmr_ocp.switched.solvers import solver_config
+from wmr_ocp.switched.backends import solver_config
+from wmr_ocp.switched.model.discretize import discretization
+from wmr_ocp.switched.solve.continuation import solve_formulation
 
 from .conftest import MODELS, one_third
 
@@ -84,11 +84,11 @@ def test_case1_converges_and_user_constraint_holds(case1, ipopt):
     m.x_floor = pyo.Constraint(m.t, rule=lambda m, t: m.z["x", t] >= -0.01)
     discretize(m, 10)
     initialize_linear(m)
-    res, _ = solve_esocp(m, ipopt.backend())
+    res, _ = solve_formulation(m, ipopt.backend())
     assert res.success, res.status
     assert min(pyo.value(m.z["x", t]) for t in m.t) >= -0.01 - 1e-7
     free = build_wmr_model(case1, N=10)
-    res_free, _ = solve_esocp(free, ipopt.backend())
+    res_free, _ = solve_formulation(free, ipopt.backend())
     assert res_free.success and min(pyo.value(free.z["x", t]) for t in free.t) < -0.02
 
 
@@ -96,7 +96,7 @@ def test_penalty_continuation_defect_falls_and_matches_hard(case1):
     m = build_wmr_model(case1, N=10)
     backend = solver_config("ipopt").backend()
     defects = []
-    last, stages = solve_esocp(
+    last, stages = solve_formulation(
         m,
         backend,
         "penalty",
@@ -107,7 +107,7 @@ def test_penalty_continuation_defect_falls_and_matches_hard(case1):
     assert all(b < a for a, b in itertools.pairwise(defects))
     assert backend.translations == 1  # c4 is a Param: five stages, one translation
     J_pen, zT_pen = last.objective, [pyo.value(m.z[s, m.t.last()]) for s in m.S]
-    hard, _ = solve_esocp(m, backend, "hard")  # from the penalty solution
+    hard, _ = solve_formulation(m, backend, "hard")  # from the penalty solution
     assert hard.success
     # Stated tolerance: the last stage (c4 = 1e4) is within 2% of the hard optimum and its
     # final state within 0.05.
@@ -128,14 +128,14 @@ def test_resolve_after_param_change_reuses_the_translation(case1, ipopt):
 
 def test_pounce_solves_the_same_model(case1):
     m = build_wmr_model(case1, N=6)
-    r_po, _ = solve_esocp(m, solver_config("pounce").backend())
+    r_po, _ = solve_formulation(m, solver_config("pounce").backend())
     assert r_po.success, r_po.status
     assert r_po.iterations is not None and r_po.iterations > 0  # read from POUNCE's log
     assert metrics(m)["max_defect"] < 1e-6
     # Known gap, not hidden: at small N, IPOPT started from POUNCE's "optimal" point still
     # improves it a lot (N = 6: 16555 -> 4908); at N = 80 the two agree to 1e-4 (see
     # benchmarks/bench_esocp.py). So only feasibility and no-worse are checked here.
-    r_ip, _ = solve_esocp(m, solver_config("ipopt", warm_start=True).backend())
+    r_ip, _ = solve_formulation(m, solver_config("ipopt", warm_start=True).backend())
     assert r_ip.success and r_ip.objective <= r_po.objective * (1 + 1e-9)
 
 
@@ -144,7 +144,7 @@ def test_second_switched_system_with_known_optimum(ipopt):
     Driving down at full speed beats the decay (1 - t >= e^-t fails only ... never on [0,1]
     for the cost): the optimum is mode a with u = -1, cost 1/3."""
     m = one_third(20)
-    res, _ = solve_esocp(m, ipopt.backend())
+    res, _ = solve_formulation(m, ipopt.backend())
     assert res.success
     h = 1.0 / 20
     assert res.objective == pytest.approx(1 / 3 - h**2 / 12, rel=1e-6)  # midpoint quadrature
@@ -170,7 +170,7 @@ def test_bad_input_is_clear(case1):
 
 def test_failed_solve_is_reported_not_raised(case1):
     m = build_wmr_model(case1, N=6)
-    res, _ = solve_esocp(m, solver_config("ipopt", overrides={"max_iter": 1}).backend())
+    res, _ = solve_formulation(m, solver_config("ipopt", overrides={"max_iter": 1}).backend())
     assert res.status == "Maximum_Iterations_Exceeded" and res.normalized == "iteration_limit"
     assert not res.success and res.iterations == 1
 

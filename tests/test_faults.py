@@ -24,9 +24,8 @@ import pytest
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.cli import main
 from wmr_ocp.hilare.study import load_study, run_study
-from wmr_ocp.switched.solvers import solver_config
-from wmr_ocp.switched.solvers.nl_backend import finite_number
-from wmr_ocp.switched.solvers.result import SolveResult, row_failed
+from wmr_ocp.switched.backends import solver_config
+from wmr_ocp.switched.backends.result import SolveResult, finite_number, row_failed
 from wmr_ocp.switched.study.store import folder_lock
 
 from .conftest import MODELS
@@ -473,8 +472,8 @@ def test_a_killed_solve_leaves_no_summary_of_an_earlier_run(tmp_path):
 
 
 def test_the_solve_summary_keeps_both_switch_counts(tmp_path):
-    from wmr_ocp.switched.commands import solve_problem
-    from wmr_ocp.switched.problemfile import load_problem
+    from wmr_ocp.switched.files.commands import solve_problem
+    from wmr_ocp.switched.files.problemfile import load_problem
 
     pf = load_problem(MODELS.parent / "examples" / "lotka_volterra_fishing.py")
     s = solve_problem(pf, solver_config("ipopt"), tmp_path, N=40, plot=False)
@@ -803,7 +802,7 @@ def _die(*args, **kwargs):
 @pytest.mark.slow
 def test_dead_start_worker_is_one_line_and_exit_1(tmp_path, capsys, monkeypatch):
     """It used to be a BrokenProcessPool traceback."""
-    import wmr_ocp.switched.parallel_starts as parallel_starts
+    import wmr_ocp.switched.solve.parallel as parallel_starts
 
     monkeypatch.setattr(parallel_starts, "_start_worker", _die)
     out = tmp_path / "solve"
@@ -902,8 +901,8 @@ def test_real_file_size_limit(tmp_path, kib, code, words):
 from wmr_ocp import interrupts  # noqa: E402
 from wmr_ocp.errors import UserCodeError  # noqa: E402
 from wmr_ocp.switched import Mode, SwitchedOCP  # noqa: E402
-from wmr_ocp.switched import vfplant as vfplant_module  # noqa: E402
-from wmr_ocp.switched.vfplant import VectorFieldPlant  # noqa: E402
+from wmr_ocp.switched.loop import plants as vfplant_module  # noqa: E402
+from wmr_ocp.switched.loop.plants import VectorFieldPlant  # noqa: E402
 
 USER_PROBLEM = """\
 import math
@@ -1002,7 +1001,7 @@ def test_midpoint_rule_keeps_the_points_of_a_field_that_indexes_by_t():
     """A declaration whose field reads its own components at t (the robot's friction
     Expressions) cannot be given a time between the points: it keeps the labels."""
     from wmr_ocp.switched import build_model, discretize
-    from wmr_ocp.switched.discretize import discretization
+    from wmr_ocp.switched.model.discretize import discretization
 
     def declare(m):
         m.gain = pyo.Expression(m.t, rule=lambda m, t: 1.0)
@@ -1262,8 +1261,8 @@ def test_sigterm_during_a_long_integration_exits_130(tmp_path):
 
 def test_python_api_errors_of_a_problem_file_name_it(tmp_path):
     """ProblemFile.build and the plant: UserCodeError with the file, the cause kept."""
-    from wmr_ocp.switched.commands import problem_plant
-    from wmr_ocp.switched.problemfile import load_problem
+    from wmr_ocp.switched.files.commands import problem_plant
+    from wmr_ocp.switched.files.problemfile import load_problem
 
     path = _problem_file(tmp_path, field="[1 / (t - 0.5)]")
     pf = load_problem(path)  # t = 0 and T are fine

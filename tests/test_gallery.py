@@ -13,7 +13,7 @@ import math
 
 import pytest
 
-from wmr_ocp.switched.problemfile import load_problem
+from wmr_ocp.switched.files.problemfile import load_problem
 
 from .conftest import ROOT
 

@@ -8,12 +8,12 @@ import pandas as pd
 import pytest
 
 from wmr_ocp.switched import Mode, SwitchedOCP, build_model, discretize, initialize_linear
-from wmr_ocp.switched.horizon import run_closed_loop
-from wmr_ocp.switched.plots import save_figure
-from wmr_ocp.switched.solution import Solution
-from wmr_ocp.switched.solvers import solver_config
-from wmr_ocp.switched.starts import solve_with_start
-from wmr_ocp.switched.vfplant import VectorFieldPlant
+from wmr_ocp.switched.backends import solver_config
+from wmr_ocp.switched.loop.closed_loop import run_closed_loop
+from wmr_ocp.switched.loop.plants import VectorFieldPlant
+from wmr_ocp.switched.results.plots import save_figure
+from wmr_ocp.switched.results.solution import Solution
+from wmr_ocp.switched.solve.starts import solve
 
 
 def gears() -> SwitchedOCP:
@@ -44,7 +44,7 @@ def _solved(N: int = 30):
     m = build_model(gears())
     discretize(m, N)
     initialize_linear(m)
-    out = solve_with_start(m, solver_config("ipopt").backend(), strategy="multistart:3")
+    out = solve(m, solver_config("ipopt").backend(), strategy="multistart:3")
     return m, out.result
 
 

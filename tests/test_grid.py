@@ -19,10 +19,10 @@ from wmr_ocp import load_scenario
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.mpc import run_mpc
 from wmr_ocp.switched import Mode, SwitchedOCP, build_model, discretize, initialize_linear
-from wmr_ocp.switched.discretize import SCHEMES, discretization
-from wmr_ocp.switched.horizon import run_closed_loop
-from wmr_ocp.switched.solvers import solver_config
-from wmr_ocp.switched.vfplant import VectorFieldPlant
+from wmr_ocp.switched.backends import solver_config
+from wmr_ocp.switched.loop.closed_loop import run_closed_loop
+from wmr_ocp.switched.loop.plants import VectorFieldPlant
+from wmr_ocp.switched.model.discretize import SCHEMES, discretization
 
 from .conftest import MODELS
 

@@ -14,7 +14,7 @@ from wmr_ocp.hilare.cli import main
 from wmr_ocp.hilare.plant import constant, simulate
 from wmr_ocp.hilare.plant.result import SimulationResult
 from wmr_ocp.jsonout import dumps_json
-from wmr_ocp.switched.solvers.result import SolveResult
+from wmr_ocp.switched.backends.result import SolveResult
 
 from .conftest import MODELS
 

@@ -11,8 +11,9 @@ import pytest
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.config import MODES
-from wmr_ocp.hilare.mpc import BUDGET_OPTIONS, ExactPlant, run_mpc
-from wmr_ocp.switched.solvers import solver_config
+from wmr_ocp.hilare.mpc import ExactPlant, run_mpc
+from wmr_ocp.switched.loop import BUDGET_OPTIONS
+from wmr_ocp.switched.backends import solver_config
 
 from .conftest import MODELS
 
@@ -80,7 +81,7 @@ def test_failed_steps_fall_back_and_are_flagged(case1, tmp_path):
         solver_config("ipopt", warm_start=True),
         out_dir=tmp_path,
         steps=STEPS,
-        solver_overrides=lambda j: {"max_iter": 1} if j in (2, 3) else {},
+        step_options=lambda j: {"max_iter": 1} if j in (2, 3) else {},
         start="linear",
     )
     flags = [r["fallback"] for r in run.steps]
@@ -144,7 +145,7 @@ def test_real_time_iteration_takes_one_qp_per_step_and_is_rescued(case1, tmp_pat
         steps=STEPS,
         start="linear",
         mode="rti",
-        solver_overrides=lambda j: {"qp_max_iter": 1} if j == 3 else {},
+        step_options=lambda j: {"qp_max_iter": 1} if j == 3 else {},
         out_dir=tmp_path,
     )
     assert run.mode == "rti"
@@ -172,7 +173,7 @@ def test_real_time_step_that_leaves_the_rows_violated_is_rescued(case1):
         steps=4,
         start="linear",
         mode="rti",
-        solver_overrides=lambda j: {"step_violation": 1e-300} if j == 2 else {},
+        step_options=lambda j: {"step_violation": 1e-300} if j == 2 else {},
     )
     assert [r["solve"] for r in run.steps] == ["converged", "real_time", "rescued", "real_time"]
     assert not any(r["fallback"] for r in run.steps)
@@ -190,7 +191,7 @@ def test_budget_mode_caps_the_iterations_of_every_step(case1):
         steps=STEPS,
         start="linear",
         mode="budget",
-        solver_overrides=lambda j: {"max_iter": 2} if j == 2 else {},
+        step_options=lambda j: {"max_iter": 2} if j == 2 else {},
     )
     rows = run.steps
     assert rows[0]["solve"] == "converged" and rows[0]["iterations"] > BUDGET_OPTIONS["max_iter"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 from wmr_ocp.hilare.friction import FrictionMap, Patch
 from wmr_ocp.hilare.plant import constant, simulate
 from wmr_ocp.hilare.plots import animate_run, plot_closed_loop
-from wmr_ocp.switched.plots import save_figure
+from wmr_ocp.switched.results.plots import save_figure
 
 
 def test_closed_loop_figure_and_gif(robot, case1, tmp_path):

@@ -10,18 +10,18 @@ import pytest
 from wmr_ocp import load_scenario
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.controller import build_wmr_model
-from wmr_ocp.switched.discretize import discretization
-from wmr_ocp.switched.solve import solve_esocp
-from wmr_ocp.switched.solvers import solver_config, translate
-from wmr_ocp.switched.solvers.options import FATROP_OPTIONS
-from wmr_ocp.switched.solvers.stages import pyomo_stages, stage_translation
+from wmr_ocp.switched.backends import solver_config, translate
+from wmr_ocp.switched.backends.options import FATROP_OPTIONS
+from wmr_ocp.switched.backends.stages import pyomo_stages, stage_translation
+from wmr_ocp.switched.model.discretize import discretization
+from wmr_ocp.switched.solve.continuation import solve_formulation
 
 from .conftest import ROOT
 from .conftest import one_third as _one_third
 
 
 def _case1(scheme: str, formulation: str) -> pyo.ConcreteModel:
-    from wmr_ocp.switched.discretize import set_formulation
+    from wmr_ocp.switched.model.discretize import set_formulation
 
     m = build_wmr_model(load_scenario(ROOT / "models" / "case1.toml"), N=4, scheme=scheme)
     set_formulation(m, formulation)
@@ -99,7 +99,7 @@ def test_variable_without_time_is_refused():
 @pytest.mark.parametrize("name", ["fatrop", "sqp"])
 def test_fatrop_and_sqp_solve_the_known_optimum(name):
     m = _one_third(20)
-    res, _ = solve_esocp(m, solver_config(name, local_files=False).backend())
+    res, _ = solve_formulation(m, solver_config(name, local_files=False).backend())
     assert res.normalized == "optimal", (res.status, res.message)
     h = 1.0 / 20
     assert res.objective == pytest.approx(1 / 3 - h**2 / 12, rel=1e-6)
@@ -113,7 +113,7 @@ def test_sqp_row_shift_beats_the_whole_hessian_shift():
     its = {}
     for strategy in ("row-shift", "regularize"):
         cfg = solver_config("sqp", {"convexify_strategy": strategy}, local_files=False)
-        res, _ = solve_esocp(_one_third(20), cfg.backend())
+        res, _ = solve_formulation(_one_third(20), cfg.backend())
         assert res.normalized == "optimal" and res.objective == pytest.approx(1 / 3 - 1 / 4800)
         its[strategy] = res.iterations
     assert its["row-shift"] < 200 < its["regularize"]
@@ -125,7 +125,7 @@ def test_fatrop_matches_ipopt_iterates_and_duals():
     for name in ("ipopt", "fatrop"):
         m = _one_third(10)
         m.dual = pyo.Suffix(direction=pyo.Suffix.IMPORT)
-        res, _ = solve_esocp(m, solver_config(name, local_files=False).backend())
+        res, _ = solve_formulation(m, solver_config(name, local_files=False).backend())
         assert res.normalized == "optimal"
         x = [v.value for v in m.component_data_objects(pyo.Var) if v.value is not None]
         duals = {c.name: m.dual[c] for c in m.component_data_objects(pyo.Constraint, active=True)}
@@ -143,7 +143,7 @@ def test_every_fatrop_option_is_accepted_by_the_bundled_fatrop():
     opts |= {"print_level": 0, "bound_frac": 0.01, "nlp_scaling_max_gradient": 100.0}
     opts |= {"tol": 1e-8, "max_iter": 500, "lam_max": 1e3, "constr_viol_tol": 1e-8}
     cfg = solver_config("fatrop", overrides=opts, local_files=False)
-    res, _ = solve_esocp(_one_third(4), cfg.backend())
+    res, _ = solve_formulation(_one_third(4), cfg.backend())
     assert res.normalized == "optimal", (res.status, res.message)
 
 
@@ -153,7 +153,7 @@ def test_multipliers_of_another_form_of_the_nlp_are_dropped():
     m = _one_third(6)
     ipopt = solver_config("ipopt", warm_start=True, local_files=False).backend()
     fatrop = solver_config("fatrop", warm_start=True, local_files=False).backend()
-    assert solve_esocp(m, ipopt)[0].success
+    assert solve_formulation(m, ipopt)[0].success
     fatrop.prepare(m)
     fatrop.set_multipliers(m, ipopt.multipliers(m))
     assert fatrop.multipliers(m) is None

@@ -11,11 +11,11 @@ import pytest
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.controller import build_wmr_model, metrics
 from wmr_ocp.switched import Mode, SwitchedOCP, build_model, discretize, initialize_linear
-from wmr_ocp.switched.discretize import discretization
-from wmr_ocp.switched.points import interpolate_solution, randomize_controls
-from wmr_ocp.switched.solve import solve_esocp
-from wmr_ocp.switched.solvers import solver_config
-from wmr_ocp.switched.starts import parse_start, solve_with_start, start_plan
+from wmr_ocp.switched.backends import solver_config
+from wmr_ocp.switched.model.discretize import discretization
+from wmr_ocp.switched.model.points import interpolate_solution, randomize_controls
+from wmr_ocp.switched.solve.continuation import solve_formulation
+from wmr_ocp.switched.solve.starts import parse_start, solve, start_plan
 
 
 def _gears(N: int, T: float = 2.0) -> pyo.ConcreteModel:
@@ -85,7 +85,7 @@ def test_grid_interpolation_is_exact_for_controls_and_consistent_for_states(case
 
 def test_grid_continuation_solves_each_level(case1):
     m = build_wmr_model(case1, N=16)
-    out = solve_with_start(
+    out = solve(
         m,
         solver_config("ipopt").backend(),
         strategy="grid:2",
@@ -112,7 +112,7 @@ def test_multistart_is_reproducible_from_its_seed_and_keeps_the_best(case1):
     outs = []
     for _ in range(2):
         m = build_wmr_model(case1, N=6)
-        outs.append((m, solve_with_start(m, be, strategy=parse_start("multistart:5", seed=3))))
+        outs.append((m, solve(m, be, strategy=parse_start("multistart:5", seed=3))))
     (ma, a), (_, b) = outs
     assert [r.objective for r in a.records] == pytest.approx([r.objective for r in b.records])
     assert [r.seed for r in a.records] == [None, None, [3, 2], [3, 3], [3, 4], None]
@@ -128,9 +128,9 @@ def test_multistart_is_reproducible_from_its_seed_and_keeps_the_best(case1):
 def test_parallel_multistart_gives_the_serial_records(case1):
     strategy = parse_start("multistart:3", seed=2)
     serial = build_wmr_model(case1, N=6)
-    a = solve_with_start(serial, solver_config("ipopt").backend(), strategy=strategy)
+    a = solve(serial, solver_config("ipopt").backend(), strategy=strategy)
     par = build_wmr_model(case1, N=6)
-    b = solve_with_start(
+    b = solve(
         par,
         solver_config("ipopt").backend(),
         strategy=strategy,
@@ -144,9 +144,9 @@ def test_parallel_multistart_gives_the_serial_records(case1):
 def test_parallel_starts_need_a_rebuild(case1):
     m = build_wmr_model(case1, N=4)
     with pytest.raises(WmrOcpError, match="parallel starts need a rebuild function"):
-        solve_with_start(m, solver_config("ipopt").backend(), strategy="multistart:2", workers=2)
+        solve(m, solver_config("ipopt").backend(), strategy="multistart:2", workers=2)
     with pytest.raises(WmrOcpError, match="grid start strategy needs a rebuild"):
-        solve_with_start(m, solver_config("ipopt").backend(), strategy="grid")
+        solve(m, solver_config("ipopt").backend(), strategy="grid")
 
 
 def test_fixed_modes_without_controls_solve_instead_of_failing():
@@ -158,7 +158,7 @@ def test_fixed_modes_without_controls_solve_instead_of_failing():
         up = 1.0 if i < 4 else 0.0
         m.alpha["up", t].fix(up)
         m.alpha["down", t].fix(1.0 - up)
-    res, _ = solve_esocp(m, solver_config("ipopt").backend())
+    res, _ = solve_formulation(m, solver_config("ipopt").backend())
     assert res.success, res.message
     # v rises for 1 s, then falls back: v(2) = 0.
     assert pyo.value(m.z["v", m.t.last()]) == pytest.approx(0.0, abs=1e-9)
@@ -173,7 +173,7 @@ def test_everything_fixed_is_evaluated():
     for s in m.S:  # dv/dt = 0: v stays 0 and x stays 1
         for t in m.t:
             m.z[s, t].fix(1.0 if s == "x" else 0.0)
-    res, _ = solve_esocp(m, solver_config("ipopt").backend())
+    res, _ = solve_formulation(m, solver_config("ipopt").backend())
     assert res.status == "Evaluated" and res.normalized == "optimal"
     assert res.objective == pytest.approx(pyo.value(m.obj))
 
@@ -183,7 +183,7 @@ def test_violated_fixed_constraint_is_reported_by_name():
     t = list(discretization(m).colloc)[2]
     m.alpha["up", t].fix(0.7)
     m.alpha["down", t].fix(0.7)  # the mode sum of that interval is 1.4
-    res, _ = solve_esocp(m, solver_config("ipopt").backend())
+    res, _ = solve_formulation(m, solver_config("ipopt").backend())
     assert res.normalized == "infeasible" and not res.success
     assert f"mode_sum[{t}]" in res.message and "value 1.4" in res.message
 
@@ -197,7 +197,7 @@ def test_violated_pinned_constraint_is_reported_by_name():
         v.setlb(0.0)
         v.setub(0.0)
         v.set_value(0.0)
-    res, _ = solve_esocp(m, solver_config("ipopt").backend())
+    res, _ = solve_formulation(m, solver_config("ipopt").backend())
     assert res.normalized == "infeasible"
     assert f"mode_sum[{t}]" in res.message
 

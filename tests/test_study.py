@@ -19,10 +19,10 @@ from wmr_ocp.hilare.controller import build_wmr_model, metrics
 from wmr_ocp.hilare.plant import sum_up_rounding
 from wmr_ocp.hilare.study import RESULT_COLUMNS, load_study, run_study, write_report
 from wmr_ocp.switched import set_mode_domain
-from wmr_ocp.switched.discretize import discretization
-from wmr_ocp.switched.solvers import solver_config, structure_signature
-from wmr_ocp.switched.solvers.output import bonmin_log_numbers
-from wmr_ocp.switched.starts import DEFAULT_START, solve_with_start
+from wmr_ocp.switched.backends import solver_config, structure_signature
+from wmr_ocp.switched.backends.output import bonmin_log_numbers
+from wmr_ocp.switched.model.discretize import discretization
+from wmr_ocp.switched.solve.starts import DEFAULT_START, solve
 
 from .conftest import MODELS, ROOT
 
@@ -106,7 +106,7 @@ def test_minlp_solvers_return_a_switched_solution(case1, solver):
     result is no better than the embedded optimum (any switched point is a point of the
     embedded problem; the embedded solve uses the default multistart)."""
     emb = build_wmr_model(case1, N=2)
-    J_E = solve_with_start(emb, solver_config("ipopt").backend(), strategy=DEFAULT_START)
+    J_E = solve(emb, solver_config("ipopt").backend(), strategy=DEFAULT_START)
     J_E = J_E.result.objective
     m = build_wmr_model(case1, N=2)
     set_mode_domain(m, "minlp")

@@ -10,12 +10,12 @@ import pytest
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched import Mode, SwitchedOCP, build_model, discretize, initialize_linear
-from wmr_ocp.switched.cia import CIAConstraints, cia_bnb
-from wmr_ocp.switched.problemfile import load_problem
-from wmr_ocp.switched.rounding import sum_up_rounding
-from wmr_ocp.switched.solution import Solution
-from wmr_ocp.switched.solvers import solver_config
-from wmr_ocp.switched.switching_times import (
+from wmr_ocp.switched.backends import solver_config
+from wmr_ocp.switched.files.problemfile import load_problem
+from wmr_ocp.switched.results.solution import Solution
+from wmr_ocp.switched.solve.cia import CIAConstraints, cia_bnb
+from wmr_ocp.switched.solve.rounding import sum_up_rounding
+from wmr_ocp.switched.solve.switching import (
     build_sto_model,
     optimize_switching_times,
     simulate_schedule,

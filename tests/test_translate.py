@@ -11,7 +11,7 @@ from pyomo.core.expr.calculus.derivatives import Modes, differentiate
 from pyomo.core.expr.calculus.diff_with_pyomo import DifferentiationException
 
 from wmr_ocp.errors import WmrOcpError
-from wmr_ocp.switched.solvers import structure_signature, translate
+from wmr_ocp.switched.backends import structure_signature, translate
 
 
 def _model():
@@ -183,7 +183,7 @@ def _odd_model():
 
 def _case1_models(case1):
     from wmr_ocp.hilare.controller import build_wmr_model
-    from wmr_ocp.switched.discretize import set_formulation
+    from wmr_ocp.switched.model.discretize import set_formulation
 
     out = [build_wmr_model(case1, N=3, scheme=s) for s in ("midpoint", "radau2", "legendre1")]
     penalty = build_wmr_model(case1, N=4, scheme="backward_euler")

@@ -9,27 +9,25 @@ Two layers, and the folders show them:
 * :mod:`wmr_ocp.hilare`: the Hilare robot: its equations, friction, exact hybrid
   plant, scenarios, its declaration for the generic layer, the paper's studies and Table
   II, its figures and the ``wmr-ocp`` command line.
+
+Importing ``wmr_ocp`` loads neither: the robot's scenario names below are read from
+:mod:`wmr_ocp.hilare` when first asked for.
 """
 
 from wmr_ocp.errors import ConfigError, WmrOcpError
-from wmr_ocp.hilare.config import (
-    MODES,
-    STATE_NAMES,
-    RobotParams,
-    Scenario,
-    load_robot,
-    load_scenario,
-)
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "MODES",
-    "STATE_NAMES",
-    "ConfigError",
-    "RobotParams",
-    "Scenario",
-    "WmrOcpError",
-    "load_robot",
-    "load_scenario",
-]
+_ROBOT = ("MODES", "STATE_NAMES", "RobotParams", "Scenario", "load_robot", "load_scenario")
+
+__all__ = ["ConfigError", "WmrOcpError", *_ROBOT]
+
+
+def __getattr__(name: str):
+    # The robot's names, for ``from wmr_ocp import load_scenario``: loaded on use, so that
+    # ``import wmr_ocp`` (and the generic layer under it) loads no robot module.
+    if name in _ROBOT:
+        from wmr_ocp.hilare import config
+
+        return getattr(config, name)
+    raise AttributeError(f"module 'wmr_ocp' has no attribute {name!r}")

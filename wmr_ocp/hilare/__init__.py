@@ -9,3 +9,34 @@
 * :mod:`~wmr_ocp.hilare.study`: the paper's studies and Table II;
 * :mod:`~wmr_ocp.hilare.plots` and :mod:`~wmr_ocp.hilare.cli`: figures and the command.
 """
+
+import importlib
+
+_NAMES = {
+    "MODES": "config",
+    "STATE_NAMES": "config",
+    "RobotParams": "config",
+    "Scenario": "config",
+    "load_robot": "config",
+    "load_scenario": "config",
+    "hilare_ocp": "controller",
+    "build_wmr_model": "controller",
+    "solution_table": "controller",
+    "metrics": "controller",
+    "ExactPlant": "mpc",
+    "run_mpc": "mpc",
+    "save_run": "mpc",
+    "plot_plan": "plots",
+    "plot_closed_loop": "plots",
+    "plot_simulation": "plots",
+}
+"""What the robot's tutorial uses, by the module that holds it (loaded on first use, so
+that the command line starts without the solvers it may not need)."""
+
+__all__ = sorted(_NAMES)
+
+
+def __getattr__(name: str):
+    if name in _NAMES:
+        return getattr(importlib.import_module(f"wmr_ocp.hilare.{_NAMES[name]}"), name)
+    raise AttributeError(f"module 'wmr_ocp.hilare' has no attribute {name!r}")

@@ -35,13 +35,13 @@ from wmr_ocp.hilare.config import load_scenario
 from wmr_ocp.jsonout import dumps_json
 from wmr_ocp.limits import intervals_problem, samples_problem
 from wmr_ocp.outdir import output_folder, write_csv, write_text
-from wmr_ocp.switched.problemfile import is_problem_file
+from wmr_ocp.switched.files.problemfile import is_problem_file
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from wmr_ocp.hilare.plant import PlantOptions, constant, simulate
     from wmr_ocp.hilare.plots import plot_simulation
-    from wmr_ocp.switched.plots import save_figure
+    from wmr_ocp.switched.results.plots import save_figure
 
     sc = load_scenario(args.scenario)
     finite_flag("--u1", args.u1, " [N m]")
@@ -91,7 +91,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
-    from wmr_ocp.switched.discretize import SCHEMES
+    from wmr_ocp.switched.model.discretize import SCHEMES
 
     positive_int_flag("--N", args.N)
     if args.N is not None and (problem := intervals_problem(args.N)):
@@ -122,9 +122,9 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
 
     from wmr_ocp.hilare.controller import build_wmr_model, metrics, solution_table
     from wmr_ocp.hilare.plots import plot_plan
-    from wmr_ocp.switched.commands import solve_model
-    from wmr_ocp.switched.discretize import discretization
-    from wmr_ocp.switched.plots import save_figure
+    from wmr_ocp.switched.files.commands import solve_model
+    from wmr_ocp.switched.model.discretize import discretization
+    from wmr_ocp.switched.results.plots import save_figure
 
     t0 = time.perf_counter()
     m = build_wmr_model(sc, N=args.N, scheme=args.scheme)
@@ -138,7 +138,7 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
         cfg,
         integer=args.integer,
         formulation=formulation,
-        c4=sc.c4,
+        penalty_weights=sc.c4,
         strategy=strategy,
         rebuild=functools.partial(build_wmr_model, sc, scheme=disc.scheme),
         workers=workers,
@@ -176,20 +176,13 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from wmr_ocp.switched.solvers import solver_config
-    from wmr_ocp.switched.solvers.registry import REGISTRY
+    from wmr_ocp.switched.backends import solver_config
+    from wmr_ocp.switched.loop import check_mode, default_mode
 
     positive_int_flag("--steps", args.steps, " (MPC steps)")
     positive_int_flag("--window", args.window, " (intervals)")
     start = start_flags(args, open_loop=False)
     if is_problem_file(args.scenario):
-        if args.mode not in (None, "converged"):
-            raise ConfigError(
-                "<command line>",
-                "--mode",
-                f"is {args.mode!r}; a problem file's closed loop solves every step to "
-                "convergence (the budget and rti modes are the robot's)",
-            )
         return run_problem_file(args, start)
     sc = load_scenario(args.scenario)
     if sc.scheme != "midpoint":
@@ -201,8 +194,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
     solver_flag(args.solver)
     cfg = solver_config(args.solver, warm_start=True)
-    if args.mode is None:  # real time where the solver allows it (see the README)
-        args.mode = "budget" if REGISTRY[cfg.name].plugin in ("ipopt", "sqpmethod") else "converged"
+    args.mode = args.mode or default_mode(cfg)  # real time where the solver allows it
+    try:
+        check_mode(args.mode, cfg)
+    except WmrOcpError as exc:
+        raise WmrOcpError(f"--mode {args.mode}: {exc}") from None
     out = out_dir_flag(args.out, f"out/{sc.name}-run")
     with output_folder(out, "wmr-ocp run"):
         return _run_into(args, sc, cfg, start, out)
@@ -213,7 +209,7 @@ def _run_into(args, sc, cfg, start, out) -> int:
 
     from wmr_ocp.hilare.mpc import run_mpc, run_tables, save_run
     from wmr_ocp.hilare.plots import animate_run, plot_closed_loop
-    from wmr_ocp.switched.plots import save_figure
+    from wmr_ocp.switched.results.plots import save_figure
 
     bar = tqdm(
         total=sc.N if args.steps is None else min(args.steps, sc.N),

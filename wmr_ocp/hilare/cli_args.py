@@ -37,7 +37,7 @@ def workers_flag(value: int | None) -> None:
 
 def start_flags(args: argparse.Namespace, *, open_loop: bool):
     """The parsed ``--start`` and ``--seed``, or an error naming the flag."""
-    from wmr_ocp.switched.starts import parse_start
+    from wmr_ocp.switched.solve.starts import parse_start
 
     if args.seed < 0:
         raise WmrOcpError(f"--seed must be an integer >= 0, got {args.seed}")
@@ -55,7 +55,7 @@ def start_flags(args: argparse.Namespace, *, open_loop: bool):
 
 def solver_flag(text: str) -> None:
     """A registry name or a ``.toml`` file (a missing file is named by the reader)."""
-    from wmr_ocp.switched.solvers.registry import REGISTRY
+    from wmr_ocp.switched.backends.registry import REGISTRY
 
     if text not in REGISTRY and not text.endswith(".toml"):
         raise WmrOcpError(
@@ -90,7 +90,7 @@ def out_dir_flag(given: str | None, default: str) -> Path:
 
 
 def add_start_arguments(p: argparse.ArgumentParser, parallel: bool) -> None:
-    from wmr_ocp.switched.starts import DEFAULT_START
+    from wmr_ocp.switched.solve.starts import DEFAULT_START
 
     p.add_argument(
         "--start",
@@ -252,8 +252,8 @@ def build_parser() -> argparse.ArgumentParser:
 def solver_for(args: argparse.Namespace, warm: bool = False):
     """The solver configuration of ``--solver`` with ``--time-limit``, checked against
     ``--integer`` (an MINLP solver on the relaxed problem is an explicit choice)."""
-    from wmr_ocp.switched.solvers import solver_config
-    from wmr_ocp.switched.solvers.registry import MINLP_SOLVERS, TIME_LIMIT_OPTION
+    from wmr_ocp.switched.backends import solver_config
+    from wmr_ocp.switched.backends.registry import MINLP_SOLVERS, TIME_LIMIT_OPTION
 
     solver_flag(args.solver)
     cfg = solver_config(args.solver, warm_start=warm or None)

@@ -1,5 +1,6 @@
 """``wmr-ocp solve FILE.py`` and ``wmr-ocp run FILE.py``: the command line of a problem
-file (:mod:`wmr_ocp.switched.problemfile`; the work is in :mod:`wmr_ocp.switched.commands`)."""
+file (:mod:`wmr_ocp.switched.files.problemfile`; the work is in
+:mod:`wmr_ocp.switched.files.commands`)."""
 
 from __future__ import annotations
 
@@ -7,13 +8,14 @@ import argparse
 import os
 from pathlib import Path
 
+from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.cli_args import out_dir_flag, solver_for, start_printer
 from wmr_ocp.outdir import output_folder
-from wmr_ocp.switched.problemfile import load_problem
+from wmr_ocp.switched.files.problemfile import load_problem
 
 
 def solve_problem_file(args: argparse.Namespace, strategy) -> int:
-    from wmr_ocp.switched.commands import solve_problem
+    from wmr_ocp.switched.files.commands import solve_problem
 
     pf = load_problem(args.scenario)
     cfg = solver_for(args)
@@ -49,10 +51,16 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
 def run_problem_file(args: argparse.Namespace, start) -> int:
     from tqdm import tqdm
 
-    from wmr_ocp.switched.commands import problem_plant, run_problem
+    from wmr_ocp.switched.files.commands import problem_plant, run_problem
+    from wmr_ocp.switched.loop import check_mode, default_mode
 
     pf = load_problem(args.scenario)
     cfg = solver_for(args, warm=True)
+    args.mode = args.mode or default_mode(cfg)  # the same rule as for the robot
+    try:
+        check_mode(args.mode, cfg)
+    except WmrOcpError as exc:
+        raise WmrOcpError(f"--mode {args.mode}: {exc}") from None
     out = out_dir_flag(args.out, f"out/{Path(args.scenario).stem}-run")
     plant = problem_plant(pf)  # a field it cannot evaluate is said before any output
     n = pf.N if args.steps is None else min(args.steps, pf.N)
@@ -73,6 +81,7 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
             window=args.window,
             realization=args.realization,
             strategy=start,
+            mode=args.mode,
             plot=not args.no_plot,
             on_step=progress,
             plant=plant,
@@ -81,7 +90,9 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
             bar.close()
     err = "" if s["final_error"] is None else f"final error {s['final_error']:.4g}, "
     print(
-        f"{pf.name}: {err}{s['failed_steps']} failed steps, wall {s['wall_time_s']:.1f} s "
-        f"(median step {s['median_step_s']:.3f} s); wrote {out}/"
+        f"{pf.name} ({s['mode']} steps): {err}{s['failed_steps']} failed steps, wall "
+        f"{s['wall_time_s']:.1f} s (median step {s['median_step_s']:.3f} s, max "
+        f"{s['max_step_s']:.3f} s), {s['rescued_steps']} rescued and {s['replanned_steps']} "
+        f"replanned steps; wrote {out}/"
     )
     return 1 if s["failed_steps"] == s["steps"] else 0  # no step had a usable plan

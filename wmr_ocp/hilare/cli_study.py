@@ -25,7 +25,7 @@ def study_command(args: argparse.Namespace) -> int:
     from wmr_ocp.hilare.study import load_study, run_study, write_report
     from wmr_ocp.hilare.study.report import REPORT_FILES
     from wmr_ocp.hilare.study.size import study_size
-    from wmr_ocp.switched.solvers.result import row_failed
+    from wmr_ocp.switched.backends.result import row_failed
     from wmr_ocp.switched.study.runner import STORE, TABLE, check_out_folder
 
     workers_flag(args.workers)

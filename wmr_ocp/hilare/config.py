@@ -22,7 +22,7 @@ from pathlib import Path
 from wmr_ocp.errors import ConfigError
 from wmr_ocp.hilare.friction import EVALUATE_AT, FrictionMap, Patch
 from wmr_ocp.limits import MAX_HORIZON, MAX_SAMPLES, SAMPLE_DT_DEFAULT, intervals_problem
-from wmr_ocp.switched.discretize import SCHEMES
+from wmr_ocp.switched.model.discretize import SCHEMES
 from wmr_ocp.tomlreader import REQUIRED, Table, read_toml
 
 STATE_NAMES: tuple[str, ...] = ("x", "y", "theta", "vx", "vy", "omega", "w1", "w2")

@@ -30,9 +30,9 @@ from wmr_ocp.hilare import equations as hilare
 from wmr_ocp.hilare.config import MODES, STATE_NAMES, Detection, Scenario
 from wmr_ocp.hilare.friction import Patch
 from wmr_ocp.hilare.plant.schedule import ControlPlan, Segment
-from wmr_ocp.switched.discretize import discretization, discretize, initialize_linear
-from wmr_ocp.switched.problem import Mode, SwitchedOCP, build_model
-from wmr_ocp.switched.solution import Solution
+from wmr_ocp.switched.model import Mode, SwitchedOCP, build_model
+from wmr_ocp.switched.model.discretize import discretization, discretize, initialize_linear
+from wmr_ocp.switched.results.solution import Solution
 
 
 def detection_slot(d: Detection) -> str:
@@ -216,7 +216,7 @@ def state_bounds(sc: Scenario, margin: float = 0.05) -> dict[str, tuple[float, f
 
 def metrics(m: pyo.ConcreteModel) -> dict:
     """Numbers of a solved model: terminal error, largest defect, bang-bang share, and
-    the number of mode switches (:class:`~wmr_ocp.switched.solution.Solution`)."""
+    the number of mode switches (:class:`~wmr_ocp.switched.results.solution.Solution`)."""
     return Solution.from_model(m).metrics
 
 

@@ -1,7 +1,7 @@
 """Hybrid MPC of the Hilare robot in closed loop against its exact plant (paper IV-D).
 
-The loop itself is the generic one (:func:`wmr_ocp.switched.horizon.run_closed_loop`); this
-module gives it the robot's parts:
+The loop itself is the generic one (:func:`wmr_ocp.switched.loop.run_closed_loop`, with
+its step policies); this module gives it the robot's parts:
 
 * :class:`ExactPlant`, the exact hybrid plant behind the loop's plant interface (the
   duty cycle's pieces become :class:`~wmr_ocp.hilare.plant.Segment` objects);
@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,42 +24,20 @@ from wmr_ocp.hilare.controller import build_wmr_model, detection_slot, plant_cos
 from wmr_ocp.hilare.plant import HybridPlant, Segment
 from wmr_ocp.jsonout import dumps_json
 from wmr_ocp.outdir import write_csv, write_text
-from wmr_ocp.switched.horizon import BASE_COLUMNS, ClosedLoopRun, run_closed_loop, step_frame
-from wmr_ocp.switched.solvers import SolverConfig, solver_config
-from wmr_ocp.switched.solvers.registry import REGISTRY
-from wmr_ocp.switched.starts import DEFAULT_START, StartStrategy
+from wmr_ocp.switched.backends import SolverConfig
+from wmr_ocp.switched.loop import (
+    ClosedLoopRun,
+    make_policy,
+    run_closed_loop,
+    step_columns,
+    step_frame,
+)
+from wmr_ocp.switched.solve import DEFAULT_START, StartStrategy
 
-STEP_COLUMNS = (
-    *BASE_COLUMNS,
-    *(f"alpha_{k}" for k in MODES),
-    *(f"u{i}_{k}" for k in MODES for i in (1, 2) if k[i - 1] == "p"),
+STEP_COLUMNS = tuple(
+    step_columns(MODES, [(k, f"u{i}") for k in MODES for i in (1, 2) if k[i - 1] == "p"])
 )
 """The columns of ``steps.csv`` (a public interface)."""
-
-MODES_OF_LOOP = ("converged", "rti", "budget")
-"""How each MPC step is solved: to convergence, by one real-time SQP iteration, or by the
-loop's own NLP solver with an iteration budget."""
-
-WARM_STEP_OPTIONS = {"mu_init": 1e-6}
-"""IPOPT's options for the steps after the first (unless the solver's own set them).
-
-Warm-started next to the solution, the barrier starts small. Measured in the closed loop
-(cases 1-3, 80 steps, multistart:8 first plan): median IPOPT iterations per step 30 -> 9,
-closed-loop costs within 0.2 % and position errors within 4 % (mu_init 1e-4: 30; 1e-5:
-35; 1e-7: 22; 1e-6 with the adaptive mu strategy: 6, but case 2's cost +8.7 %)."""
-
-BUDGET_OPTIONS = {"max_iter": 15}
-"""The NLP solver's options in the budget mode: at most this many iterations per step
-(a step that used them all is judged by its constraint violation, as a real-time
-iteration is: the backend is made with ``capped_step``)."""
-
-RTI_OPTIONS = {"max_iter": 1, "min_iter": 1, "convexify_strategy": "regularize"}
-"""The ``sqp`` solver's options in the real-time mode: exactly one QP per step.
-
-CasADi's whole-Hessian ``regularize``, not the registry's ``row-shift``: in the loop
-(multistart:8 first plan, 80 steps) row-shift gives case 1's converged position error
-(1.00 times it, against 1.11) but case 2 a 24 % higher closed-loop cost and 1.7 times its
-position error, and slower QPs (p95 112-174 ms against 61-91)."""
 
 MPCRun = ClosedLoopRun
 """What a closed-loop run of the robot produced (the generic run object)."""
@@ -135,40 +112,26 @@ def run_tables(run: ClosedLoopRun, sc: Scenario):
 
 def run_summary(run: ClosedLoopRun, sc: Scenario) -> dict:
     """The numbers of a finished run (``summary.json``): the plant's (regime events,
-    energy), the errors at ``T``, the step times and the first step's starts."""
+    energy), the errors at ``T``, the closed loop's cost, and the loop's own numbers
+    (:meth:`~wmr_ocp.switched.loop.ClosedLoopRun.summary`: steps, step times, starts)."""
     res = run.plant.result()
     zf, target = np.array(res.final_state), np.array(sc.z_f)
     keep = [i for i, s in enumerate(STATE_NAMES) if s not in sc.free]
-    times = np.array([r["solve_time_s"] for r in run.steps], dtype=float)
-    return res.summary() | {
-        "scenario": sc.name,
-        "final_error": float(np.linalg.norm(zf[keep] - target[keep])),
-        "position_error": float(np.hypot(zf[0] - target[0], zf[1] - target[1])),
-        "wall_time_s": run.wall_time_s,
-        "simulated_time_s": float(res.t[-1] - res.t[0]),
-        "steps": len(run.steps),
-        "failed_steps": int(sum(bool(r["fallback"]) for r in run.steps)),
-        "mode": run.mode,
-        # The real-time mode's converged steps: a failed QP rescued, an event replanned.
-        # (Those that worked: a failed one falls back and is a failed step.)
-        "rescued_steps": int(sum(r["solve"] == "rescued" and not r["fallback"] for r in run.steps)),
-        "replanned_steps": int(
-            sum(r["solve"] == "replanned" and not r["fallback"] for r in run.steps)
-        ),
-        # The cost (20)-(21) of what the plant did: exact torques, slip, terminal error.
-        "closed_loop_cost": plant_cost(res, run.plant.segments, sc)["objective"],
-        "median_step_s": float(np.median(times)),
-        "max_step_s": float(np.max(times)),
-        # The real-time figures: the steps after the first (which may be planned before
-        # the robot starts, initial_plan_s), against their 0.1 s each.
-        "p95_step_s": float(np.percentile(times[1:], 95)) if len(times) > 1 else None,
-        "steps_after_first_s": float(np.sum(times[1:])),
-        "translations": run.translations,
-        "initial_plan_s": run.initial_plan_s,
-        "start_strategy": run.start_strategy,
-        "starts": [r.to_dict() for r in run.starts],
-        "environment_events": [{"t": t, "event": w, "patch": n} for t, w, n in run.environment],
-    }
+    return (
+        res.summary()
+        | {
+            "scenario": sc.name,
+            "final_error": float(np.linalg.norm(zf[keep] - target[keep])),
+            "position_error": float(np.hypot(zf[0] - target[0], zf[1] - target[1])),
+            "simulated_time_s": float(res.t[-1] - res.t[0]),
+            # The cost (20)-(21) of what the plant did: exact torques, slip, terminal error.
+            "closed_loop_cost": plant_cost(res, run.plant.segments, sc)["objective"],
+        }
+        | run.summary()
+        | {
+            "environment_events": [{"t": t, "event": w, "patch": n} for t, w, n in run.environment],
+        }
+    )
 
 
 def save_run(run: ClosedLoopRun, sc: Scenario, out: str | Path, tables=None) -> tuple:
@@ -188,22 +151,13 @@ def save_run(run: ClosedLoopRun, sc: Scenario, out: str | Path, tables=None) -> 
     return traj, ev, summary
 
 
-def _step_backend(solver: SolverConfig, extra: dict, capped: bool = False):
-    """A backend of ``solver`` with ``extra`` options for the steps after the first
-    (``capped``: a step that ends at its iteration limit is a real-time step)."""
-    opts = solver.options | extra
-    if REGISTRY[solver.name].plugin == "ipopt":
-        opts = WARM_STEP_OPTIONS | opts
-    return replace(solver, options=opts, warm_start=True, capped_step=capped).backend()
-
-
 def run_mpc(
     sc: Scenario,
     solver: SolverConfig,
     out_dir: str | Path | None = None,
     steps: int | None = None,
     on_step: Callable[[dict], None] | None = None,
-    solver_overrides: Callable[[int], dict] | None = None,
+    step_options: Callable[[int], dict] | None = None,
     window: int | None = None,
     realization: str = "duty_cycle",
     pin_past: bool = True,
@@ -225,8 +179,8 @@ def run_mpc(
         Stop after this many steps (all ``N`` by default).
     on_step
         Called with each step's log row (progress display).
-    solver_overrides
-        For tests: ``j -> options`` to apply at step ``j`` (e.g. an iteration limit of 1).
+    step_options
+        ``j -> options`` for the solves of step ``j`` (the tests force failures so).
     window
         Receding window of this many intervals, shrinking at the end. None: the paper's
         shrinking horizon to ``T``.
@@ -237,55 +191,27 @@ def run_mpc(
     start, seed
         Start strategy of the first, cold step; its time is ``initial_plan_s``.
     mode
-        ``"converged"``: every step solved to convergence (warm-started); ``"rti"``:
-        after the first step, one SQP iteration per step (the real-time iteration, the
-        ``sqp`` solver with ``max_iter = 1``); ``"budget"``: after the first step, at
-        most ``BUDGET_OPTIONS["max_iter"]`` iterations of ``solver`` per step, warm-started
-        (a step that ends at the budget is used if it brought the constraint violation
-        down, else rescued by a converged solve).
+        The step policy (:data:`~wmr_ocp.switched.loop.MODES`): ``converged``,
+        ``budget`` or ``rti`` (:mod:`wmr_ocp.switched.loop.policies`).
     """
     if sc.scheme != "midpoint":
         raise WmrOcpError(f"MPC needs the midpoint scheme (interval switching), got {sc.scheme!r}")
-    if mode not in MODES_OF_LOOP:
-        raise WmrOcpError(f"mode must be one of {', '.join(MODES_OF_LOOP)}, got {mode!r}")
-    plugin = REGISTRY[solver.name].plugin
-    rti, label = None, "real_time"
-    if mode == "rti":
-        rti = replace(
-            solver_config("sqp", RTI_OPTIONS, warm_start=True, local_files=False),
-            capped_step=True,
-        ).backend()
-    elif mode == "budget":
-        # The solvers whose iteration cap is max_iter and whose capped status is IPOPT's
-        # Maximum_Iterations_Exceeded (Uno's cap is max_iterations, Fatrop counts one more).
-        if plugin not in ("ipopt", "sqpmethod"):
-            raise WmrOcpError(
-                f"the budget mode needs ipopt or sqp as the solver, got {solver.name!r}"
-            )
-        rti = _step_backend(solver, BUDGET_OPTIONS, capped=True)
-    elif plugin == "ipopt" and solver.warm_start:
-        # Converged steps after the first, warm IPOPT with its step options (a failed
-        # one is rescued by the first step's backend).
-        rti, label = _step_backend(solver, {}), "converged"
+    policy = make_policy(mode, solver, step_options)  # its errors before the build
     m = build_wmr_model(sc)
-    run = run_closed_loop(
+    return run_closed_loop(
         m,
-        solver.backend(),
+        solver,
         ExactPlant(sc),
+        policy=policy,
         steps=steps,
+        out_dir=out_dir,
+        on_step=on_step,
         window=window,
         realization=realization,
         start=start,
         seed=seed,
         formulation=sc.formulation,
-        c4=sc.c4,
+        penalty_weights=sc.c4,
         before_step=patch_sensor(sc),
-        on_step=on_step,
-        out_dir=out_dir,
-        solver_overrides=solver_overrides,
         pin_past=pin_past,
-        rti_backend=rti,
-        step_label=label,
     )
-    run.mode = mode
-    return run

@@ -15,7 +15,7 @@ import pandas as pd
 from wmr_ocp.hilare.config import MODES
 from wmr_ocp.hilare.friction import FrictionMap
 from wmr_ocp.outdir import atomic
-from wmr_ocp.switched.plots import pyplot
+from wmr_ocp.switched.results.plots import pyplot
 
 MODE_COLORS = {"pp": "#4c72b0", "pb": "#55a868", "bp": "#c44e52", "bb": "#8172b2"}
 

@@ -1,23 +1,114 @@
-"""Switched optimal control: the generic builder, discretization and solving."""
+"""Switched optimal control by embedding, for any switched system: the front door.
 
-from wmr_ocp.switched.discretize import (
+Everything the tutorial uses comes from here::
+
+    from wmr_ocp.switched import (
+        Mode, SwitchedOCP, build_model, discretize, initialize_linear,  # declare, discretize
+        solver_config, solve,                                           # solve
+        Solution,                                                       # read the result
+        VectorFieldPlant, run_closed_loop,                              # closed loop
+    )
+
+The package is grouped by role, and imports run one way (``tests/test_layers.py``):
+``model`` (declaration, builder, discretization) <- ``results`` (the solution object,
+figures) <- ``backends`` (solver registry, translation to CasADi, the solvers) <- ``solve``
+(start strategies, continuation, rounding, CIA, switching times) <- ``loop`` (the closed
+loop, its step policies, plants) <- ``study`` and ``files`` (studies; problem files and
+their commands). Nothing in it imports a particular system.
+"""
+
+from wmr_ocp.switched.backends import (
+    MINLP_SOLVERS,
+    REGISTRY,
+    Backend,
+    SolverConfig,
+    SolveResult,
+    solver_config,
+)
+from wmr_ocp.switched.loop import (
+    MODES,
+    ClosedLoop,
+    ClosedLoopRun,
+    Plant,
+    StepPolicy,
+    VectorFieldPlant,
+    make_policy,
+    run_closed_loop,
+)
+from wmr_ocp.switched.model import (
     MODE_DOMAINS,
+    SCHEMES,
+    Discretization,
+    Mode,
+    SwitchedOCP,
+    build_model,
+    discretization,
     discretize,
     initialize_linear,
     max_defect,
     set_formulation,
     set_mode_domain,
 )
-from wmr_ocp.switched.problem import Mode, SwitchedOCP, build_model
+from wmr_ocp.switched.results import Solution, plot_solution
+from wmr_ocp.switched.solve import (
+    DEFAULT_PENALTY_WEIGHTS,
+    DEFAULT_START,
+    StartOutcome,
+    StartRecord,
+    StartStrategy,
+    duty_cycle_pieces,
+    parse_start,
+    round_and_resolve,
+    solve,
+    solve_formulation,
+    sum_up_rounding,
+)
+from wmr_ocp.switched.solve.cia import CIAConstraints, CIAResult, cia
+from wmr_ocp.switched.solve.switching import STOResult, optimize_switching_times
 
 __all__ = [
+    "DEFAULT_PENALTY_WEIGHTS",
+    "DEFAULT_START",
+    "MINLP_SOLVERS",
+    "MODES",
     "MODE_DOMAINS",
+    "REGISTRY",
+    "SCHEMES",
+    "Backend",
+    "CIAConstraints",
+    "CIAResult",
+    "ClosedLoop",
+    "ClosedLoopRun",
+    "Discretization",
     "Mode",
+    "Plant",
+    "STOResult",
+    "Solution",
+    "SolveResult",
+    "SolverConfig",
+    "StartOutcome",
+    "StartRecord",
+    "StartStrategy",
+    "StepPolicy",
     "SwitchedOCP",
+    "VectorFieldPlant",
     "build_model",
+    "cia",
+    "discretization",
     "discretize",
+    "duty_cycle_pieces",
     "initialize_linear",
+    "make_policy",
     "max_defect",
+    "optimize_switching_times",
+    "parse_start",
+    "plot_solution",
+    "round_and_resolve",
+    "run_closed_loop",
     "set_formulation",
     "set_mode_domain",
+    "solve",
+    "solve_formulation",
+    "solver_config",
+    "sum_up_rounding",
 ]

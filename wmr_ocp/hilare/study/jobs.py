@@ -30,14 +30,14 @@ from wmr_ocp.hilare.plant import duty_cycle, simulate
 from wmr_ocp.hilare.study.spec import RunSpec
 from wmr_ocp.outdir import reason
 from wmr_ocp.switched import set_formulation, set_mode_domain
-from wmr_ocp.switched.discretize import discretization
-from wmr_ocp.switched.solution import bang_bang_fraction
-from wmr_ocp.switched.solve import round_and_resolve, solve_esocp, unfix_modes
-from wmr_ocp.switched.solvers.nl_backend import finite_number
-from wmr_ocp.switched.solvers.output import captured_output
-from wmr_ocp.switched.solvers.registry import solver_config
-from wmr_ocp.switched.solvers.result import SolveResult
-from wmr_ocp.switched.starts import parse_start, solve_with_start
+from wmr_ocp.switched.backends.output import captured_output
+from wmr_ocp.switched.backends.registry import solver_config
+from wmr_ocp.switched.backends.result import SolveResult, finite_number
+from wmr_ocp.switched.model.discretize import discretization
+from wmr_ocp.switched.results.solution import bang_bang_fraction
+from wmr_ocp.switched.solve import parse_start, solve
+from wmr_ocp.switched.solve.continuation import solve_formulation
+from wmr_ocp.switched.solve.resolve import round_and_resolve, unfix_modes
 from wmr_ocp.switched.study.runner import WRITE_ERROR
 
 RESULT_COLUMNS = (
@@ -110,18 +110,24 @@ def _embedded(run: RunSpec, sc: Scenario) -> tuple:
         nominal = {s: pyo.value(m.z0[s]) for s in m.S}
         for s, d in run.warm_perturbation.items():
             m.z0[s].set_value(nominal[s] + d)
-        outcome = solve_with_start(m, backend, run.state_equations, sc.c4, strategy, rebuild)
+        outcome = solve(
+            m, backend, strategy, formulation=run.state_equations, penalty_weights=sc.c4,
+            rebuild=rebuild,
+        )  # fmt: skip
         for s, v in nominal.items():
             m.z0[s].set_value(v)
         prep_s = time.perf_counter() - t0
         # A warm start with the penalty formulation solves at the last weight only: the
         # continuation exists to get from a poor start to a good one, and restarting it
         # at c4 = 1 from a converged neighbour would first undo its feasibility.
-        c4 = (sc.c4[-1],) if run.state_equations == "penalty" else sc.c4
-        res, _ = solve_esocp(m, backend, run.state_equations, c4)
+        weights = (sc.c4[-1],) if run.state_equations == "penalty" else sc.c4
+        res, _ = solve_formulation(m, backend, run.state_equations, weights)
     else:
         prep_s = 0.0
-        outcome = solve_with_start(m, backend, run.state_equations, sc.c4, strategy, rebuild)
+        outcome = solve(
+            m, backend, strategy, formulation=run.state_equations, penalty_weights=sc.c4,
+            rebuild=rebuild,
+        )  # fmt: skip
         res = outcome.result
     res.metrics = metrics(m)
     return m, res, backend, prep_s, outcome.columns()
@@ -148,7 +154,7 @@ def _minlp(run: RunSpec, sc: Scenario) -> tuple[SolveResult, dict]:
         # again): on a nonconvex problem this tells a local optimum of the embedded solve
         # from a failure of J_E <= J_S. Not part of wall_time_s.
         set_mode_domain(m, "embedded")
-        again, _ = solve_esocp(m, solver_config("ipopt", local_files=False).backend())
+        again, _ = solve_formulation(m, solver_config("ipopt", local_files=False).backend())
         if again.success:
             extra["J_E_restart"] = again.objective
     return res, extra
@@ -170,7 +176,7 @@ def _scip_start(run: RunSpec, sc: Scenario, m) -> dict:
     backend = solver_config("ipopt", local_files=False).backend()
     strategy = parse_start(run.start or "linear", seed=run.seed)
     rebuild = functools.partial(build_wmr_model, sc, scheme=run.scheme)
-    outcome = solve_with_start(m, backend, "hard", sc.c4, strategy, rebuild)
+    outcome = solve(m, backend, strategy, penalty_weights=sc.c4, rebuild=rebuild)
     start, _, _ = round_and_resolve(m, backend, "hard", sc.c4)
     unfix_modes(m)
     for s, (lo, hi) in state_bounds(sc).items():

@@ -12,12 +12,13 @@ import functools
 import math
 import time
 
-from wmr_ocp.switched.discretize import set_mode_domain
-from wmr_ocp.switched.problemfile import build_problem, load_problem
-from wmr_ocp.switched.solution import Solution
-from wmr_ocp.switched.solve import round_and_resolve, solve_esocp, unfix_modes
-from wmr_ocp.switched.solvers.registry import solver_config
-from wmr_ocp.switched.starts import parse_start, solve_with_start
+from wmr_ocp.switched.backends.registry import solver_config
+from wmr_ocp.switched.files.problemfile import build_problem, load_problem
+from wmr_ocp.switched.model.discretize import set_mode_domain
+from wmr_ocp.switched.results.solution import Solution
+from wmr_ocp.switched.solve import parse_start, solve
+from wmr_ocp.switched.solve.continuation import solve_formulation
+from wmr_ocp.switched.solve.resolve import round_and_resolve, unfix_modes
 
 
 def _embedded(run, backend=None):
@@ -27,7 +28,7 @@ def _embedded(run, backend=None):
     backend = backend or cfg.backend()
     strategy = parse_start(run.start or "linear", seed=run.seed)
     rebuild = functools.partial(build_problem, run.scenario_file, scheme=run.scheme)
-    out = solve_with_start(m, backend, run.state_equations, strategy=strategy, rebuild=rebuild)
+    out = solve(m, backend, strategy, formulation=run.state_equations, rebuild=rebuild)
     out.result.metrics = Solution.from_model(m).metrics
     return m, out, backend
 
@@ -59,7 +60,7 @@ def minlp(run) -> tuple:
         t0 = time.perf_counter()
         ipopt = solver_config("ipopt", local_files=False).backend()
         strategy = parse_start(run.start or "linear", seed=run.seed)
-        out = solve_with_start(m, ipopt, "hard", strategy=strategy)
+        out = solve(m, ipopt, strategy)
         start, _, _ = round_and_resolve(m, ipopt)
         unfix_modes(m)
         extra = {
@@ -74,7 +75,7 @@ def minlp(run) -> tuple:
     if math.isfinite(res.objective):
         res.metrics = Solution.from_model(m).metrics
         set_mode_domain(m, "embedded")
-        again, _ = solve_esocp(m, solver_config("ipopt", local_files=False).backend())
+        again, _ = solve_formulation(m, solver_config("ipopt", local_files=False).backend())
         if again.success:
             extra["J_E_restart"] = again.objective
     return res, extra

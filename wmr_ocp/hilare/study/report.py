@@ -21,8 +21,8 @@ from wmr_ocp.hilare.study.size import study_size
 from wmr_ocp.hilare.study.spec import StudySpec
 from wmr_ocp.hilare.study.table_ii import REL_TOL, growth_exponent, table_ii, time_notes
 from wmr_ocp.outdir import writing
-from wmr_ocp.switched.plots import save_figure
-from wmr_ocp.switched.solvers.result import row_failed
+from wmr_ocp.switched.backends.result import row_failed
+from wmr_ocp.switched.results.plots import save_figure
 from wmr_ocp.switched.study.figures import (
     config_label,
     plot_study_configs,

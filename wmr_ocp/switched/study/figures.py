@@ -10,9 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from wmr_ocp.switched.plots import pyplot
+from wmr_ocp.switched.backends.result import SUCCESS
+from wmr_ocp.switched.results.plots import pyplot
 
-_SOLVED = ("optimal", "acceptable")
+_SOLVED = SUCCESS
 
 
 def _method_series(df: pd.DataFrame):

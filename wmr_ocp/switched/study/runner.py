@@ -40,7 +40,7 @@ import pandas as pd
 from wmr_ocp.errors import FaultError, WmrOcpError
 from wmr_ocp.outdir import file_problem, folder_problem, reason
 from wmr_ocp.pool import process_pool
-from wmr_ocp.switched.solvers.result import row_failed
+from wmr_ocp.switched.backends.result import row_failed
 from wmr_ocp.switched.study.store import RunStore, folder_lock
 
 EXECUTORS = ("processes", "dask", "serial")
@@ -67,7 +67,7 @@ class StudyOutcome:
         Runs executed now.
     failed : int
         Runs of this study that failed, stored ones included: their normalized status is
-        not ``optimal`` or ``acceptable`` (:func:`~wmr_ocp.switched.solvers.result.row_failed`).
+        not ``optimal`` or ``acceptable`` (:func:`~wmr_ocp.switched.backends.result.row_failed`).
     wall_time_s : float
         Wall time of this call.
     rows : list of dict

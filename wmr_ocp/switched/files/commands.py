@@ -1,0 +1,221 @@
+"""What ``wmr-ocp solve`` and ``wmr-ocp run`` do with a problem file (any switched problem).
+
+The command line checks the flags and calls :func:`solve_problem` or :func:`run_problem`
+with plain values; they write the same files as for the robot's scenarios:
+
+* solve: ``summary.json`` (status, objective, times, metrics, mode domain, the start
+  strategy and its starts, the published values and the relative error, and the value of
+  the sum-up-rounded switched schedule with its switches), ``solution.csv``
+  (:meth:`~wmr_ocp.switched.results.solution.Solution.to_dataframe`) and ``plan.png``;
+* run: ``steps.csv`` and ``trajectory.csv`` (as the run goes), ``summary.json`` and
+  ``closed_loop.png``, against :class:`~wmr_ocp.switched.loop.plants.VectorFieldPlant`.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import pyomo.environ as pyo
+
+from wmr_ocp.jsonout import dumps_json
+from wmr_ocp.outdir import write_csv, write_text
+from wmr_ocp.switched.backends import BOUND_KIND, SolverConfig, SolveResult
+from wmr_ocp.switched.files.problemfile import ProblemFile, build_problem
+from wmr_ocp.switched.loop import VectorFieldPlant, run_closed_loop
+from wmr_ocp.switched.model import discretization, set_mode_domain, target_error
+from wmr_ocp.switched.results import Solution, plot_solution, save_figure
+from wmr_ocp.switched.solve import (
+    DEFAULT_PENALTY_WEIGHTS,
+    StartRecord,
+    StartStrategy,
+    round_and_resolve,
+    solve,
+)
+
+
+def solve_minlp(m, cfg: SolverConfig) -> dict:
+    """Solve a model as the mixed-integer problem (alpha in {0, 1}); the summary's part
+    that says so: the mode domain and what the solver's bound is worth."""
+    set_mode_domain(m, "minlp")
+    res = cfg.backend().solve(m)
+    return {
+        "result": res,
+        "mode_domain": "minlp",
+        "bound_kind": BOUND_KIND.get(cfg.name, "none"),
+        "start_strategy": None,
+        "starts": [],
+    }
+
+
+def solve_model(
+    m,
+    cfg: SolverConfig,
+    *,
+    integer: bool = False,
+    formulation: str = "hard",
+    penalty_weights: Sequence[float] = DEFAULT_PENALTY_WEIGHTS,
+    strategy: str | StartStrategy | None = None,
+    rebuild: Callable[[int], pyo.Block] | None = None,
+    workers: int = 1,
+    on_start: Callable[[StartRecord], None] | None = None,
+) -> tuple[SolveResult, list[SolveResult], dict]:
+    """Solve a discretized model as the command line does: the mixed-integer problem with
+    ``integer``, else the embedded one with the start strategy.
+
+    Returns
+    -------
+    (result, penalty stages, summary part: mode domain, bound kind, starts)
+    """
+    if integer:
+        part = solve_minlp(m, cfg)
+        return part.pop("result"), [], part
+    outcome = solve(
+        m,
+        cfg,
+        strategy or "linear",
+        formulation=formulation,
+        penalty_weights=penalty_weights,
+        rebuild=rebuild,
+        workers=workers,
+        on_start=on_start,
+    )
+    part = {"mode_domain": "embedded", "bound_kind": "none", **outcome.summary()}
+    return outcome.result, outcome.stages, part
+
+
+def solve_problem(
+    pf: ProblemFile,
+    cfg: SolverConfig,
+    out: Path,
+    *,
+    N: int | None = None,
+    scheme: str | None = None,
+    formulation: str = "hard",
+    strategy=None,
+    workers: int = 1,
+    integer: bool = False,
+    plot: bool = True,
+    on_start=None,
+) -> dict:
+    """Solve a problem file and write ``summary.json``, ``solution.csv`` and ``plan.png``.
+
+    Returns
+    -------
+    dict
+        The summary (as written).
+    """
+    m = pf.build(N, scheme)
+    disc = discretization(m)
+    res, stages, part = solve_model(
+        m,
+        cfg,
+        integer=integer,
+        formulation=formulation,
+        strategy=strategy,
+        rebuild=functools.partial(build_problem, str(pf.path), scheme=disc.scheme),
+        workers=workers,
+        on_start=on_start,
+    )
+    sol = Solution.from_model(m)
+    res.metrics = sol.metrics
+    summary = res.to_dict() | {
+        "problem": pf.name,
+        "problem_file": str(pf.path),
+        "N": disc.N,
+        "scheme": disc.scheme,
+        "formulation": formulation,
+        "stages": [s.to_dict() for s in stages],
+        **part,
+        "published": pf.published,
+        "source": pf.source,
+    }
+    ref = pf.published["integer" if integer else "relaxed"]
+    if ref is not None and res.success:
+        summary["relative_error"] = abs(res.objective - ref) / abs(ref)
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(out / "solution.csv", sol.to_dataframe())
+    if plot:
+        title = f"{pf.name}: N = {disc.N}, {disc.scheme}, {part['mode_domain']}"
+        fig, _ = plot_solution(sol, title=f"{title}; J = {res.objective:.6g}")
+        save_figure(fig, out / "plan.png")
+    if not integer and res.success:
+        # A switched schedule from the relaxed solution: sum-up rounding, then the rest
+        # solved again (a simulation when the problem has no continuous controls).
+        # (``switches`` stays the relaxed solution's, as in every other summary.)
+        switched, _, switches = round_and_resolve(m, cfg.backend(), formulation)
+        summary |= {
+            "switched_objective": switched.objective,
+            "switched_status": switched.status,
+            "switched_success": switched.success,
+            "switched_switches": switches,
+        }
+    write_text(out / "summary.json", dumps_json(summary) + "\n")  # last: the run finished
+    return summary
+
+
+def problem_plant(pf: ProblemFile) -> VectorFieldPlant:
+    """The plant of a problem file's closed loop: its own vector field, integrated.
+
+    Raises
+    ------
+    WmrOcpError
+        For a vector field the plant cannot evaluate at its own time (a UserCodeError)
+        or a horizon it cannot sample, naming the file.
+    """
+    with pf.in_file():
+        return VectorFieldPlant(pf.declaration())
+
+
+def run_problem(
+    pf: ProblemFile,
+    cfg: SolverConfig,
+    out: Path,
+    *,
+    steps: int | None = None,
+    window: int | None = None,
+    realization: str = "duty_cycle",
+    strategy=None,
+    mode: str = "converged",
+    plot: bool = True,
+    on_step=None,
+    plant: VectorFieldPlant | None = None,
+) -> dict:
+    """The closed loop of a problem file against its own vector field (``plant``, by
+    default :func:`problem_plant`), its steps solved by ``mode``'s policy; writes
+    ``steps.csv``, ``trajectory.csv``, ``summary.json`` and ``closed_loop.png``."""
+    ocp = pf.declaration()
+    plant = problem_plant(pf) if plant is None else plant
+    m = pf.build()
+    with pf.in_file():  # the plant's integration of the file's field, for one
+        run = run_closed_loop(
+            m,
+            cfg,
+            plant,
+            mode=mode,
+            steps=steps,
+            window=window,
+            realization=realization,
+            start=strategy or "linear",
+            on_step=on_step,
+            out_dir=out,
+        )
+    z = plant.state()
+    summary = {
+        "problem": pf.name,
+        "problem_file": str(pf.path),
+        "final_state": dict(zip(ocp.states, z.tolist(), strict=True)),
+        "final_error": target_error(ocp, z),
+        **run.summary(),
+    }
+    if plot:
+        # What was applied (each step's weights and controls, the plant's states), not
+        # the last plan, whose past intervals are pinned and say nothing of the run.
+        frame = plant.frame()
+        applied = Solution.from_closed_loop(frame, run.steps, run.grid, m.K, m.KU)
+        title = f"{pf.name}: closed loop, the applied schedule and the plant (dotted)"
+        fig, _ = plot_solution(applied, title=title, closed_loop=frame)
+        save_figure(fig, out / "closed_loop.png")
+    write_text(out / "summary.json", dumps_json(summary) + "\n")  # last: the run finished
+    return summary

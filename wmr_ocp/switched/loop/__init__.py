@@ -1,0 +1,55 @@
+"""The closed loop: shrinking-horizon (or receding-window) MPC of any switched problem.
+
+* :class:`ClosedLoop` (:mod:`~.closed_loop`) with :meth:`~ClosedLoop.step`, and
+  :func:`run_closed_loop` that runs it whole;
+* step policies (:mod:`~.policies`): ``converged``, ``budget``, ``rti``, made by
+  :func:`make_policy`, each with its backends, multiplier hand-over and rescue;
+* plants (:mod:`~.plants`): the :class:`Plant` interface and :class:`VectorFieldPlant`;
+* the run's files as it goes (:mod:`~.logs`).
+"""
+
+from wmr_ocp.switched.loop.closed_loop import (
+    REALIZATIONS,
+    ClosedLoop,
+    ClosedLoopRun,
+    interval_plan,
+    run_closed_loop,
+)
+from wmr_ocp.switched.loop.logs import BASE_COLUMNS, RunLog, step_columns, step_frame
+from wmr_ocp.switched.loop.plants import Plant, VectorFieldPlant
+from wmr_ocp.switched.loop.policies import (
+    BUDGET_OPTIONS,
+    MODES,
+    RTI_OPTIONS,
+    STEP_SOLVES,
+    WARM_STEP_OPTIONS,
+    StepPolicy,
+    StepSolve,
+    check_mode,
+    default_mode,
+    make_policy,
+)
+
+__all__ = [
+    "BASE_COLUMNS",
+    "BUDGET_OPTIONS",
+    "MODES",
+    "REALIZATIONS",
+    "RTI_OPTIONS",
+    "STEP_SOLVES",
+    "WARM_STEP_OPTIONS",
+    "ClosedLoop",
+    "ClosedLoopRun",
+    "Plant",
+    "RunLog",
+    "StepPolicy",
+    "StepSolve",
+    "VectorFieldPlant",
+    "check_mode",
+    "default_mode",
+    "interval_plan",
+    "make_policy",
+    "run_closed_loop",
+    "step_columns",
+    "step_frame",
+]

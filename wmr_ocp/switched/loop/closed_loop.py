@@ -1,0 +1,395 @@
+"""Hybrid MPC in closed loop for any switched problem: a shrinking or receding horizon.
+
+A :class:`ClosedLoop` drives a *plant* (:class:`~wmr_ocp.switched.loop.plants.Plant`) with
+the solutions of a model discretized by the midpoint rule (its intervals can be switched
+off by a Param). The model is built and translated once; :meth:`ClosedLoop.step` runs step
+``j``:
+
+1. calls ``before_step(j, plant, m)`` (a problem's own hook: the robot's patch sensor
+   sets friction Params there) and records the events it reports;
+2. sets the measured state as ``z0`` and switches off the intervals before ``t_j`` (and,
+   with a receding window, those past it); the past intervals' variables are pinned by
+   equal bounds, so the solver drops them and the NLP shrinks without a new translation;
+3. solves: the first plan with a start strategy (:func:`~wmr_ocp.switched.solve.solve`),
+   the later steps by the step policy (:mod:`~wmr_ocp.switched.loop.policies`: converged,
+   budget or real-time iteration, with rescue and replanning);
+4. applies the first active interval to the plant, its mode weights realized by the duty
+   cycle (one sub-interval per mode, ``alpha_k h`` long) or by sum-up rounding carried
+   over the steps.
+
+A failed, limited or non-finite solve does not end the run: the step falls back to the
+last good plan's interval and is flagged. An interrupt ends it: the interrupted solve is
+never applied. With a :class:`~wmr_ocp.switched.loop.logs.RunLog`, ``steps.csv`` and
+``trajectory.csv`` grow as each step finishes, so a stopped run can be read up to where it
+stopped. :func:`run_closed_loop` makes the policy and the log and runs every step.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyomo.environ as pyo
+
+from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.switched.backends.protocol import Backend
+from wmr_ocp.switched.backends.registry import SolverConfig
+from wmr_ocp.switched.backends.result import SolveResult
+from wmr_ocp.switched.loop.logs import RunLog, step_columns
+from wmr_ocp.switched.loop.plants import Plant
+from wmr_ocp.switched.loop.policies import StepPolicy, make_policy
+from wmr_ocp.switched.model import discretization, set_formulation
+from wmr_ocp.switched.model.points import clip_to_bounds
+from wmr_ocp.switched.solve.continuation import DEFAULT_PENALTY_WEIGHTS
+from wmr_ocp.switched.solve.rounding import RunningRounding, duty_cycle_pieces
+from wmr_ocp.switched.solve.starts import DEFAULT_START, StartRecord, parse_start
+
+REALIZATIONS = ("duty_cycle", "sur")
+"""How fractional mode weights reach the plant."""
+
+
+@dataclass
+class ClosedLoopRun:
+    """What a closed loop produced.
+
+    Attributes
+    ----------
+    plant
+        The plant, after the run.
+    steps : list of dict
+        One row per step (the columns of ``steps.csv``).
+    environment : list of (t, event, name)
+        What the ``before_step`` hook reported (a sensor's detections).
+    wall_time_s, initial_plan_s : float
+        The whole run, and the first (cold) step's solve.
+    translations : int
+        Translations the first backend made (1 per structure: no rebuild per step).
+    start_strategy : str
+        The first step's start strategy.
+    starts : list of StartRecord
+        The first step's starts.
+    mode : str
+        How the steps after the first were solved (the policy's mode).
+    grid : tuple of float
+        The model's exact time grid (step ``j`` runs on ``[grid[j], grid[j + 1]]``).
+    """
+
+    plant: object
+    steps: list[dict] = field(default_factory=list)
+    environment: list[tuple[float, str, str]] = field(default_factory=list)
+    wall_time_s: float = 0.0
+    initial_plan_s: float = 0.0
+    translations: int = 0
+    start_strategy: str = ""
+    starts: list[StartRecord] = field(default_factory=list)
+    mode: str = "converged"
+    grid: tuple[float, ...] = ()
+
+    def summary(self) -> dict:
+        """The numbers of the run any problem has (``summary.json``): steps, failed
+        (fallen back), rescued and replanned steps, step times, translations, the first
+        plan's time, strategy and starts. The real-time figures are those of the steps
+        after the first, which may be planned before the plant starts."""
+        rows = self.steps
+        times = np.array([r["solve_time_s"] for r in rows], dtype=float)
+        return {
+            "steps": len(rows),
+            "failed_steps": int(sum(bool(r["fallback"]) for r in rows)),
+            "mode": self.mode,
+            # The converged solves of a real-time policy (those that worked: a failed one
+            # falls back, and is a failed step).
+            "rescued_steps": int(sum(r["solve"] == "rescued" and not r["fallback"] for r in rows)),
+            "replanned_steps": int(
+                sum(r["solve"] == "replanned" and not r["fallback"] for r in rows)
+            ),
+            "wall_time_s": self.wall_time_s,
+            "median_step_s": float(np.median(times)) if len(times) else None,
+            "max_step_s": float(np.max(times)) if len(times) else None,
+            "p95_step_s": float(np.percentile(times[1:], 95)) if len(times) > 1 else None,
+            "steps_after_first_s": float(np.sum(times[1:])),
+            "translations": self.translations,
+            "initial_plan_s": self.initial_plan_s,
+            "start_strategy": self.start_strategy,
+            "starts": [r.to_dict() for r in self.starts],
+        }
+
+
+def interval_plan(m: pyo.Block, j: int) -> tuple[np.ndarray, dict[tuple[str, str], float]]:
+    """Mode weights (in the order of ``m.K``) and controls of interval ``j``."""
+    t = discretization(m).first_points[j]
+    alpha = np.array([pyo.value(m.alpha[k, t]) for k in m.K])
+    return alpha, {(k, c): float(pyo.value(m.u[k, c, t])) for k, c in m.KU}
+
+
+def _pin(v, x: float) -> None:
+    v.setlb(x)
+    v.setub(x)
+    v.set_value(x)
+
+
+class ClosedLoop:
+    """A closed loop of a discretized model and a plant, one step at a time.
+
+    Parameters
+    ----------
+    m
+        A model discretized by the midpoint rule (its intervals can be switched off).
+    plant
+        The plant (:class:`~wmr_ocp.switched.loop.plants.Plant`).
+    policy
+        How each step is solved (:func:`~wmr_ocp.switched.loop.policies.make_policy`).
+    start, seed
+        Start strategy of the first plan (``linear``, ``penalty``, ``multistart:K``).
+    formulation, penalty_weights
+        State equations ``"hard"`` or the penalty continuation (on the first plan; the
+        later steps solve at the last weight).
+    window
+        Receding window of this many intervals (shrinking at the end); None: shrink to T.
+    realization
+        ``"duty_cycle"`` or ``"sur"``.
+    before_step
+        ``before_step(j, plant, m) -> [(t, event, name), ...]``, called before each solve;
+        an event makes a real-time policy replan the step.
+    log
+        Where each step is written as it finishes (:class:`RunLog`), or None.
+    pin_past
+        Pin the past intervals' variables by equal bounds (False: keep them free).
+    """
+
+    def __init__(
+        self,
+        m: pyo.Block,
+        plant: Plant,
+        policy: StepPolicy,
+        *,
+        start=DEFAULT_START,
+        seed: int = 0,
+        formulation: str = "hard",
+        penalty_weights: Sequence[float] = DEFAULT_PENALTY_WEIGHTS,
+        window: int | None = None,
+        realization: str = "duty_cycle",
+        before_step: Callable | None = None,
+        log: RunLog | None = None,
+        pin_past: bool = True,
+    ) -> None:
+        if realization not in REALIZATIONS:
+            raise WmrOcpError(f"realization must be 'duty_cycle' or 'sur', got {realization!r}")
+        if window is not None and (not isinstance(window, int) or window < 1):
+            raise WmrOcpError(f"window must be an integer >= 1 (intervals), got {window!r}")
+        disc = discretization(m)
+        if not disc.switchable:
+            raise WmrOcpError(
+                "the closed loop needs a model discretized by the midpoint rule (its "
+                f"intervals can be switched off), got {disc.scheme!r}"
+            )
+        self.strategy = parse_start(start, seed=seed)
+        if self.strategy.kind == "grid":
+            raise WmrOcpError(
+                "the grid start strategy is for open-loop solves; use linear, penalty or "
+                "multistart:K for the first MPC step"
+            )
+        self.m, self.plant, self.policy, self.log = m, plant, policy, log
+        self.formulation, self.penalty_weights = formulation, tuple(penalty_weights)
+        self.window, self.realization = window, realization
+        self.before_step, self.pin_past = before_step, pin_past
+        self.disc = disc
+        # The exact grid t_j = j T / N: the plant's pieces end on it, so the plant is at
+        # t_j when step j starts, for every N (the points of m.t are the same numbers).
+        self.times = list(disc.grid)
+        self.modes = list(m.K)
+        self.columns = step_columns(self.modes, list(m.KU))
+        self.run = ClosedLoopRun(plant=plant, grid=disc.grid, mode=policy.mode)
+        self.j = 0
+        self._last_good: list | None = None
+        self._rounder = RunningRounding(len(self.modes))
+        first_u = {(k, c): clip_to_bounds(m.u[k, c, disc.first_points[0]], 0.0) for k, c in m.KU}
+        self._fallback = (np.eye(len(self.modes))[-1], first_u)  # the last mode, controls 0
+        set_formulation(m, formulation)
+
+    @property
+    def done(self) -> bool:
+        """Whether every interval has been applied."""
+        return self.j >= self.disc.N
+
+    def _measure(self, j: int) -> None:
+        """The plant's state into the model: ``z0``, the intervals on, the past pinned."""
+        m, times = self.m, self.times
+        z = np.asarray(self.plant.state(), dtype=float)
+        for s, v in zip(m.S, z, strict=True):
+            m.z0[s].set_value(float(v))
+        for i, t in enumerate(times[1:]):
+            on = i >= j and (self.window is None or i < j + self.window)
+            m.interval_on[t].set_value(1.0 if on else 0.0)
+        # The switched-off points carry the measured state (a consistent start).
+        for t in times[: j + 1]:
+            for s, v in zip(m.S, z, strict=True):
+                if self.pin_past:  # bounds first, so the value never lies outside them
+                    _pin(m.z[s, t], float(v))
+                else:
+                    m.z[s, t].set_value(float(v))
+        if self.pin_past:
+            # Exact values (one mode, controls at 0): their rows hold exactly, and the
+            # solver layer checks rows without a free variable instead of solving. Only
+            # the interval that has just passed: the earlier ones stay pinned.
+            for _, _, pts in self.disc.elements[max(j - 1, 0) : j]:
+                for t in pts:
+                    for n, k in enumerate(self.modes):
+                        _pin(m.alpha[k, t], 1.0 if n == 0 else 0.0)
+                    for k, c in m.KU:
+                        _pin(m.u[k, c, t], clip_to_bounds(m.u[k, c, t], 0.0))
+
+    def _solve(self, j: int, events: list) -> tuple[SolveResult, str]:
+        if self._last_good is None:
+            outcome = self.policy.first(
+                self.m, j, self.strategy, self.formulation, self.penalty_weights
+            )
+            if j == 0:
+                self.run.initial_plan_s = outcome.result.wall_time_s
+                self.run.start_strategy = str(self.strategy)
+                self.run.starts = outcome.records
+            return outcome.result, "converged"
+        solved = self.policy.step(self.m, j, bool(events))
+        return solved.result, solved.how
+
+    def step(self) -> dict:
+        """Run the next step; returns its row (the columns of ``steps.csv``)."""
+        if self.done:
+            raise WmrOcpError(f"the closed loop has run all {self.disc.N} steps")
+        j, m = self.j, self.m
+        t_j, t_next = self.times[j], self.times[j + 1]
+        hook = self.before_step
+        events = list(hook(j, self.plant, m) or ()) if hook is not None else []
+        self.run.environment += events
+        self._measure(j)
+        res, how = self._solve(j, events)
+        ok = res.success
+        if ok:
+            self._last_good = [interval_plan(m, i) for i in range(self.disc.N)]
+            alpha, controls = self._last_good[j]
+        elif self._last_good is not None:
+            alpha, controls = self._last_good[j]
+        else:
+            alpha, controls = self._fallback
+        if self.realization == "sur":
+            alpha = self._rounder.step(alpha, t_next - t_j)
+        pieces = [
+            (self.modes[k], a, b, {c: v for (kk, c), v in controls.items() if kk == self.modes[k]})
+            for k, a, b in duty_cycle_pieces(alpha, t_j, t_next)
+        ]
+        self.plant.apply(pieces)
+        row = {
+            "step": j,
+            "t": t_j,
+            "status": res.status,
+            "normalized": res.normalized,
+            "iterations": res.iterations,
+            "solve_time_s": res.wall_time_s,
+            "objective": res.objective,
+            "fallback": not ok,
+            "solve": how,
+            **{f"alpha_{k}": float(a) for k, a in zip(self.modes, alpha, strict=True)},
+            **{f"{c}_{k}": v for (k, c), v in controls.items()},
+        }
+        self.run.steps.append(row)
+        if self.log is not None:
+            self.log.write(self.plant, self.run.steps)
+        self.j += 1
+        return row
+
+    def check_steps(self, steps: int | None) -> int:
+        """The number of steps ``run_steps(steps)`` runs.
+
+        Raises
+        ------
+        WmrOcpError
+            For a count outside 1..(steps left).
+        """
+        left = self.disc.N - self.j
+        n = left if steps is None else steps
+        if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= left:
+            raise WmrOcpError(
+                f"steps must be an integer in 1..{left} (the intervals left), got {steps!r}"
+            )
+        return n
+
+    def run_steps(
+        self, steps: int | None = None, on_step: Callable[[dict], None] | None = None
+    ) -> ClosedLoopRun:
+        """Run ``steps`` steps (all that are left by default) and close the log.
+
+        Raises
+        ------
+        WmrOcpError
+            For a count outside 1..(steps left).
+        """
+        n = self.check_steps(steps)
+        t0 = time.perf_counter()
+        try:
+            for _ in range(n):
+                row = self.step()
+                if on_step is not None:
+                    on_step(row)
+        except BaseException:
+            if self.log is not None:
+                # Stopped between a step's row and its trajectory (an interrupt): both
+                # files end at the last finished step. The interrupt (or fault) is said.
+                self.log.close(self.plant, self.run.steps, quiet=True)
+            raise
+        if self.log is not None:
+            self.log.close(self.plant, self.run.steps)
+        self.run.wall_time_s += time.perf_counter() - t0
+        self.run.translations = self.policy.translations
+        return self.run
+
+
+def run_closed_loop(
+    m: pyo.Block,
+    solver: SolverConfig | Backend,
+    plant: Plant,
+    *,
+    mode: str = "converged",
+    steps: int | None = None,
+    out_dir: str | Path | None = None,
+    on_step: Callable[[dict], None] | None = None,
+    step_options: Callable[[int], dict] | None = None,
+    policy: StepPolicy | None = None,
+    **options,
+) -> ClosedLoopRun:
+    """The whole closed loop of ``m`` against ``plant`` (see the module's text).
+
+    Parameters
+    ----------
+    m
+        A model discretized by the midpoint rule.
+    solver
+        The solver (a configuration, or a backend: its configuration is used).
+    plant
+        The plant.
+    mode
+        The step policy: ``converged``, ``budget`` or ``rti``
+        (:func:`~wmr_ocp.switched.loop.policies.make_policy`).
+    steps
+        Stop after this many steps (all intervals by default).
+    out_dir
+        Where ``steps.csv`` and ``trajectory.csv`` are written as the run goes.
+    on_step
+        Called with each step's row.
+    step_options
+        ``j -> options`` for the solves of step ``j`` (see
+        :class:`~wmr_ocp.switched.loop.policies.StepPolicy`).
+    policy
+        A policy made already (then ``mode`` and ``step_options`` are its own).
+    **options
+        Those of :class:`ClosedLoop` (``start``, ``seed``, ``formulation``,
+        ``penalty_weights``, ``window``, ``realization``, ``before_step``, ``pin_past``).
+    """
+    config = solver if isinstance(solver, SolverConfig) else solver.config
+    policy = policy or make_policy(mode, config, step_options)
+    loop = ClosedLoop(m, plant, policy, **options)
+    loop.check_steps(steps)  # every argument checked before a file is made
+    if out_dir is not None:
+        loop.log = RunLog(out_dir, loop.columns, loop.disc.grid, loop.modes)
+    return loop.run_steps(steps, on_step)

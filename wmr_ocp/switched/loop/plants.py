@@ -1,0 +1,219 @@
+"""Plants of the closed loop: the interface (:class:`Plant`), and a plant that integrates
+a declaration's own vector field (:class:`VectorFieldPlant`).
+
+For a switched problem without a simulator of its own, the closed loop needs something
+to run the plan on: :class:`VectorFieldPlant` integrates ``dz/dt = f_k(z, u_k)`` of the
+active mode ``k`` exactly as declared (adaptive Runge-Kutta, ``scipy.integrate.solve_ivp``),
+one piece of the schedule after the other. It is also the check of a rounded schedule:
+the switched trajectory of a sum-up-rounded plan, without the discretization's error.
+
+The vector field is read from the Pyomo expressions of the declaration, translated once
+into a CasADi function of the state, the mode's controls and the model's Params. A field
+that reads its time argument ``t`` is evaluated at the plant's own time: the plant calls
+``vector_field`` with ``t`` a mutable Pyomo Param (a parameter of the CasADi function,
+set at every evaluation), after checking that this gives the builder's values at the
+points of a small grid. A field that depends on ``t`` in a way a Param cannot stand for
+(an ``if`` on ``t``, ``math.sin(t)``, ``pyo.value(t)``) is refused in one line, since
+evaluating it at one time for every time would integrate another system.
+
+Samples are recorded every ``sample_dt`` (by default ``T / 2000``, so that the log has the
+same size whatever the horizon's scale) and at the end of every piece.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Protocol
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from wmr_ocp import interrupts
+from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.limits import samples_problem
+from wmr_ocp.switched.loop.vftranslate import translate_fields as _translate
+from wmr_ocp.switched.model.declaration import SwitchedOCP
+
+
+class Plant(Protocol):
+    """What a closed loop drives: anything with these four members (the robot's exact
+    hybrid plant is one, :class:`VectorFieldPlant` another).
+
+    Attributes
+    ----------
+    t : float
+        The plant's time.
+    """
+
+    t: float
+
+    def state(self) -> np.ndarray:
+        """The current state, in the declaration's order."""
+        ...
+
+    def apply(self, pieces) -> None:
+        """Run the pieces ``(mode, t0, t1, {control: value})`` one after the other; the
+        first starts at :attr:`t`."""
+        ...
+
+    def frame(self):
+        """The samples so far, a DataFrame with a column ``t`` and the states."""
+        ...
+
+
+SAMPLES_PER_HORIZON = 2000
+"""Samples of the default spacing over the declaration's horizon (``T / 2000``)."""
+
+
+class VectorFieldPlant:
+    """Integrates a declaration's vector field under a schedule of modes and controls.
+
+    Parameters
+    ----------
+    ocp
+        The declaration.
+    z0
+        Initial state (the declaration's by default).
+    rtol, atol
+        Tolerances of the integration.
+    sample_dt
+        Spacing of the recorded samples (the pieces' ends are always recorded); by
+        default ``T / 2000``.
+
+    Raises
+    ------
+    WmrOcpError
+        For a ``sample_dt`` that is not a finite number > 0, or that would log more than
+        :data:`wmr_ocp.limits.MAX_SAMPLES` samples over the horizon.
+    UserCodeError
+        For a vector field that depends on ``t`` in a way the plant cannot evaluate at
+        its own time (and for the errors :func:`~wmr_ocp.switched.model.declaration.build_model`
+        reports).
+    """
+
+    def __init__(
+        self,
+        ocp: SwitchedOCP,
+        z0=None,
+        rtol: float = 1e-9,
+        atol: float = 1e-10,
+        sample_dt: float | None = None,
+    ) -> None:
+        T = float(ocp.T)
+        if sample_dt is None:
+            sample_dt = T / SAMPLES_PER_HORIZON
+            if not sample_dt > 0:  # T of a few denormals
+                raise WmrOcpError(
+                    f"a horizon of T = {T:g} is too short to sample (T / "
+                    f"{SAMPLES_PER_HORIZON} is 0 in floating point); rescale time"
+                )
+        elif not (isinstance(sample_dt, int | float) and 0 < sample_dt < math.inf):
+            raise WmrOcpError(f"sample_dt must be a finite number > 0 [s], got {sample_dt!r}")
+        if problem := samples_problem(T, sample_dt):
+            raise WmrOcpError(f"VectorFieldPlant over the horizon T: {problem}")
+        self._f, self._controls, self._p, self._t_at = _translate(ocp)
+        self.states = tuple(ocp.states)
+        self.modes = tuple(k.name for k in ocp.modes)
+        self.rtol, self.atol, self.sample_dt = rtol, atol, sample_dt
+        self.t = 0.0
+        self.z = np.array(ocp.z0 if z0 is None else z0, dtype=float)
+        if self.z.shape != (len(self.states),):
+            raise WmrOcpError(f"z0 needs {len(self.states)} entries, got {self.z.shape}")
+        self._t = [0.0]
+        self._z = [self.z.copy()]
+        self._mode: list[str | None] = [None]
+
+    def _params(self, t: float) -> np.ndarray:
+        """The Params' values, with the time at ``t`` for a field that reads it."""
+        if self._t_at is not None:
+            self._p[self._t_at] = t
+        return self._p
+
+    def state(self) -> np.ndarray:
+        """The current state, in the declaration's order."""
+        return self.z.copy()
+
+    def apply(self, pieces) -> None:
+        """Run ``(mode, t0, t1, {control: value})`` pieces one after the other."""
+        for mode, t0, t1, controls in pieces:
+            if mode not in self._f:
+                raise WmrOcpError(f"unknown mode {mode!r}; modes: {', '.join(self.modes)}")
+            # The loop's pieces end on the exact grid, so a piece starts where the last
+            # ended; the tolerance is relative to the piece (horizons of any scale).
+            if not t1 > t0 or abs(t0 - self.t) > 1e-9 * (t1 - t0):
+                raise WmrOcpError(f"piece [{t0}, {t1}] does not start at the plant's t = {self.t}")
+            u = np.array([controls.get(c, 0.0) for c in self._controls[mode]], dtype=float)
+            if problem := samples_problem(t1 - t0, self.sample_dt):
+                raise WmrOcpError(f"piece [{t0}, {t1}] of mode {mode}: {problem}")
+            n = max(1, int(np.ceil((t1 - t0) / self.sample_dt)))
+            grid = np.linspace(t0, t1, n + 1)
+            # An overflow ends in a clear line (_Guard), not in numpy's warnings.
+            rhs = _Guard(self, mode, u, t0, t1)
+            with np.errstate(over="ignore", invalid="ignore"):
+                sol = solve_ivp(
+                    rhs,
+                    (t0, t1),
+                    self.z,
+                    t_eval=grid,
+                    rtol=self.rtol,
+                    atol=self.atol,
+                )
+            if not sol.success:
+                why = sol.message
+                if rhs.nonfinite is not None:
+                    why = (
+                        f"the state or the vector field is no longer finite from t = "
+                        f"{rhs.nonfinite:g} (an overflow, or a field that is not defined "
+                        f"there, such as the sqrt of a negative number); {why}"
+                    )
+                raise WmrOcpError(f"integration of mode {mode} on [{t0}, {t1}] failed: {why}")
+            self._t += sol.t[1:].tolist()
+            self._z += [y for y in sol.y.T[1:]]
+            self._mode += [mode] * (len(sol.t) - 1)
+            self.t, self.z = float(t1), sol.y[:, -1].copy()
+
+    def frame(self):
+        """The samples so far: ``t``, the states, and the mode of the piece each ends."""
+        import pandas as pd
+
+        df = pd.DataFrame(np.array(self._z), columns=list(self.states))
+        df.insert(0, "t", self._t)
+        df["mode"] = self._mode
+        return df
+
+
+MAX_EVALUATIONS = 1_000_000
+"""Most evaluations of the vector field in one piece (about a minute): an integration
+that needs more is one whose state overflows slowly, or a horizon far longer than the
+dynamics' time scale (T = 1e9 of an oscillator of period 1)."""
+
+
+class _Guard:
+    """The right-hand side of one piece. It stops an integration that would not end
+    (adaptive steps can creep for hours), notes where the state or the field stopped
+    being finite (the integration then fails: a step is never accepted with them; a
+    trial step may still recover), and reads an interrupt."""
+
+    def __init__(self, plant: VectorFieldPlant, mode: str, u: np.ndarray, t0, t1) -> None:
+        self.plant, self.mode, self.u, self.t0, self.t1 = plant, mode, u, t0, t1
+        self.f = plant._f[mode]
+        self.left = MAX_EVALUATIONS
+        self.nonfinite: float | None = None
+        # CasADi runs Python's signal handlers inside its calls and drops the
+        # KeyboardInterrupt they raise: the interrupt is read from the record instead.
+        self.interrupt = interrupts.solver_call().__enter__()
+
+    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
+        self.left -= 1
+        if self.left < 0:
+            raise WmrOcpError(
+                f"integrating mode {self.mode!r} on [{self.t0:g}, {self.t1:g}]: more than "
+                f"{MAX_EVALUATIONS} evaluations of the vector field (at t = {t:g}): the "
+                "piece is far longer than the dynamics' time scale, or its state overflows "
+                "slowly; rescale time"
+            )
+        dz = np.asarray(self.f(y, self.u, self.plant._params(t)), dtype=float).ravel()
+        if self.nonfinite is None and not (np.isfinite(y).all() and np.isfinite(dz).all()):
+            self.nonfinite = t
+        self.interrupt.check()
+        return dz

@@ -1,0 +1,250 @@
+"""Step policies: how each step of a closed loop is solved, with the backends they own.
+
+The first plan is a cold solve with a start strategy (:func:`~wmr_ocp.switched.solve.solve`)
+by the policy's ``backend``; the steps after it, warm-started from the previous primal-dual
+solution, follow the policy's mode (:data:`MODES`, the command line's ``--mode``):
+
+* ``converged``: every step to convergence (with IPOPT, by a second backend that starts
+  its barrier small, :data:`WARM_STEP_OPTIONS`; a step it fails is rescued by the first);
+* ``budget``: at most :data:`BUDGET_OPTIONS` ``["max_iter"]`` iterations of the solver per
+  step (``ipopt`` or ``sqp``);
+* ``rti``: the real-time iteration, one SQP iteration (one QP) per step
+  (:data:`RTI_OPTIONS`).
+
+A budget or real-time step that ends at its cap is judged by its step (the backend is made
+with ``capped_step``): it must bring the constraint violation down. A step that fails is
+*rescued*: the model and the multipliers are put back, and the first backend solves the
+step from there to convergence. After an environment event (the model changed, so the
+last linearization is of another problem) a real-time step is *replanned*: solved to
+convergence. The policy keeps track of which of its backends holds the latest multipliers
+and hands them to the next one that solves (acados' ``SQP_RTI`` is an option of the same
+solver in the same way).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+
+from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.switched.backends.protocol import Backend
+from wmr_ocp.switched.backends.registry import REGISTRY, SolverConfig, solver_config
+from wmr_ocp.switched.backends.result import SolveResult
+from wmr_ocp.switched.model.points import restore, snapshot
+from wmr_ocp.switched.solve.starts import StartOutcome, StartStrategy, solve
+
+MODES = ("converged", "budget", "rti")
+"""How the steps after the first are solved (see the module's text)."""
+
+WARM_STEP_OPTIONS = {"mu_init": 1e-6}
+"""IPOPT's options for the steps after the first (unless the solver's own set them):
+warm-started next to the solution, the barrier starts small (benchmarks/README.md has
+the measured effect)."""
+
+BUDGET_OPTIONS = {"max_iter": 15}
+"""The solver's options in the ``budget`` mode: at most this many iterations per step."""
+
+RTI_OPTIONS = {"max_iter": 1, "min_iter": 1, "convexify_strategy": "regularize"}
+"""The ``sqp`` solver's options in the ``rti`` mode: exactly one QP per step. CasADi's
+whole-Hessian ``regularize``, not the registry's ``row-shift``, which made the loop worse
+on the robot's case 2 (benchmarks/README.md)."""
+
+STEP_SOLVES = ("converged", "real_time", "rescued", "replanned")
+"""How a step was solved (the ``solve`` column of ``steps.csv``)."""
+
+
+@dataclass
+class StepSolve:
+    """One step's solve.
+
+    Attributes
+    ----------
+    result : SolveResult
+        What the solve gave.
+    how : str
+        One of :data:`STEP_SOLVES`.
+    """
+
+    result: SolveResult
+    how: str
+
+
+def one_off(be: Backend, extra: dict) -> Backend:
+    """A new backend like ``be`` with the ``extra`` options its solver accepts."""
+    cfg = be.config
+    known = {k: v for k, v in extra.items() if k in REGISTRY[cfg.name].options}
+    return replace(cfg, options=cfg.options | known).backend()
+
+
+class StepPolicy:
+    """How the steps of a closed loop are solved (see the module's text).
+
+    Parameters
+    ----------
+    mode
+        One of :data:`MODES` (what the run's summary says).
+    backend
+        The first plan's backend; it also rescues failed steps and replans after events.
+    step_backend
+        The backend of the steps after the first; None: ``backend`` solves them too.
+    real_time
+        The step backend's steps are capped real-time steps (``budget``, ``rti``): they
+        are labelled ``real_time`` and replanned after an environment event.
+    step_options
+        ``j -> options``: other options for the solves of step ``j`` (one-off backends;
+        for example a smaller iteration limit at some steps). The tests force failures so.
+    """
+
+    def __init__(
+        self,
+        mode: str,
+        backend: Backend,
+        step_backend: Backend | None = None,
+        *,
+        real_time: bool = False,
+        step_options: Callable[[int], dict] | None = None,
+    ) -> None:
+        if mode not in MODES:
+            raise WmrOcpError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+        self.mode = mode
+        self.backend = backend
+        self.step_backend = step_backend
+        self.real_time = real_time
+        self.step_options = step_options
+        self._holder: Backend | None = None  # whose multipliers are the latest
+
+    @property
+    def translations(self) -> int:
+        """Translations the first backend made (1 per structure: no rebuild per step)."""
+        return self.backend.translations
+
+    def _options(self, j: int) -> dict:
+        return (self.step_options(j) or {}) if self.step_options is not None else {}
+
+    def _for_step(self, be: Backend, j: int) -> Backend:
+        extra = self._options(j)
+        return one_off(be, extra) if extra else be
+
+    def _hand_over(self, m, be: Backend) -> None:
+        """Give ``be`` the latest multipliers before it solves (unless they are its own)."""
+        if be is self._holder:
+            return
+        holder = self._holder or self.backend
+        be.prepare(m)
+        be.set_multipliers(m, holder.multipliers(m))
+        self._holder = be
+
+    def first(
+        self,
+        m,
+        j: int,
+        strategy: StartStrategy,
+        formulation: str,
+        penalty_weights: Sequence[float],
+    ) -> StartOutcome:
+        """A cold plan with the start strategy (the first step, and any step before which
+        no plan has succeeded yet)."""
+        be = self._for_step(self.backend, j)
+        outcome = solve(m, be, strategy, formulation=formulation, penalty_weights=penalty_weights)
+        self._holder = be
+        return outcome
+
+    def step(self, m, j: int, event: bool) -> StepSolve:
+        """Solve step ``j`` (after a plan exists); ``event``: the model changed since the
+        last step (an environment event)."""
+        if self.step_backend is None:
+            be = self._for_step(self.backend, j)
+            self._hand_over(m, be)
+            return StepSolve(be.solve(m), "converged")
+        if event and self.real_time:  # the last linearization belongs to the old model
+            be = self._for_step(self.backend, j)
+            self._hand_over(m, be)
+            return StepSolve(be.solve(m), "replanned")
+        fast = self._for_step(self.step_backend, j)
+        self._hand_over(m, fast)
+        keep, lam = snapshot(m), fast.multipliers(m)
+        res = fast.solve(m)
+        if res.success:
+            return StepSolve(res, "real_time" if self.real_time else "converged")
+        # Rescue: left to itself, the next step would start from the same stale point
+        # with the newer state, and fail again (case 3 after its patch is detected).
+        restore(m, keep)
+        rescuer = self._for_step(self.backend, j)
+        rescuer.prepare(m)
+        rescuer.set_multipliers(m, lam)
+        rescue = rescuer.solve(m)
+        self._holder = rescuer
+        if not rescue.success:
+            restore(m, keep)
+            fast.set_multipliers(m, lam)
+            self._holder = fast
+        what = "real-time step" if self.real_time else "step"
+        rescue.message = f"{what} failed ({res.message}); rescued: {rescue.message}".strip()
+        return StepSolve(rescue, "rescued")
+
+
+def _step_config(solver: SolverConfig, extra: dict, capped: bool = False) -> SolverConfig:
+    """The configuration of the steps after the first: warm, IPOPT's step options."""
+    opts = solver.options | extra
+    if REGISTRY[solver.name].plugin == "ipopt":
+        opts = WARM_STEP_OPTIONS | opts
+    return replace(solver, options=opts, warm_start=True, capped_step=capped)
+
+
+def make_policy(
+    mode: str, solver: SolverConfig, step_options: Callable[[int], dict] | None = None
+) -> StepPolicy:
+    """The step policy of ``mode`` for a solver.
+
+    Parameters
+    ----------
+    mode
+        One of :data:`MODES`.
+    solver
+        The solver of the first plan (and of the steps, but for ``rti``, whose steps are
+        CasADi's ``sqp``).
+    step_options
+        See :class:`StepPolicy`.
+
+    Raises
+    ------
+    WmrOcpError
+        For an unknown mode, or ``budget`` with a solver whose iteration cap and capped
+        status are not IPOPT's (only ``ipopt`` and ``sqp`` have them).
+    """
+    check_mode(mode, solver)
+    plugin = REGISTRY[solver.name].plugin
+    backend = solver.backend()
+    if mode == "rti":
+        rti = solver_config("sqp", RTI_OPTIONS, warm_start=True, local_files=False)
+        step = replace(rti, capped_step=True).backend()
+        return StepPolicy(mode, backend, step, real_time=True, step_options=step_options)
+    if mode == "budget":
+        step = _step_config(solver, BUDGET_OPTIONS, capped=True).backend()
+        return StepPolicy(mode, backend, step, real_time=True, step_options=step_options)
+    if plugin == "ipopt" and solver.warm_start:
+        step = _step_config(solver, {}).backend()
+        return StepPolicy(mode, backend, step, step_options=step_options)
+    return StepPolicy(mode, backend, step_options=step_options)
+
+
+def check_mode(mode: str, solver: SolverConfig) -> None:
+    """Whether ``mode`` can run with ``solver`` (see :func:`make_policy`).
+
+    Raises
+    ------
+    WmrOcpError
+        For an unknown mode, or ``budget`` with another solver than ``ipopt`` or ``sqp``.
+    """
+    if mode not in MODES:
+        raise WmrOcpError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    # Uno's cap is max_iterations, Fatrop counts one more, the .nl solvers cannot take
+    # multipliers: the budget mode is for the solvers whose cap and status are IPOPT's.
+    if mode == "budget" and REGISTRY[solver.name].plugin not in ("ipopt", "sqpmethod"):
+        raise WmrOcpError(f"the budget mode needs ipopt or sqp as the solver, got {solver.name!r}")
+
+
+def default_mode(solver: SolverConfig) -> str:
+    """The command line's default mode: ``budget`` where the solver has it (``ipopt``,
+    ``sqp``), else ``converged``."""
+    return "budget" if REGISTRY[solver.name].plugin in ("ipopt", "sqpmethod") else "converged"

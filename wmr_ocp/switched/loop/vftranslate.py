@@ -1,0 +1,171 @@
+"""A declaration's vector field as CasADi functions, evaluated at any time.
+
+:class:`~wmr_ocp.switched.loop.plants.VectorFieldPlant` integrates ``dz/dt = f_k(t, z, u_k)``
+with CasADi functions of the state, the mode's controls and the Params. The builder's
+expressions ``m.f[k, s, t]`` hold the field at the grid's points only, with ``t`` a
+number; evaluated at one of them for every time, a field that reads ``t`` would be
+another system (``dz/dt = t`` at ``t = T`` integrates to ``z = T t``).
+
+:func:`translate_fields` therefore calls the user's ``vector_field`` once more per mode
+with ``t`` a mutable Param, which becomes a CasADi parameter the plant sets to its own
+time. It keeps those functions when they give the builder's values at every point of a
+small grid (random states and controls; an autonomous field passes too). Otherwise the
+field reads ``t`` in Python (an ``if`` on it, ``math.sin(t)``, ``pyo.value(t)``): if its
+values do not change along the grid it is autonomous and the grid's last point serves;
+if they do, it is refused in one line, naming the mode and what went wrong.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pyomo.environ as pyo
+
+from wmr_ocp.errors import UserCodeError
+from wmr_ocp.switched.backends.exprdag import ExprGraph
+from wmr_ocp.switched.model import SwitchedOCP, build_model
+from wmr_ocp.switched.model.discretize import discretize
+from wmr_ocp.switched.model.usercode import (
+    exception_text,
+    quiet_pyomo,
+    user_frame,
+    vector_field_values,
+)
+
+CHECK_INTERVALS = 3
+"""Intervals of the grid the field is compared on (its 4 points: 0, T/3, 2T/3, T)."""
+
+CHECK_SAMPLES = 4
+"""Random states and controls it is compared at."""
+
+
+def translate_fields(ocp: SwitchedOCP) -> tuple[dict, dict, np.ndarray, int | None]:
+    """The vector field of each mode as a CasADi function ``f(z, u, p)``.
+
+    Returns
+    -------
+    (functions, controls, p, t_at)
+        ``functions[mode]``; ``controls[mode]``, the names of its controls in the order
+        of ``u``; ``p``, the Params' values; ``t_at``, the entry of ``p`` that is the
+        time (None: no mode reads it).
+
+    Raises
+    ------
+    UserCodeError
+        For a field that changes with ``t`` but cannot be evaluated at any time.
+    """
+    with quiet_pyomo():
+        m = build_model(ocp)
+        discretize(m, CHECK_INTERVALS, "backward_euler")  # z itself is the evaluation state
+        times = list(m.t)
+        t1 = times[-1]
+        m.t_plant = pyo.Param(initialize=float(t1), mutable=True)
+        by_param, param_error = {}, None
+        for k in m.K:
+            try:
+                by_param[k] = vector_field_values(
+                    ocp,
+                    m,
+                    k,
+                    m.t_plant,
+                    {s: m.z[s, t1] for s in m.S},
+                    {c: m.u[k, c, t1] for kk, c in m.KU if kk == k},
+                    context=f"mode {k!r} with t a Pyomo Param",
+                )
+            except UserCodeError as exc:
+                param_error, by_param = exc, {}
+                break
+    controls = {k: [c for kk, c in m.KU if kk == k] for k in m.K}
+    graph = ExprGraph()
+    parts = []  # (mode, time or None for the Param's, z ids, u ids, f ids)
+    for k in m.K:
+        for t in times:
+            z_ids = [graph.add(m.z[s, t]) for s in m.S]
+            u_ids = [graph.add(m.u[k, c, t]) for c in controls[k]]
+            parts.append((k, t, z_ids, u_ids, [graph.add(m.f[k, s, t]) for s in m.S]))
+        if k in by_param:
+            z_ids = [graph.add(m.z[s, t1]) for s in m.S]
+            u_ids = [graph.add(m.u[k, c, t1]) for c in controls[k]]
+            parts.append((k, None, z_ids, u_ids, [graph.add(e) for e in by_param[k]]))
+    x = ca.SX.sym("x", len(graph.variables))
+    p = ca.SX.sym("p", len(graph.parameters))
+    values = graph.build(x, p, [i for part in parts for ids in part[2:] for i in ids])
+    fns, at = {}, 0
+    for n, (k, t, z_ids, u_ids, f_ids) in enumerate(parts):
+        z = values[at : at + len(z_ids)]
+        u = values[at + len(z_ids) : at + len(z_ids) + len(u_ids)] if u_ids else ca.SX(0, 1)
+        at += len(z_ids) + len(u_ids)
+        # Named by number: CasADi takes only identifiers, and a mode's name is the user's.
+        fns[(k, t)] = ca.Function(f"f_{n}", [z, u, p], [values[at : at + len(f_ids)]])
+        at += len(f_ids)
+    p_values = np.array([pyo.value(q) for q in graph.parameters], dtype=float)
+    t_at = next((i for i, q in enumerate(graph.parameters) if q is m.t_plant), None)
+    samples = _samples(ocp, m, controls)
+    if by_param and all(
+        _agree(fns[(k, None)], fns[(k, t)], samples[k], p_values, t_at, t)
+        for k in m.K
+        for t in times
+    ):
+        return {k: fns[(k, None)] for k in m.K}, controls, p_values, t_at
+    for k in m.K:
+        if not all(_agree(fns[(k, t)], fns[(k, t1)], samples[k], p_values) for t in times):
+            raise _time_error(ocp, k, param_error)
+    return {k: fns[(k, t1)] for k in m.K}, controls, p_values, None
+
+
+def _samples(ocp: SwitchedOCP, m, controls: dict) -> dict:
+    """Random states (about z0) and controls (inside their bounds) per mode."""
+    rng = np.random.default_rng(18)
+    z0 = np.asarray(ocp.z0, dtype=float)
+    bounds = dict(ocp.state_bounds or {})
+    out = {}
+    for k in m.K:
+        pts = []
+        for _ in range(CHECK_SAMPLES):
+            z = z0 + (1.0 + np.abs(z0)) * rng.uniform(-0.5, 0.5, z0.size)
+            for i, s in enumerate(ocp.states):
+                lb, ub = bounds.get(s, (None, None))
+                z[i] = np.clip(z[i], -np.inf if lb is None else lb, np.inf if ub is None else ub)
+            u = []
+            for c in controls[k]:
+                lb, ub = m.u[k, c, m.t.last()].bounds
+                lo = lb if lb is not None else (ub - 2.0 if ub is not None else -1.0)
+                hi = ub if ub is not None else lo + 2.0
+                u.append(rng.uniform(lo, hi))
+            pts.append((z, np.array(u, dtype=float)))
+        out[k] = pts
+    return out
+
+
+def _agree(f, g, samples, p, t_at=None, t=None) -> bool:
+    """Whether ``f`` (with the time at ``t``, if ``t_at``) and ``g`` give the same values."""
+    p_f = p.copy()
+    if t_at is not None:
+        p_f[t_at] = t
+    for z, u in samples:
+        a = np.asarray(f(z, u, p_f), dtype=float)
+        b = np.asarray(g(z, u, p), dtype=float)
+        if not np.allclose(a, b, rtol=1e-9, atol=1e-12, equal_nan=True):
+            return False
+    return True
+
+
+def _time_error(ocp: SwitchedOCP, k: str, param_error: UserCodeError | None) -> UserCodeError:
+    """The line that refuses a field that changes with t in a way a Param cannot take."""
+    cause = param_error.__cause__ if param_error is not None else None
+    if cause is not None:
+        where = user_frame(cause)
+        why = f"it raised {exception_text(cause, hint=False)}" + (f" (at {where})" if where else "")
+    elif param_error is not None:  # it returned what is not a value
+        why = str(param_error).split(" with t a Pyomo Param ", 1)[-1]
+    else:
+        why = (
+            "it gives other values than with t a number (it reads the value of t in "
+            "Python, as pyo.value(t) and float(t) do)"
+        )
+    return UserCodeError(
+        f"SwitchedOCP.vector_field: mode {k!r} changes with t, and the closed-loop plant "
+        "cannot evaluate it at its own time: called with t a Pyomo Param (a parameter the "
+        f"plant sets), {why}; write the dependence on t with Pyomo's functions (pyo.sin(t), "
+        "pyo.Expr_if(t <= 1, a, b)), or make the time a state (dtau/dt = 1)"
+    )

@@ -1,0 +1,224 @@
+"""The builder: a :class:`~wmr_ocp.switched.model.declaration.SwitchedOCP` as an ordinary
+continuous-time Pyomo DAE model of the embedded problem (paper III-C).
+
+:func:`build_model` makes
+
+* ``m.t``: a ``ContinuousSet`` on ``[0, T]``;
+* ``m.z[s, t]`` with ``m.dz = DerivativeVar(m.z, wrt=m.t)``, and ``m.zc[s, t]``, the state
+  at which vector fields and costs are evaluated (``m.z`` except under the midpoint rule);
+* ``m.alpha[k, t]`` in [0, 1] with ``m.mode_sum[t]: sum_k alpha = 1``;
+* ``m.u[k, c, t]``: the controls of each mode, with their bounds;
+* ``m.ode[s, t]``: ``dz = sum_k alpha_k f_k(z, u_k)`` (the embedded dynamics (12));
+* ``m.init[s]``: ``z(0) = z0`` with ``m.z0`` a mutable Param;
+* ``m.running[t]``, the embedded integrand of (14); ``m.target_error``, the squared
+  distance of ``z(T)`` to the fixed entries of the target (weighted by ``m.w_terminal``
+  in the cost when the target is soft); ``m.mayer``, the declaration's own
+  ``terminal_cost``; ``m.defect[s, t]``, the state-equation residual of the penalty (26);
+* mutable Params ``m.z_target``, ``m.w_terminal`` and ``m.penalty_weight`` (``c4`` of (26)).
+
+The user may add constraints, change Params or fix variables before
+:func:`~wmr_ocp.switched.model.discretize.discretize` turns it into an NLP.
+"""
+
+from __future__ import annotations
+
+import pyomo.dae as dae
+import pyomo.environ as pyo
+
+from wmr_ocp.errors import UserCodeError
+from wmr_ocp.switched.model.declaration import SwitchedOCP, _clip, fixed_states
+from wmr_ocp.switched.model.usercode import (
+    call_declare,
+    cost_value,
+    keys_hint,
+    quiet_pyomo,
+    time_text,
+    vector_field_values,
+)
+
+LATER_COMPONENTS = (
+    *("f", "rhs", "defect", "ode", "mode_sum", "init", "running", "target_error", "mayer"),
+    *("terminal_con", "obj", "obj_penalty", "interval_on", "dz_disc_eq", "t_plant"),
+)
+"""The components the builder makes after ``declare(m)``, the discretization's and the
+closed-loop plant's: names ``declare`` may not take."""
+
+
+def build_model(ocp: SwitchedOCP) -> pyo.ConcreteModel:
+    """The embedded problem of ``ocp`` as a continuous-time Pyomo DAE model.
+
+    Raises
+    ------
+    UserCodeError
+        If one of the declaration's functions raises, or returns what is not a value
+        (the vector field: not a list of one value per state); the message names the
+        function, the exception and the user's line, and the user's exception is its
+        ``__cause__``.
+    """
+    with quiet_pyomo():
+        return _build(ocp)
+
+
+def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
+    m = pyo.ConcreteModel(name="ESOCP")
+    m.ocp = ocp  # the declaration travels with the model (plain attribute, not a component)
+    m.t = dae.ContinuousSet(bounds=(0.0, float(ocp.T)))
+    m.S = pyo.Set(initialize=list(ocp.states), ordered=True)
+    m.K = pyo.Set(initialize=[k.name for k in ocp.modes], ordered=True)
+    pairs = [(k.name, c) for k in ocp.modes for c in k.controls]
+    bounds = {(k.name, c): b for k in ocp.modes for c, b in k.controls.items()}
+    m.KU = pyo.Set(initialize=pairs, dimen=2, ordered=True)
+
+    sb = dict(ocp.state_bounds or {})
+    z0 = dict(zip(ocp.states, ocp.z0, strict=True))
+    # Every value starts inside its bounds (Pyomo warns, W1002, once per point and
+    # process about one outside them): the states at z0, the controls at 0, clipped.
+    m.z = pyo.Var(
+        m.S,
+        m.t,
+        initialize=lambda m, s, t: _clip(float(z0[s]), sb.get(s)),
+        bounds=lambda m, s, t: sb.get(s, (None, None)),
+    )
+    m.dz = dae.DerivativeVar(m.z, wrt=m.t)
+    # The state at which vector fields and running costs are evaluated: z itself, except
+    # under the midpoint rule, which points it at each interval's midpoint average.
+    m.zc = pyo.Expression(m.S, m.t, rule=lambda m, s, t: m.z[s, t])
+    m.alpha = pyo.Var(m.K, m.t, bounds=(0.0, 1.0), initialize=1.0 / len(ocp.modes))
+    m.u = pyo.Var(
+        m.KU,
+        m.t,
+        bounds=lambda m, k, c, t: bounds[(k, c)],
+        initialize=lambda m, k, c, t: _clip(0.0, bounds[(k, c)]),
+    )
+
+    target = ocp.target if ocp.target is not None else (None,) * len(ocp.states)
+    m.z0 = pyo.Param(m.S, initialize=z0, mutable=True)
+    m.z_target = pyo.Param(
+        m.S,
+        initialize={s: (v or 0.0) for s, v in zip(ocp.states, target, strict=True)},
+        mutable=True,
+    )
+    m.w_terminal = pyo.Param(initialize=float(ocp.terminal_weight), mutable=True)
+    m.penalty_weight = pyo.Param(initialize=1.0, mutable=True, doc="c4 of the penalty (26)")
+    fixed = fixed_states(ocp)
+
+    if ocp.declare is not None:
+        call_declare(ocp.declare, m, LATER_COMPONENTS)
+
+    # One call of the vector field per mode and time point: its entries then share the
+    # subexpressions they have in common (sin(theta), friction laws ...).
+    fields: dict = {}
+    index = {s: i for i, s in enumerate(ocp.states)}
+
+    def f_rule(m, k, s, t):
+        if (k, t) not in fields:
+            fields[(k, t)] = _field_at(m, k, t, t)
+        return fields[(k, t)][index[s]]
+
+    m.f = pyo.Expression(m.K, m.S, m.t, rule=f_rule)
+    m.rhs = pyo.Expression(
+        m.S, m.t, rule=lambda m, s, t: sum(m.alpha[k, t] * m.f[k, s, t] for k in m.K)
+    )
+    m.defect = pyo.Expression(m.S, m.t, rule=lambda m, s, t: m.dz[s, t] - m.rhs[s, t])
+
+    def ode_rule(m, s, t):
+        if t == m.t.first():
+            return pyo.Constraint.Skip
+        return m.dz[s, t] == m.rhs[s, t]
+
+    m.ode = pyo.Constraint(m.S, m.t, rule=ode_rule)
+    m.mode_sum = pyo.Constraint(m.t, rule=lambda m, t: sum(m.alpha[k, t] for k in m.K) == 1.0)
+    m.init = pyo.Constraint(m.S, rule=lambda m, s: m.z[s, m.t.first()] == m.z0[s])
+
+    m.running = pyo.Expression(m.t, rule=lambda m, t: _running_at(m, t, t))
+
+    def terminal_rule(m):
+        tf = m.t.last()
+        return sum((m.z[s, tf] - m.z_target[s]) ** 2 for s in fixed)
+
+    m.target_error = pyo.Expression(rule=terminal_rule)
+    tf = m.t.last()
+    z_T = {s: m.z[s, tf] for s in m.S}
+    m.mayer = pyo.Expression(
+        expr=0.0
+        if ocp.terminal_cost is None
+        else cost_value("terminal_cost", ocp.terminal_cost, "", m, z_T, key_hint=keys_hint(z_T))
+    )
+    if ocp.terminal == "hard":
+        m.terminal_con = pyo.Constraint(
+            fixed, rule=lambda m, s: m.z[s, m.t.last()] == m.z_target[s]
+        )
+    # The builder's components (what the declaration and its key stand for): the disk
+    # cache of translations hashes the text of every other one.
+    m.t.get_discretization_info()["switched_builder_names"] = frozenset(
+        c.local_name for c in m.component_objects(descend_into=False)
+    )
+    return m
+
+
+def _zmap(m, t) -> dict:
+    return {s: m.zc[s, t] for s in m.S}
+
+
+def _umap(m, k, t) -> dict:
+    return {c: m.u[k, c, t] for (kk, c) in m.KU if kk == k}
+
+
+def _field_at(m, k: str, point, time) -> list:
+    """Mode ``k``'s vector field at the model's point ``point`` (its state and controls),
+    the declaration given ``time`` as its ``t``."""
+    return vector_field_values(m.ocp, m, k, time, _zmap(m, point), _umap(m, k, point))
+
+
+def _running_at(m, point, time):
+    """The embedded running cost at ``point``, the declaration given ``time`` as ``t``."""
+    ocp, z = m.ocp, _zmap(m, point)
+    e = 0.0
+    for k in m.K:
+        u = _umap(m, k, point)
+        where, keys = f"mode {k!r} at {time_text(time)}", keys_hint(z, u)
+        f0 = cost_value("running_cost", ocp.running_cost, where, m, k, time, z, u, key_hint=keys)
+        e = e + m.alpha[k, point] * f0
+    if ocp.path_cost is not None:
+        where = f"at {time_text(time)}"
+        e = e + cost_value("path_cost", ocp.path_cost, where, m, time, z, key_hint=keys_hint(z))
+    return e
+
+
+def retime(m: pyo.ConcreteModel, times: dict) -> bool:
+    """Give the declaration's functions another time than the point's own, where a scheme
+    evaluates them elsewhere: the midpoint rule evaluates at ``(z_{j-1} + z_j) / 2``, so
+    its time is ``t_j - h / 2``, not the label ``t_j`` of the point that carries the
+    interval (a field ``dx/dt = t`` would otherwise be integrated to first order only).
+
+    Parameters
+    ----------
+    m
+        A built model.
+    times
+        ``{point: time}``: the time the functions get at each point.
+
+    Returns
+    -------
+    bool
+        True if the vector fields and running costs were rebuilt with these times; False
+        if the declaration indexes its own components by ``t`` (a ``KeyError`` for a
+        time that is not a point of ``m.t``): it then keeps the points' labels.
+    """
+    fields, running = {}, {}
+    try:
+        with quiet_pyomo():
+            for point, time in times.items():
+                for k in m.K:
+                    fields[k, point] = _field_at(m, k, point, time)
+                running[point] = _running_at(m, point, time)
+    except UserCodeError as exc:
+        if isinstance(exc.__cause__, KeyError):
+            return False
+        raise
+    for (k, point), values in fields.items():
+        for s, v in zip(m.S, values, strict=True):
+            m.f[k, s, point].set_value(v)
+    for point, e in running.items():
+        m.running[point].set_value(e)
+    return True

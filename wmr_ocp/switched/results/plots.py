@@ -1,0 +1,101 @@
+"""Figures of any switched problem: a solution, a closed loop. Matplotlib is imported on
+first use, with the Agg backend unless an interactive one is already chosen."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from wmr_ocp.outdir import atomic
+
+
+def pyplot():
+    """``matplotlib.pyplot``, with the Agg backend for files unless a notebook's is set."""
+    import matplotlib
+
+    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
+    """Save a figure atomically (a temporary file, then a rename) and close it."""
+    path = Path(path)
+    try:
+        return atomic(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=path.suffix[1:]))
+    finally:
+        pyplot().close(fig)
+
+
+def _steps(ax, t: np.ndarray, values: np.ndarray, **kw) -> None:
+    """Piecewise-constant values on the intervals of the grid ``t``."""
+    if len(values):
+        ax.step(t, np.append(values, values[-1]), where="post", **kw)
+
+
+def plot_solution(sol, title: str | None = None, closed_loop=None):
+    """States, mode weights (stacked) and controls of a :class:`Solution` against time.
+
+    Parameters
+    ----------
+    sol : Solution
+        The solution (from :meth:`~wmr_ocp.switched.results.solution.Solution.from_model`).
+    title : str, optional
+        Figure title.
+    closed_loop : pandas.DataFrame, optional
+        A closed loop's trajectory (columns ``t`` and the states) drawn over the plan.
+
+    Returns
+    -------
+    (fig, axes)
+    """
+    plt = pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+    ax = axes[0]
+    for s, v in sol.states.items():
+        (line,) = ax.plot(sol.t, v, label=s)
+        if closed_loop is not None and s in closed_loop:
+            ax.plot(closed_loop["t"], closed_loop[s], ":", color=line.get_color())
+    ax.set_ylabel("states")
+    ax.legend(loc="best", fontsize="small", ncol=min(4, len(sol.states)))
+    ax = axes[1]
+    bottom = np.zeros(sol.N)
+    for i, k in enumerate(sol.modes):
+        ax.bar(
+            sol.t[:-1],
+            sol.alpha[:, i],
+            width=np.diff(sol.t),
+            bottom=bottom,
+            align="edge",
+            label=k,
+            alpha=0.85,
+        )
+        bottom = bottom + sol.alpha[:, i]
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("mode weights")
+    ax.legend(loc="upper right", fontsize="small", ncol=min(4, len(sol.modes)))
+    ax = axes[2]
+    for (k, c), v in sol.controls.items():
+        _steps(ax, sol.t, v, label=f"{c} ({k})")
+    ax.set_ylabel("controls")
+    if sol.controls:
+        ax.legend(loc="best", fontsize="small")
+    else:
+        ax.text(
+            0.5,
+            0.5,
+            "no continuous controls",
+            ha="center",
+            va="center",
+            transform=ax.transAxes,
+            color="0.4",
+        )
+        ax.set_yticks([])
+    ax.set_xlabel("t")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig, axes
