@@ -43,7 +43,7 @@ def loop(sc, mode: str, start: str) -> dict:
     run = run_mpc(
         sc,
         solver_config("ipopt", warm_start=True, local_files=False),
-        mode=mode,
+        policy=mode,
         start=start,
         on_step=lambda row: stamps.append(time.perf_counter()),
     )

@@ -22,11 +22,14 @@ import sys
 import time
 from pathlib import Path
 
-from wmr_ocp.switched.backends import solver_config
-from wmr_ocp.switched.files.problemfile import ProblemFile, load_problem
-from wmr_ocp.switched.results.solution import Solution
-from wmr_ocp.switched.solve.continuation import solve_formulation
-from wmr_ocp.switched.solve.resolve import round_and_resolve
+from wmr_ocp.switched import (
+    ProblemFile,
+    Solution,
+    load_problem,
+    round_and_resolve,
+    solve,
+    solver_config,
+)
 
 HERE = Path(__file__).resolve().parent
 
@@ -41,7 +44,7 @@ def run(pf: ProblemFile, backend=None) -> dict:
     backend = backend or solver_config("ipopt", local_files=False).backend()
     t0 = time.perf_counter()
     m = pf.build()
-    relaxed, _ = solve_formulation(m, backend)
+    relaxed = solve(m, backend).result
     t1 = time.perf_counter()
     switched, _, switches = round_and_resolve(m, backend)
     t2 = time.perf_counter()

@@ -12,8 +12,8 @@ import pytest
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.config import MODES
 from wmr_ocp.hilare.mpc import ExactPlant, run_mpc
-from wmr_ocp.switched.loop import BUDGET_OPTIONS
 from wmr_ocp.switched.backends import solver_config
+from wmr_ocp.switched.loop import BUDGET_OPTIONS
 
 from .conftest import MODELS
 
@@ -144,11 +144,11 @@ def test_real_time_iteration_takes_one_qp_per_step_and_is_rescued(case1, tmp_pat
         solver_config("ipopt", warm_start=True),
         steps=STEPS,
         start="linear",
-        mode="rti",
+        policy="rti",
         step_options=lambda j: {"qp_max_iter": 1} if j == 3 else {},
         out_dir=tmp_path,
     )
-    assert run.mode == "rti"
+    assert run.policy == "rti"
     rows = run.steps
     assert rows[0]["normalized"] == "optimal" and rows[0]["iterations"] > 1
     assert rows[0]["solve"] == "converged"
@@ -172,13 +172,13 @@ def test_real_time_step_that_leaves_the_rows_violated_is_rescued(case1):
         solver_config("ipopt", warm_start=True),
         steps=4,
         start="linear",
-        mode="rti",
+        policy="rti",
         step_options=lambda j: {"step_violation": 1e-300} if j == 2 else {},
     )
     assert [r["solve"] for r in run.steps] == ["converged", "real_time", "rescued", "real_time"]
     assert not any(r["fallback"] for r in run.steps)
-    with pytest.raises(WmrOcpError, match="mode must be one of converged, rti, budget"):
-        run_mpc(_short(case1), solver_config("ipopt"), mode="fast")
+    with pytest.raises(WmrOcpError, match="the policy must be one of converged, budget, rti"):
+        run_mpc(_short(case1), solver_config("ipopt"), policy="fast")
 
 
 def test_budget_mode_caps_the_iterations_of_every_step(case1):
@@ -190,7 +190,7 @@ def test_budget_mode_caps_the_iterations_of_every_step(case1):
         solver_config("ipopt", warm_start=True),
         steps=STEPS,
         start="linear",
-        mode="budget",
+        policy="budget",
         step_options=lambda j: {"max_iter": 2} if j == 2 else {},
     )
     rows = run.steps
@@ -200,7 +200,7 @@ def test_budget_mode_caps_the_iterations_of_every_step(case1):
     assert rows[2]["iterations"] == 2 and rows[2]["status"] == "Maximum_Iterations_Exceeded"
     assert rows[2]["normalized"] == "acceptable" and rows[2]["solve"] == "real_time"
     with pytest.raises(WmrOcpError, match="the budget mode needs ipopt or sqp"):
-        run_mpc(_short(case1), solver_config("pounce"), mode="budget")
+        run_mpc(_short(case1), solver_config("pounce"), policy="budget")
 
 
 def test_cli_run_is_real_time_by_default(tmp_path):

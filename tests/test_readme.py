@@ -17,8 +17,19 @@ def _tutorial_blocks() -> list[str]:
     return re.findall(r"```python\n(.*?)```", section, flags=re.S)
 
 
-def test_the_tutorial_has_its_four_parts():
-    assert len(_tutorial_blocks()) == 4
+def test_the_tutorial_has_its_parts():
+    assert len(_tutorial_blocks()) == 5
+
+
+def test_the_tutorial_imports_only_the_front_doors():
+    """The tutorial (and the gallery's script) import the toolkit from ``wmr_ocp.switched``
+    and, for the robot, ``wmr_ocp.hilare``: what a user reads is what the package exports."""
+    texts = [*_tutorial_blocks(), (ROOT / "examples" / "gallery.py").read_text()]
+    texts += [p.read_text() for p in (ROOT / "examples").glob("*.py")]
+    found = set()
+    for text in texts:
+        found |= set(re.findall(r"^\s*(?:from|import) (wmr_ocp[\w.]*)", text, flags=re.M))
+    assert found <= {"wmr_ocp.switched", "wmr_ocp.hilare"}, found
 
 
 @pytest.mark.slow
@@ -38,6 +49,7 @@ def test_tutorial_blocks_run(tmp_path, capsys):
     assert said[1].startswith("Solve_Succeeded")  # 2. the robot around an obstacle
     assert float(said[1].split()[-1]) >= 0.6 - 1e-6  # the path keeps out of the disc
     assert said[2].startswith("SUCCESS") and said[2].endswith("1.0")  # 3. MINLP: bang-bang
-    assert said[3].startswith("15 steps")  # 4. the closed loop
+    assert said[3].startswith("15 steps") and said[3].endswith("budget")  # 4. closed loop
+    assert said[4].startswith("converged real_time")  # 5. one step at a time, one QP each
     for png in ("cart.png", "obstacle.png"):
         assert (tmp_path / png).stat().st_size > 0

@@ -177,7 +177,7 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from wmr_ocp.switched.backends import solver_config
-    from wmr_ocp.switched.loop import check_mode, default_mode
+    from wmr_ocp.switched.loop import check_policy, default_policy
 
     positive_int_flag("--steps", args.steps, " (MPC steps)")
     positive_int_flag("--window", args.window, " (intervals)")
@@ -194,9 +194,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
     solver_flag(args.solver)
     cfg = solver_config(args.solver, warm_start=True)
-    args.mode = args.mode or default_mode(cfg)  # real time where the solver allows it
+    args.mode = args.mode or default_policy(cfg)  # real time where the solver allows it
     try:
-        check_mode(args.mode, cfg)
+        check_policy(args.mode, cfg)
     except WmrOcpError as exc:
         raise WmrOcpError(f"--mode {args.mode}: {exc}") from None
     out = out_dir_flag(args.out, f"out/{sc.name}-run")
@@ -239,7 +239,7 @@ def _run_into(args, sc, cfg, start, out) -> int:
         window=args.window,
         realization=args.realization,
         start=start,
-        mode=args.mode,
+        policy=args.mode,
     )
     bar.close()
     traj, ev = run_tables(run, sc)

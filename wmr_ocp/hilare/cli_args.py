@@ -129,11 +129,13 @@ def build_parser() -> argparse.ArgumentParser:
     """
     parser = Parser(
         prog="wmr-ocp",
-        description="Hybrid optimal control of the Hilare robot by embedding (Pyomo DAE).",
+        description="Hybrid optimal control by embedding (Pyomo DAE) of a switched problem: "
+        "the Hilare robot's scenarios (models/*.toml) or any problem declared in a problem "
+        "file (a .py file with problem() and META, as in examples/).",
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
-    sim = sub.add_parser("simulate", help="open-loop run of the exact hybrid plant")
+    sim = sub.add_parser("simulate", help="open-loop run of the robot's exact hybrid plant")
     sim.add_argument("scenario", help="scenario file, e.g. models/case1.toml")
     sim.add_argument("--mode", choices=MODES, default="pp", help="controlled mode (default pp)")
     sim.add_argument(
@@ -184,7 +186,11 @@ def build_parser() -> argparse.ArgumentParser:
     sol.add_argument("--out", default=None, help="output folder (default out/<scenario>-solve)")
     sol.add_argument("--no-plot", action="store_true", help="skip the figure")
 
-    run = sub.add_parser("run", help="hybrid MPC in closed loop against the exact plant")
+    run = sub.add_parser(
+        "run",
+        help="hybrid MPC in closed loop: a scenario against the robot's exact plant, a "
+        "problem file against its own vector field",
+    )
     run.add_argument(
         "scenario",
         help="scenario file (models/case1.toml), or a problem file (examples/*.py): then the "
@@ -219,7 +225,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--no-plot", action="store_true", help="skip the figures")
 
-    stu = sub.add_parser("study", help="run a study (studies/*.toml), parallel and resumable")
+    stu = sub.add_parser(
+        "study",
+        help="run a study of a scenario or a problem file (studies/*.toml), parallel and resumable",
+    )
     stu.add_argument("study", help="study file, e.g. studies/minlp_vs_embedding.toml")
     stu.add_argument("--out", default=None, help="output folder (default out/<study>)")
     stu.add_argument(

@@ -52,13 +52,13 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
     from tqdm import tqdm
 
     from wmr_ocp.switched.files.commands import problem_plant, run_problem
-    from wmr_ocp.switched.loop import check_mode, default_mode
+    from wmr_ocp.switched.loop import check_policy, default_policy
 
     pf = load_problem(args.scenario)
     cfg = solver_for(args, warm=True)
-    args.mode = args.mode or default_mode(cfg)  # the same rule as for the robot
+    args.mode = args.mode or default_policy(cfg)  # the same rule as for the robot
     try:
-        check_mode(args.mode, cfg)
+        check_policy(args.mode, cfg)
     except WmrOcpError as exc:
         raise WmrOcpError(f"--mode {args.mode}: {exc}") from None
     out = out_dir_flag(args.out, f"out/{Path(args.scenario).stem}-run")
@@ -81,7 +81,7 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
             window=args.window,
             realization=args.realization,
             strategy=start,
-            mode=args.mode,
+            policy=args.mode,
             plot=not args.no_plot,
             on_step=progress,
             plant=plant,

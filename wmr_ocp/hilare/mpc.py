@@ -163,7 +163,7 @@ def run_mpc(
     pin_past: bool = True,
     start: str | StartStrategy = DEFAULT_START,
     seed: int = 0,
-    mode: str = "converged",
+    policy: str = "converged",
 ) -> ClosedLoopRun:
     """Run the shrinking-horizon MPC of scenario ``sc`` against the exact plant.
 
@@ -190,19 +190,19 @@ def run_mpc(
         Give the variables of past intervals equal bounds (a smaller NLP every step).
     start, seed
         Start strategy of the first, cold step; its time is ``initial_plan_s``.
-    mode
-        The step policy (:data:`~wmr_ocp.switched.loop.MODES`): ``converged``,
+    policy
+        The step policy (:data:`~wmr_ocp.switched.loop.POLICIES`): ``converged``,
         ``budget`` or ``rti`` (:mod:`wmr_ocp.switched.loop.policies`).
     """
     if sc.scheme != "midpoint":
         raise WmrOcpError(f"MPC needs the midpoint scheme (interval switching), got {sc.scheme!r}")
-    policy = make_policy(mode, solver, step_options)  # its errors before the build
+    made = make_policy(policy, solver, step_options)  # its errors before the build
     m = build_wmr_model(sc)
     return run_closed_loop(
         m,
         solver,
         ExactPlant(sc),
-        policy=policy,
+        policy=made,
         steps=steps,
         out_dir=out_dir,
         on_step=on_step,

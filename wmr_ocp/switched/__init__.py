@@ -25,8 +25,9 @@ from wmr_ocp.switched.backends import (
     SolveResult,
     solver_config,
 )
+from wmr_ocp.switched.files import ProblemFile, load_problem
 from wmr_ocp.switched.loop import (
-    MODES,
+    POLICIES,
     ClosedLoop,
     ClosedLoopRun,
     Plant,
@@ -70,8 +71,8 @@ __all__ = [
     "DEFAULT_PENALTY_WEIGHTS",
     "DEFAULT_START",
     "MINLP_SOLVERS",
-    "MODES",
     "MODE_DOMAINS",
+    "POLICIES",
     "REGISTRY",
     "SCHEMES",
     "Backend",
@@ -82,6 +83,7 @@ __all__ = [
     "Discretization",
     "Mode",
     "Plant",
+    "ProblemFile",
     "STOResult",
     "Solution",
     "SolveResult",
@@ -98,6 +100,7 @@ __all__ = [
     "discretize",
     "duty_cycle_pieces",
     "initialize_linear",
+    "load_problem",
     "make_policy",
     "max_defect",
     "optimize_switching_times",

@@ -1,7 +1,7 @@
 """A disk cache of translations, so that another process skips translating the same model.
 
-Translating a Pyomo model into CasADi walks every expression in Python (about 0.08 s for
-the robot at N = 80; reading it back takes about 0.03 s). Its result, the CasADi function
+Translating a Pyomo model into CasADi walks every expression in Python; reading the result
+back is faster (benchmarks/README.md). The result, the CasADi function
 ``(x, p) -> (f, g, g_fixed)`` and the names of the variables, parameters and constraints
 in their order, is written to ``$WMR_OCP_CACHE`` (``~/.cache/wmr_ocp`` by default;
 ``WMR_OCP_CACHE=off`` turns the cache off). Every file is safe to delete.

@@ -118,7 +118,7 @@ class CasadiBackend:
         """The NLP for ``nlpsol``. For sqpmethod the Hessian gets a structurally full
         diagonal (a 1e-12 weight on |x|^2, far below the solver's tolerances): CasADi's
         OSQP interface with a regularized Hessian crashed (a double free) on a model
-        whose Hessian lacked diagonal entries (case 3's)."""
+        whose Hessian lacked diagonal entries."""
         f = tr.f
         if self.plugin == "sqpmethod" and tr.x.numel():
             f = f + 1e-12 * ca.sumsqr(tr.x)

@@ -78,11 +78,10 @@ def row_shifted_hessian(nlp: dict, margin: float = 1e-6) -> ca.Function:
 
     CasADi's ``regularize`` shifts the whole Hessian by one Gershgorin bound on its most
     negative eigenvalue; the bilinear ``alpha * u`` terms of an embedded problem make
-    that bound large, and every step is damped (the 1/3 test problem needs ~700 SQP
-    iterations). Shifting only the rows that need it keeps the exact curvature of the
-    rest: on case 1 (N = 80) from a 1 % perturbation of IPOPT's optimum, 100 SQP
-    iterations end 0.0003 above it, against 0.08 with ``regularize``. (CasADi's
-    ``eigen-clip`` and ``eigen-reflect`` abort on these problems.)
+    that bound large, and every step is damped. Shifting only the rows that need it keeps
+    the exact curvature of the rest, and converges in far fewer iterations
+    (benchmarks/README.md). CasADi's ``eigen-clip`` and ``eigen-reflect`` abort on these
+    problems.
     """
     x, p = nlp["x"], nlp["p"]
     lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", nlp["g"].numel())
@@ -135,9 +134,8 @@ def sqp_options(opts: dict, nlp: dict | None = None) -> dict:
 
 DEFAULT_STEP_VIOLATION = float("inf")
 """The largest constraint violation a real-time step may leave (``step_violation``):
-no limit by default. With 1e-2 on the robot (multistart:8 first plan, 80 steps), 2, 7
-and 3 steps of cases 1-3 are rescued, which brings case 2's position error from 1.20
-to 1.12 times the converged loop's, but its 95th-percentile step from 89 to 172 ms."""
+no limit by default, since a limit rescues more steps at the price of the slowest ones
+(benchmarks/README.md)."""
 
 
 def budgeted_step(
@@ -177,13 +175,12 @@ def budgeted_step(
 
 def jit_options() -> tuple[dict, str]:
     """CasADi's options to compile an NLP's functions with the system's C compiler
-    (``-O1``: -O2 and -O3 take minutes on a robot-sized NLP for no measurable gain), and
-    an empty reason; or no options and why not.
+    (``-O1``: -O2 and -O3 take minutes on a large NLP for no measurable gain), and an
+    empty reason; or no options and why not.
 
-    Measured on case 1 (N = 80, IPOPT): the compile takes about 40 s and an iteration
-    gets about 6 % faster, since most of it is IPOPT's and MUMPS's own linear algebra.
-    Worth it for a structure that is solved many times (a long closed loop, a study),
-    not for one solve.
+    The compile takes long and an iteration gets only a little faster, since most of it
+    is IPOPT's and MUMPS's own linear algebra (benchmarks/README.md): worth it for a
+    structure that is solved many times (a long closed loop, a study), not for one solve.
     """
     cc = next((c for c in ("gcc", "clang", "cc") if shutil.which(c)), None)
     if cc is None:

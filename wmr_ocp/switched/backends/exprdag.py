@@ -1,9 +1,9 @@
 """Pyomo expressions as one deduplicated graph, built in CasADi a level at a time.
 
-Building CasADi SX node by node from Python costs one SWIG call per node, 10-20 us each
-(argument conversion, not arithmetic): about 0.3 s of the 0.56 s that translating the
-robot at N = 80 took, and ``ca.cse`` on the result another 0.04-0.08 s. Here the
-expressions are read in two steps instead:
+Building CasADi SX node by node from Python costs one SWIG call per node (argument
+conversion, not arithmetic), and most of a translation's time went there, with ``ca.cse``
+on the result after it (benchmarks/README.md). Here the expressions are read in two steps
+instead:
 
 1. **A walk in pure Python** (:class:`ExprGraph`) gives every distinct value an integer
    id. A node's id is looked up by its operation and its arguments' ids (hash-consing),

@@ -11,13 +11,12 @@ the result) is :class:`~wmr_ocp.switched.backends.casadi_backend.CasadiBackend`'
 Fatrop has no scaling of its own. The objective is scaled as IPOPT's default
 gradient-based scaling does: by ``min(1, nlp_scaling_max_gradient / max|grad f(x0)|)``
 at the start point of the first solve of a structure (kept for the later solves, so that a
-re-solve is the same NLP). It is no cure: on case 1 (N = 80, hard, linear start) Fatrop
-ends at its iteration limit scaled and at an "acceptable" worse local optimum unscaled,
-where IPOPT converges on the very same stage-ordered NLP. Fatrop's Riccati recursion asks
-for a positive definite reduced Hessian stage by stage, more than IPOPT's inertia test:
-its Hessian regularization is ~1e4 (IPOPT's ~0.03), and its steps degrade to gradient
-steps. From IPOPT's solution with ``mu_init = 1e-8, bound_push = bound_frac = 1e-9`` it
-converges (241 iterations, 2.3 ms each, IPOPT 3-4.5 ms).
+re-solve is the same NLP). It is no cure on the robot's problem from a cold start, where
+IPOPT converges on the very same stage-ordered NLP: Fatrop's Riccati recursion asks for a
+positive definite reduced Hessian stage by stage, more than IPOPT's inertia test, so its
+Hessian regularization grows large and its steps degrade to gradient steps. From a
+converged point with a small barrier and bound push it converges, each iteration cheaper
+than IPOPT's (benchmarks/README.md has the figures).
 
 Fatrop does not take multipliers as a start (CasADi's interface passes it the primal point
 only), so a warm start is a primal warm start with a small initial barrier parameter and

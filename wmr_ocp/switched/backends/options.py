@@ -268,7 +268,7 @@ MINDTPY_OPTIONS = {
 }
 
 # CasADi's sqpmethod (casadi wheel): an SQP whose QPs go to OSQP (sparse, and fast enough
-# for a real-time iteration at N = 80: about 10 ms) or to qrqp / qpOASES. The Lagrangian's
+# for a real-time iteration) or to qrqp / qpOASES. The Lagrangian's
 # Hessian of a nonconvex problem is made convex by regularization: OSQP needs a convex QP.
 SQP_OPTIONS = {
     "max_iter": _int(_INT32),

@@ -93,8 +93,8 @@ REGISTRY: dict[str, SolverSpec] = {
             "qpsol": "osqp",
             # CasADi's "regularize" shifts the whole Hessian by a bound on its most
             # negative eigenvalue (the bilinear alpha * u terms make it indefinite),
-            # which damps every step: the 1/3 test problem at N = 20 needs 705
-            # iterations; shifted row by row (casadi_plugins.row_shifted_hessian), 84.
+            # which damps every step; shifted row by row (row_shifted_hessian) it
+            # converges in far fewer iterations (benchmarks/README.md).
             "convexify_strategy": "row-shift",
             "max_iter": 1000,
             "tol_pr": 1e-6,

@@ -10,8 +10,7 @@ The NLP is ``min f(x, p)  s.t.  lbg <= g(x, p) <= ubg,  lbx <= x <= ubx`` where
 
 The expressions are read by :mod:`~wmr_ocp.switched.backends.exprdag`: a walk in pure Python
 into one graph with equal subexpressions merged, then built in CasADi with one call per
-level and operation of that graph (not one per node), about 0.08 s for the robot at
-N = 80 (the node-by-node translation took 0.56 s).
+level and operation of that graph, not one per node (benchmarks/README.md has the times).
 
 A :class:`Translation` remembers the model *structure* it was made for (which constraints
 are active, which variables are fixed, which are discrete); the solver layer translates

@@ -177,13 +177,13 @@ def run_problem(
     window: int | None = None,
     realization: str = "duty_cycle",
     strategy=None,
-    mode: str = "converged",
+    policy: str = "converged",
     plot: bool = True,
     on_step=None,
     plant: VectorFieldPlant | None = None,
 ) -> dict:
     """The closed loop of a problem file against its own vector field (``plant``, by
-    default :func:`problem_plant`), its steps solved by ``mode``'s policy; writes
+    default :func:`problem_plant`), its steps solved by the step ``policy``; writes
     ``steps.csv``, ``trajectory.csv``, ``summary.json`` and ``closed_loop.png``."""
     ocp = pf.declaration()
     plant = problem_plant(pf) if plant is None else plant
@@ -193,7 +193,7 @@ def run_problem(
             m,
             cfg,
             plant,
-            mode=mode,
+            policy=policy,
             steps=steps,
             window=window,
             realization=realization,

@@ -19,21 +19,21 @@ from wmr_ocp.switched.loop.logs import BASE_COLUMNS, RunLog, step_columns, step_
 from wmr_ocp.switched.loop.plants import Plant, VectorFieldPlant
 from wmr_ocp.switched.loop.policies import (
     BUDGET_OPTIONS,
-    MODES,
+    POLICIES,
     RTI_OPTIONS,
     STEP_SOLVES,
     WARM_STEP_OPTIONS,
     StepPolicy,
     StepSolve,
-    check_mode,
-    default_mode,
+    check_policy,
+    default_policy,
     make_policy,
 )
 
 __all__ = [
     "BASE_COLUMNS",
     "BUDGET_OPTIONS",
-    "MODES",
+    "POLICIES",
     "REALIZATIONS",
     "RTI_OPTIONS",
     "STEP_SOLVES",
@@ -45,8 +45,8 @@ __all__ = [
     "StepPolicy",
     "StepSolve",
     "VectorFieldPlant",
-    "check_mode",
-    "default_mode",
+    "check_policy",
+    "default_policy",
     "interval_plan",
     "make_policy",
     "run_closed_loop",

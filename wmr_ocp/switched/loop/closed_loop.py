@@ -71,8 +71,9 @@ class ClosedLoopRun:
         The first step's start strategy.
     starts : list of StartRecord
         The first step's starts.
-    mode : str
-        How the steps after the first were solved (the policy's mode).
+    policy : str
+        How the steps after the first were solved (the step policy's name; ``mode`` in
+        ``summary.json``).
     grid : tuple of float
         The model's exact time grid (step ``j`` runs on ``[grid[j], grid[j + 1]]``).
     """
@@ -85,7 +86,7 @@ class ClosedLoopRun:
     translations: int = 0
     start_strategy: str = ""
     starts: list[StartRecord] = field(default_factory=list)
-    mode: str = "converged"
+    policy: str = "converged"
     grid: tuple[float, ...] = ()
 
     def summary(self) -> dict:
@@ -98,7 +99,7 @@ class ClosedLoopRun:
         return {
             "steps": len(rows),
             "failed_steps": int(sum(bool(r["fallback"]) for r in rows)),
-            "mode": self.mode,
+            "mode": self.policy,
             # The converged solves of a real-time policy (those that worked: a failed one
             # falls back, and is a failed step).
             "rescued_steps": int(sum(r["solve"] == "rescued" and not r["fallback"] for r in rows)),
@@ -201,7 +202,7 @@ class ClosedLoop:
         self.times = list(disc.grid)
         self.modes = list(m.K)
         self.columns = step_columns(self.modes, list(m.KU))
-        self.run = ClosedLoopRun(plant=plant, grid=disc.grid, mode=policy.mode)
+        self.run = ClosedLoopRun(plant=plant, grid=disc.grid, policy=policy.name)
         self.j = 0
         self._last_good: list | None = None
         self._rounder = RunningRounding(len(self.modes))
@@ -350,12 +351,11 @@ def run_closed_loop(
     solver: SolverConfig | Backend,
     plant: Plant,
     *,
-    mode: str = "converged",
+    policy: str | StepPolicy = "converged",
     steps: int | None = None,
     out_dir: str | Path | None = None,
     on_step: Callable[[dict], None] | None = None,
     step_options: Callable[[int], dict] | None = None,
-    policy: StepPolicy | None = None,
     **options,
 ) -> ClosedLoopRun:
     """The whole closed loop of ``m`` against ``plant`` (see the module's text).
@@ -368,9 +368,10 @@ def run_closed_loop(
         The solver (a configuration, or a backend: its configuration is used).
     plant
         The plant.
-    mode
+    policy
         The step policy: ``converged``, ``budget`` or ``rti``
-        (:func:`~wmr_ocp.switched.loop.policies.make_policy`).
+        (:func:`~wmr_ocp.switched.loop.policies.make_policy`), or one made already (then
+        ``step_options`` are its own).
     steps
         Stop after this many steps (all intervals by default).
     out_dir
@@ -380,14 +381,13 @@ def run_closed_loop(
     step_options
         ``j -> options`` for the solves of step ``j`` (see
         :class:`~wmr_ocp.switched.loop.policies.StepPolicy`).
-    policy
-        A policy made already (then ``mode`` and ``step_options`` are its own).
     **options
         Those of :class:`ClosedLoop` (``start``, ``seed``, ``formulation``,
         ``penalty_weights``, ``window``, ``realization``, ``before_step``, ``pin_past``).
     """
     config = solver if isinstance(solver, SolverConfig) else solver.config
-    policy = policy or make_policy(mode, config, step_options)
+    if isinstance(policy, str):
+        policy = make_policy(policy, config, step_options)
     loop = ClosedLoop(m, plant, policy, **options)
     loop.check_steps(steps)  # every argument checked before a file is made
     if out_dir is not None:

@@ -2,7 +2,7 @@
 
 The first plan is a cold solve with a start strategy (:func:`~wmr_ocp.switched.solve.solve`)
 by the policy's ``backend``; the steps after it, warm-started from the previous primal-dual
-solution, follow the policy's mode (:data:`MODES`, the command line's ``--mode``):
+solution, follow the policy (:data:`POLICIES`, the command line's ``--mode``):
 
 * ``converged``: every step to convergence (with IPOPT, by a second backend that starts
   its barrier small, :data:`WARM_STEP_OPTIONS`; a step it fails is rescued by the first);
@@ -33,7 +33,7 @@ from wmr_ocp.switched.backends.result import SolveResult
 from wmr_ocp.switched.model.points import restore, snapshot
 from wmr_ocp.switched.solve.starts import StartOutcome, StartStrategy, solve
 
-MODES = ("converged", "budget", "rti")
+POLICIES = ("converged", "budget", "rti")
 """How the steps after the first are solved (see the module's text)."""
 
 WARM_STEP_OPTIONS = {"mu_init": 1e-6}
@@ -47,7 +47,7 @@ BUDGET_OPTIONS = {"max_iter": 15}
 RTI_OPTIONS = {"max_iter": 1, "min_iter": 1, "convexify_strategy": "regularize"}
 """The ``sqp`` solver's options in the ``rti`` mode: exactly one QP per step. CasADi's
 whole-Hessian ``regularize``, not the registry's ``row-shift``, which made the loop worse
-on the robot's case 2 (benchmarks/README.md)."""
+where a plant leaves the plan (benchmarks/README.md)."""
 
 STEP_SOLVES = ("converged", "real_time", "rescued", "replanned")
 """How a step was solved (the ``solve`` column of ``steps.csv``)."""
@@ -81,8 +81,8 @@ class StepPolicy:
 
     Parameters
     ----------
-    mode
-        One of :data:`MODES` (what the run's summary says).
+    name
+        One of :data:`POLICIES` (the run's summary says it as ``mode``).
     backend
         The first plan's backend; it also rescues failed steps and replans after events.
     step_backend
@@ -97,16 +97,16 @@ class StepPolicy:
 
     def __init__(
         self,
-        mode: str,
+        name: str,
         backend: Backend,
         step_backend: Backend | None = None,
         *,
         real_time: bool = False,
         step_options: Callable[[int], dict] | None = None,
     ) -> None:
-        if mode not in MODES:
-            raise WmrOcpError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-        self.mode = mode
+        if name not in POLICIES:
+            raise WmrOcpError(f"the policy must be one of {', '.join(POLICIES)}, got {name!r}")
+        self.name = name
         self.backend = backend
         self.step_backend = step_backend
         self.real_time = real_time
@@ -167,7 +167,7 @@ class StepPolicy:
         if res.success:
             return StepSolve(res, "real_time" if self.real_time else "converged")
         # Rescue: left to itself, the next step would start from the same stale point
-        # with the newer state, and fail again (case 3 after its patch is detected).
+        # with the newer state, and fail again, step after step.
         restore(m, keep)
         rescuer = self._for_step(self.backend, j)
         rescuer.prepare(m)
@@ -192,14 +192,14 @@ def _step_config(solver: SolverConfig, extra: dict, capped: bool = False) -> Sol
 
 
 def make_policy(
-    mode: str, solver: SolverConfig, step_options: Callable[[int], dict] | None = None
+    name: str, solver: SolverConfig, step_options: Callable[[int], dict] | None = None
 ) -> StepPolicy:
-    """The step policy of ``mode`` for a solver.
+    """The step policy ``name`` for a solver.
 
     Parameters
     ----------
-    mode
-        One of :data:`MODES`.
+    name
+        One of :data:`POLICIES`.
     solver
         The solver of the first plan (and of the steps, but for ``rti``, whose steps are
         CasADi's ``sqp``).
@@ -209,42 +209,43 @@ def make_policy(
     Raises
     ------
     WmrOcpError
-        For an unknown mode, or ``budget`` with a solver whose iteration cap and capped
+        For an unknown policy, or ``budget`` with a solver whose iteration cap and capped
         status are not IPOPT's (only ``ipopt`` and ``sqp`` have them).
     """
-    check_mode(mode, solver)
+    check_policy(name, solver)
     plugin = REGISTRY[solver.name].plugin
     backend = solver.backend()
-    if mode == "rti":
+    if name == "rti":
         rti = solver_config("sqp", RTI_OPTIONS, warm_start=True, local_files=False)
         step = replace(rti, capped_step=True).backend()
-        return StepPolicy(mode, backend, step, real_time=True, step_options=step_options)
-    if mode == "budget":
+        return StepPolicy(name, backend, step, real_time=True, step_options=step_options)
+    if name == "budget":
         step = _step_config(solver, BUDGET_OPTIONS, capped=True).backend()
-        return StepPolicy(mode, backend, step, real_time=True, step_options=step_options)
+        return StepPolicy(name, backend, step, real_time=True, step_options=step_options)
     if plugin == "ipopt" and solver.warm_start:
         step = _step_config(solver, {}).backend()
-        return StepPolicy(mode, backend, step, step_options=step_options)
-    return StepPolicy(mode, backend, step_options=step_options)
+        return StepPolicy(name, backend, step, step_options=step_options)
+    return StepPolicy(name, backend, step_options=step_options)
 
 
-def check_mode(mode: str, solver: SolverConfig) -> None:
-    """Whether ``mode`` can run with ``solver`` (see :func:`make_policy`).
+def check_policy(name: str, solver: SolverConfig) -> None:
+    """Whether the policy ``name`` can run with ``solver`` (see :func:`make_policy`).
 
     Raises
     ------
     WmrOcpError
-        For an unknown mode, or ``budget`` with another solver than ``ipopt`` or ``sqp``.
+        For an unknown policy, or ``budget`` with another solver than ``ipopt`` or
+        ``sqp``.
     """
-    if mode not in MODES:
-        raise WmrOcpError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if name not in POLICIES:
+        raise WmrOcpError(f"the policy must be one of {', '.join(POLICIES)}, got {name!r}")
     # Uno's cap is max_iterations, Fatrop counts one more, the .nl solvers cannot take
     # multipliers: the budget mode is for the solvers whose cap and status are IPOPT's.
-    if mode == "budget" and REGISTRY[solver.name].plugin not in ("ipopt", "sqpmethod"):
+    if name == "budget" and REGISTRY[solver.name].plugin not in ("ipopt", "sqpmethod"):
         raise WmrOcpError(f"the budget mode needs ipopt or sqp as the solver, got {solver.name!r}")
 
 
-def default_mode(solver: SolverConfig) -> str:
-    """The command line's default mode: ``budget`` where the solver has it (``ipopt``,
+def default_policy(solver: SolverConfig) -> str:
+    """The command line's default policy: ``budget`` where the solver has it (``ipopt``,
     ``sqp``), else ``converged``."""
     return "budget" if REGISTRY[solver.name].plugin in ("ipopt", "sqpmethod") else "converged"

@@ -18,6 +18,7 @@ from __future__ import annotations
 import itertools
 
 import pyomo.environ as pyo
+from pyomo.common.config import ConfigBlock, ConfigValue, PositiveInt
 from pyomo.core.base.transformation import Transformation, TransformationFactory
 
 from wmr_ocp.switched.model.builder import retime
@@ -27,11 +28,38 @@ from wmr_ocp.switched.model.builder import retime
     "wmr_ocp.midpoint", doc="Implicit midpoint rule (32) of Yunt et al. on a uniform grid"
 )
 class MidpointTransformation(Transformation):
-    """Discretize a switched-OCP model with the implicit midpoint rule."""
+    """Discretize a switched-OCP model with the implicit midpoint rule.
+
+    Its options (:attr:`CONFIG`, checked as Pyomo DAE's transformations check theirs; an
+    unknown option is an error): ``nfe``, the number of intervals; ``wrt``, the
+    ``ContinuousSet`` (the model's ``t`` by default).
+    """
+
+    CONFIG = ConfigBlock("wmr_ocp.midpoint")
+    CONFIG.declare(
+        "nfe",
+        ConfigValue(
+            default=None,
+            domain=PositiveInt,
+            description="The number of intervals",
+            doc="The number of equal intervals of the grid (required).",
+        ),
+    )
+    CONFIG.declare(
+        "wrt",
+        ConfigValue(
+            default=None,
+            description="The ContinuousSet to discretize",
+            doc="The model's time set (``m.t`` of the builder when not given).",
+        ),
+    )
 
     def _apply_to(self, model, **kwds):
-        wrt = kwds.get("wrt", model.t)
-        nfe = int(kwds["nfe"])
+        config = self.CONFIG(kwds)
+        if config.nfe is None:
+            raise ValueError("wmr_ocp.midpoint needs nfe, the number of intervals (nfe=N)")
+        wrt = model.t if config.wrt is None else config.wrt
+        nfe = int(config.nfe)
         pyo.TransformationFactory("dae.finite_difference").apply_to(
             model, wrt=wrt, nfe=nfe, scheme="BACKWARD"
         )

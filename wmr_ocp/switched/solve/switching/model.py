@@ -8,7 +8,7 @@ What the declaration's functions see: ``z`` and ``u`` are dicts of Pyomo express
 name, as in :func:`~wmr_ocp.switched.model.declaration.build_model`; the model has ``m.S``, ``m.K``,
 ``m.KU``, ``m.t`` (one point label per grid node), ``m.z[s, t]``, ``m.zc[s, t]`` (the
 midpoint average at which the fields are evaluated), ``m.u[k, c, t]`` (the active mode's
-controls), and the Params ``m.z0``, ``m.z_target``, ``m.w_terminal``, ``m.c4``;
+controls), and the Params ``m.z0``, ``m.z_target``, ``m.w_terminal``, ``m.penalty_weight``;
 ``declare(m)`` is called on it. The time ``t`` handed to a function is the physical time
 of the sub-interval's midpoint, where its state ``m.zc`` is (as the midpoint rule of
 ``discretize`` hands it), a Pyomo expression of the durations (``m.field_time[p]``).
@@ -29,7 +29,7 @@ import pyomo.environ as pyo
 from pyomo.core.expr.numvalue import NumericValue
 
 from wmr_ocp.errors import WmrOcpError
-from wmr_ocp.switched.model.declaration import SwitchedOCP
+from wmr_ocp.switched.model.declaration import SwitchedOCP, fixed_states
 from wmr_ocp.switched.results.solution import Solution
 
 
@@ -276,7 +276,9 @@ def build_sto_model(
         mutable=True,
     )
     m.w_terminal = pyo.Param(initialize=float(ocp.terminal_weight), mutable=True)
-    m.c4 = pyo.Param(initialize=1.0, mutable=True, doc="(unused here; declarations may read it)")
+    m.penalty_weight = pyo.Param(
+        initialize=1.0, mutable=True, doc="(unused here, as in the builder)"
+    )
     if ocp.declare is not None:
         try:
             ocp.declare(m)
@@ -324,15 +326,15 @@ def build_sto_model(
     m.ode = pyo.Constraint(list(rows), rule=lambda m, s, *p: rows[(s, *p)] == 0)
     m.init = pyo.Constraint(m.S, rule=lambda m, s: m.z[s, first] == m.z0[s])
     last = labels[-1]
-    fixed = [s for s, v in zip(ocp.states, target, strict=True) if v is not None]
-    m.terminal_cost = pyo.Expression(expr=sum((m.z[s, last] - m.z_target[s]) ** 2 for s in fixed))
+    fixed = fixed_states(ocp)
+    m.target_error = pyo.Expression(expr=sum((m.z[s, last] - m.z_target[s]) ** 2 for s in fixed))
     zT = {s: m.z[s, last] for s in m.S}
     m.mayer = pyo.Expression(expr=0.0 if ocp.terminal_cost is None else ocp.terminal_cost(m, zT))
     if ocp.terminal == "hard":
         m.terminal_con = pyo.Constraint(fixed, rule=lambda m, s: m.z[s, last] == m.z_target[s])
         terminal = 0.0
     else:
-        terminal = m.w_terminal * m.terminal_cost
+        terminal = m.w_terminal * m.target_error
     m.integral = pyo.Expression(expr=sum(terms))
     m.obj = pyo.Objective(expr=terminal + m.mayer + m.integral)
     return m
