@@ -125,20 +125,35 @@ def test_multistart_is_reproducible_from_its_seed_and_keeps_the_best(case1):
     assert a.summary()["start_strategy"] == "multistart:5" and len(a.summary()["starts"]) == 6
 
 
-def test_parallel_multistart_gives_the_serial_records(case1):
+@pytest.mark.parametrize("formulation", ["hard", "penalty"])
+def test_parallel_multistart_gives_the_serial_records(case1, formulation):
+    """The same starts, stages and multipliers whether the starts run one after the other
+    on the model or in worker processes (the two paths once drifted: the parallel one
+    returned its result as its only stage, and no multipliers)."""
     strategy = parse_start("multistart:3", seed=2)
     serial = build_wmr_model(case1, N=6)
-    a = solve(serial, solver_config("ipopt").backend(), strategy=strategy)
+    be_a = solver_config("ipopt", warm_start=True).backend()
+    a = solve(serial, be_a, strategy=strategy, formulation=formulation)
     par = build_wmr_model(case1, N=6)
+    be_b = solver_config("ipopt", warm_start=True).backend()
     b = solve(
         par,
-        solver_config("ipopt").backend(),
+        be_b,
         strategy=strategy,
+        formulation=formulation,
         rebuild=functools.partial(build_wmr_model, case1),
         workers=2,
     )
     assert [r.objective for r in b.records] == pytest.approx([r.objective for r in a.records])
+    assert [r.chosen for r in b.records] == [r.chosen for r in a.records]
     assert pyo.value(par.obj) == pytest.approx(pyo.value(serial.obj), rel=1e-8)
+    assert len(b.stages) == len(a.stages) == (5 if formulation == "penalty" else 1)
+    assert [s.status for s in b.stages] == [s.status for s in a.stages]
+    assert [s.objective for s in b.stages] == pytest.approx([s.objective for s in a.stages])
+    lam_a, lam_b = be_a.multipliers(serial), be_b.multipliers(par)
+    assert lam_a is not None and lam_b is not None
+    for x, y in zip(lam_a, lam_b, strict=True):
+        assert np.allclose(x, y, rtol=1e-5, atol=1e-7)
 
 
 def test_parallel_starts_need_a_rebuild(case1):

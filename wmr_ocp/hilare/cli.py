@@ -21,6 +21,7 @@ from wmr_ocp.errors import ConfigError, FaultError, WmrOcpError
 from wmr_ocp.hilare.cli_args import (
     build_parser,
     finite_flag,
+    mode_flag,
     out_dir_flag,
     positive_int_flag,
     solver_flag,
@@ -177,7 +178,6 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from wmr_ocp.switched.backends import solver_config
-    from wmr_ocp.switched.loop import check_policy, default_policy
 
     positive_int_flag("--steps", args.steps, " (MPC steps)")
     positive_int_flag("--window", args.window, " (intervals)")
@@ -194,11 +194,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
     solver_flag(args.solver)
     cfg = solver_config(args.solver, warm_start=True)
-    args.mode = args.mode or default_policy(cfg)  # real time where the solver allows it
-    try:
-        check_policy(args.mode, cfg)
-    except WmrOcpError as exc:
-        raise WmrOcpError(f"--mode {args.mode}: {exc}") from None
+    args.mode = mode_flag(args.mode, cfg)  # real time where the solver allows it
     out = out_dir_flag(args.out, f"out/{sc.name}-run")
     with output_folder(out, "wmr-ocp run"):
         return _run_into(args, sc, cfg, start, out)

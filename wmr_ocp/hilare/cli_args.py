@@ -53,6 +53,19 @@ def start_flags(args: argparse.Namespace, *, open_loop: bool):
     return strategy
 
 
+def mode_flag(mode: str | None, cfg) -> str:
+    """``--mode`` checked against the solver (the step policy), or its default: ``budget``
+    where the solver has it (``ipopt``, ``sqp``), else ``converged``."""
+    from wmr_ocp.switched.loop import check_policy, default_policy
+
+    mode = mode or default_policy(cfg)
+    try:
+        check_policy(mode, cfg)
+    except WmrOcpError as exc:
+        raise WmrOcpError(f"--mode {mode}: {exc}") from None
+    return mode
+
+
 def solver_flag(text: str) -> None:
     """A registry name or a ``.toml`` file (a missing file is named by the reader)."""
     from wmr_ocp.switched.backends.registry import REGISTRY

@@ -8,8 +8,7 @@ import argparse
 import os
 from pathlib import Path
 
-from wmr_ocp.errors import WmrOcpError
-from wmr_ocp.hilare.cli_args import out_dir_flag, solver_for, start_printer
+from wmr_ocp.hilare.cli_args import mode_flag, out_dir_flag, solver_for, start_printer
 from wmr_ocp.outdir import output_folder
 from wmr_ocp.switched.files.problemfile import load_problem
 
@@ -52,15 +51,9 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
     from tqdm import tqdm
 
     from wmr_ocp.switched.files.commands import problem_plant, run_problem
-    from wmr_ocp.switched.loop import check_policy, default_policy
-
     pf = load_problem(args.scenario)
     cfg = solver_for(args, warm=True)
-    args.mode = args.mode or default_policy(cfg)  # the same rule as for the robot
-    try:
-        check_policy(args.mode, cfg)
-    except WmrOcpError as exc:
-        raise WmrOcpError(f"--mode {args.mode}: {exc}") from None
+    args.mode = mode_flag(args.mode, cfg)  # the same rule as for the robot
     out = out_dir_flag(args.out, f"out/{Path(args.scenario).stem}-run")
     plant = problem_plant(pf)  # a field it cannot evaluate is said before any output
     n = pf.N if args.steps is None else min(args.steps, pf.N)

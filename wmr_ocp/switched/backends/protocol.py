@@ -4,14 +4,15 @@ A backend solves a Pyomo model in place (the solution loaded into its variables)
 returns a :class:`~wmr_ocp.switched.backends.result.SolveResult`. Backends that keep a
 translation per model structure (the CasADi ones) also keep the last multipliers, so that
 a warm start can use them and a caller can take them, put them back or hand them to
-another backend of the same NLP (the closed loop's step policies do). Backends that
+another backend of the same NLP (the closed loop's step policies do); they are
+``Multipliers``, a pair ``(lam_x, lam_g)`` of arrays. Backends that
 write the model out at every solve (.nl files, SCIP, MindtPy) keep nothing:
 :class:`Stateless` gives them the same methods, doing nothing.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, TypeAlias, runtime_checkable
 
 import numpy as np
 import pyomo.environ as pyo
@@ -20,7 +21,7 @@ if TYPE_CHECKING:
     from wmr_ocp.switched.backends.registry import SolverConfig
     from wmr_ocp.switched.backends.result import SolveResult
 
-Multipliers = tuple[np.ndarray, np.ndarray]
+Multipliers: TypeAlias = tuple[np.ndarray, np.ndarray]
 """``(lam_x, lam_g)``: the bound and constraint multipliers of one NLP structure."""
 
 

@@ -23,7 +23,7 @@ same size whatever the horizon's scale) and at the end of every piece.
 from __future__ import annotations
 
 import math
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -35,6 +35,7 @@ from wmr_ocp.switched.loop.vftranslate import translate_fields as _translate
 from wmr_ocp.switched.model.declaration import SwitchedOCP
 
 
+@runtime_checkable
 class Plant(Protocol):
     """What a closed loop drives: anything with these four members (the robot's exact
     hybrid plant is one, :class:`VectorFieldPlant` another).

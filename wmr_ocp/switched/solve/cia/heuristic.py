@@ -63,6 +63,35 @@ def _greedy(alpha: np.ndarray, h: np.ndarray, R: Rules, theta: float) -> np.ndar
     return out
 
 
+def _boundary_moves(idx: np.ndarray, st) -> list[np.ndarray]:
+    """Schedules with one stage boundary moved anywhere within its two stages (emptying
+    one of them merges its neighbours)."""
+    out = []
+    for n in range(1, len(st)):
+        _, a, _ = st[n]  # the boundary at interval a, between stages n - 1 and n
+        for b in range(st[n - 1][1], a + st[n][2] + 1):
+            if b != a:
+                cand = idx.copy()
+                if b > a:
+                    cand[a:b] = st[n - 1][0]
+                else:
+                    cand[b:a] = st[n][0]
+                out.append(cand)
+    return out
+
+
+def _mode_changes(idx: np.ndarray, st, K: int) -> list[np.ndarray]:
+    """Schedules with one stage given another mode."""
+    out = []
+    for _, a, length in st:
+        for k in range(K):
+            if k != idx[a]:
+                cand = idx.copy()
+                cand[a : a + length] = k
+                out.append(cand)
+    return out
+
+
 def _local_search(
     idx: np.ndarray, ah: np.ndarray, h: np.ndarray, R: Rules, deadline: float
 ) -> tuple[np.ndarray, float]:
@@ -74,41 +103,17 @@ def _local_search(
     while improved and time.perf_counter() < deadline:
         improved = False
         st = stages(idx)
-        for n in range(1, len(st)):
-            _, a, _ = st[n]  # the boundary at interval a, between stages n - 1 and n
-            # anywhere within the two stages: emptying one of them merges its neighbours
-            lo, hi = st[n - 1][1], a + st[n][2]
-            for b in range(lo, hi + 1):
-                if b == a:
-                    continue
-                cand = idx.copy()
-                if b > a:
-                    cand[a:b] = st[n - 1][0]
-                else:
-                    cand[b:a] = st[n][0]
+        for moves in (_boundary_moves, lambda i, s: _mode_changes(i, s, R.K)):
+            for cand in moves(idx, st):
+                if time.perf_counter() > deadline:
+                    break
                 if not feasible_indices(cand, R, H):
                     continue
                 d = deviation_of_indices(cand, ah, h)
                 if d < best - 1e-15:
                     idx, best, improved = cand, d, True
                     break
-            if improved or time.perf_counter() > deadline:
-                break
-        if improved:
-            continue
-        for _, a, length in st:
-            for k in range(R.K):
-                if k == idx[a]:
-                    continue
-                cand = idx.copy()
-                cand[a : a + length] = k
-                if not feasible_indices(cand, R, H):
-                    continue
-                d = deviation_of_indices(cand, ah, h)
-                if d < best - 1e-15:
-                    idx, best, improved = cand, d, True
-                    break
-            if improved or time.perf_counter() > deadline:
+            if improved:
                 break
     return idx, best
 

@@ -9,6 +9,7 @@ import numpy as np
 import pyomo.environ as pyo
 
 from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.switched.backends import Backend, SolverConfig, solver_config
 from wmr_ocp.switched.backends.result import SolveResult
 from wmr_ocp.switched.model.discretize import discretization
 from wmr_ocp.switched.results.solution import Solution, count_switches
@@ -16,15 +17,13 @@ from wmr_ocp.switched.solve.cia.model import as_indices
 from wmr_ocp.switched.solve.continuation import solve_formulation
 
 
-def backend_of(solver):
+def backend_of(solver: str | SolverConfig | Backend) -> Backend:
     """A backend from a registry name, a SolverConfig, or a backend (returned as it is)."""
-    if hasattr(solver, "solve"):
-        return solver
-    from wmr_ocp.switched.backends import solver_config
-
     if isinstance(solver, str):
         return solver_config(solver).backend()
-    return solver.backend()  # a SolverConfig
+    if isinstance(solver, SolverConfig):
+        return solver.backend()
+    return solver
 
 
 @dataclass

@@ -1,0 +1,210 @@
+"""The closed loop's step policies without a solver: fallback, rescue, replanning and the
+hand-over of multipliers, with a scripted backend (the tests with real solvers are in
+test_mpc.py and test_generic.py)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from wmr_ocp.switched import (
+    Backend,
+    ClosedLoop,
+    Mode,
+    Plant,
+    SolveResult,
+    StepPolicy,
+    SwitchedOCP,
+    build_model,
+    discretize,
+    initialize_linear,
+    solver_config,
+)
+from wmr_ocp.switched.loop import RunLog
+
+
+class Clock:
+    """The step the loop is at (set by its before_step hook), read by the fakes."""
+
+    def __init__(self, events_at=()) -> None:
+        self.j = 0
+        self.events_at = set(events_at)
+
+    def hook(self, j, plant, m):
+        self.j = j
+        return [(plant.t, "detected", "ice")] if j in self.events_at else []
+
+
+class FakeBackend:
+    """A backend whose solves succeed or fail as scripted, per step of the loop."""
+
+    def __init__(self, name: str, clock: Clock, fail_at=()) -> None:
+        self.config = solver_config("ipopt")
+        self.name = name
+        self.translations = 0
+        self.clock, self.fail_at = clock, set(fail_at)
+        self.solved_at: list[int] = []
+        self.received: list = []  # the multipliers it was handed
+        self._lam: dict[int, tuple] = {}
+
+    def solve(self, model) -> SolveResult:
+        j = self.clock.j
+        self.solved_at.append(j)
+        if j in self.fail_at:
+            return SolveResult(self.name, "Scripted_Failure", "error", message="scripted")
+        self._lam[id(model)] = (np.array([float(j)]), np.array([0.0]))
+        return SolveResult(self.name, "Solve_Succeeded", "optimal", objective=float(j))
+
+    def prepare(self, model) -> None:
+        self.translations = 1
+
+    def multipliers(self, model):
+        return self._lam.get(id(model))
+
+    def set_multipliers(self, model, lam) -> None:
+        self.received.append(lam)
+        if lam is not None:
+            self._lam[id(model)] = lam
+
+    def forget_multipliers(self, model) -> None:
+        self._lam.pop(id(model), None)
+
+
+class FakePlant:
+    """Records the pieces; its state never moves."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+        self.pieces: list = []
+
+    def state(self) -> np.ndarray:
+        return np.zeros(1)
+
+    def apply(self, pieces) -> None:
+        assert pieces[0][1] == self.t
+        self.pieces += pieces
+        self.t = pieces[-1][2]
+
+    def frame(self):
+        return pd.DataFrame({"t": [0.0] + [p[2] for p in self.pieces], "z": 0.0})
+
+
+def _model(N: int = 6):
+    ocp = SwitchedOCP(
+        states=("z",),
+        modes=(Mode("a", {"u": (-1.0, 1.0)}), Mode("b")),
+        vector_field=lambda m, k, t, z, u: [u["u"]] if k == "a" else [-z["z"]],
+        running_cost=lambda m, k, t, z, u: 0.0,
+        path_cost=lambda m, t, z: z["z"] ** 2,
+        z0=(1.0,),
+        T=1.0,
+    )
+    m = build_model(ocp)
+    discretize(m, N)
+    initialize_linear(m)
+    return m
+
+
+def _loop(policy_fail=(), rescue_fail=(), events_at=(), real_time=True, first_fail=()):
+    clock = Clock(events_at)
+    first = FakeBackend("first", clock, fail_at=set(rescue_fail) | set(first_fail))
+    fast = FakeBackend("fast", clock, fail_at=policy_fail)
+    name = "budget" if real_time else "converged"
+    policy = StepPolicy(name, first, fast, real_time=real_time)
+    m = _model()
+    loop = ClosedLoop(m, FakePlant(), policy, start="linear", before_step=clock.hook)
+    return loop, first, fast
+
+
+def test_the_fakes_are_a_backend_and_a_plant():
+    clock = Clock()
+    assert isinstance(FakeBackend("x", clock), Backend)
+    assert isinstance(FakePlant(), Plant)
+    assert isinstance(solver_config("ipopt").backend(), Backend)
+    assert isinstance(solver_config("pounce").backend(), Backend)
+    assert isinstance(solver_config("scip").backend(), Backend)
+
+
+def test_real_time_steps_after_a_converged_first_plan():
+    loop, first, fast = _loop()
+    run = loop.run_steps()
+    assert [r["solve"] for r in run.steps] == ["converged"] + ["real_time"] * 5
+    assert first.solved_at == [0] and fast.solved_at == [1, 2, 3, 4, 5]
+    # The first real-time step gets the first plan's multipliers; later ones keep their own.
+    assert [lam[0][0] for lam in fast.received] == [0.0]
+    assert not any(r["fallback"] for r in run.steps)
+
+
+def test_a_failed_step_is_rescued_and_the_next_one_goes_on_from_the_rescue():
+    loop, first, fast = _loop(policy_fail={2})
+    run = loop.run_steps()
+    rows = run.steps
+    assert rows[2]["solve"] == "rescued" and not rows[2]["fallback"]
+    assert rows[2]["status"] == "Solve_Succeeded"
+    assert first.solved_at == [0, 2]  # the first plan, and the rescue of step 2
+    # The rescuer got the failed step's multipliers (those of the fast step 1), and step 3
+    # starts from the rescue's (step 2's).
+    assert first.received[-1][0][0] == 1.0
+    assert fast.received[-1][0][0] == 2.0
+    assert run.summary()["rescued_steps"] == 1 and run.summary()["failed_steps"] == 0
+
+
+def test_a_step_whose_rescue_fails_falls_back_to_the_last_plan():
+    loop, _first, _fast = _loop(policy_fail={3}, rescue_fail={3})
+    before = None
+    rows = []
+    while not loop.done:
+        if loop.j == 3:
+            before = loop._last_good[3]  # the plan the fallback must apply
+        rows.append(loop.step())
+    assert rows[3]["fallback"] and rows[3]["solve"] == "rescued"
+    assert rows[3]["normalized"] == "error"
+    alpha, controls = before
+    assert [rows[3]["alpha_a"], rows[3]["alpha_b"]] == pytest.approx(alpha.tolist())
+    assert rows[3]["u_a"] == pytest.approx(controls[("a", "u")])
+    # After a failed rescue the fast backend goes on from its own multipliers.
+    assert rows[4]["solve"] == "real_time" and not rows[4]["fallback"]
+    assert loop.run.summary()["failed_steps"] == 1
+
+
+def test_an_environment_event_is_replanned_to_convergence():
+    loop, first, fast = _loop(events_at={3})
+    run = loop.run_steps()
+    assert [r["solve"] for r in run.steps][2:5] == ["real_time", "replanned", "real_time"]
+    assert 3 in first.solved_at and 3 not in fast.solved_at
+    assert first.received[-1][0][0] == 2.0  # the replan starts from the last fast step
+    assert run.environment == [(pytest.approx(0.5), "detected", "ice")]
+    assert run.summary()["replanned_steps"] == 1
+
+
+def test_a_converged_policy_does_not_replan():
+    loop, _first, fast = _loop(events_at={3}, real_time=False)
+    run = loop.run_steps()
+    assert [r["solve"] for r in run.steps] == ["converged"] * 6
+    assert fast.solved_at == [1, 2, 3, 4, 5]
+
+
+def test_a_first_plan_that_fails_applies_the_last_mode_and_is_tried_again():
+    loop, first, fast = _loop(first_fail={0})
+    rows = [loop.step(), loop.step()]
+    assert rows[0]["fallback"] and rows[0]["alpha_b"] == 1.0 and rows[0]["u_a"] == 0.0
+    assert rows[1]["solve"] == "converged" and not rows[1]["fallback"]
+    assert first.solved_at == [0, 1] and fast.solved_at == []  # the start strategy again
+
+
+def test_the_loop_writes_its_rows_as_it_goes(tmp_path):
+    loop, _first, _fast = _loop(policy_fail={2}, rescue_fail={2})
+    loop.log = RunLog(tmp_path, loop.columns, loop.disc.grid, loop.modes)
+    loop.run_steps(4)
+    steps = pd.read_csv(tmp_path / "steps.csv")
+    assert list(steps["solve"]) == ["converged", "real_time", "rescued", "real_time"]
+    assert list(steps["fallback"]) == [False, False, True, False]
+    assert loop.j == 4 and not loop.done
+    loop.log = None  # its files are closed; the rest of the run in memory
+    loop.run_steps()
+    assert loop.done and math.isclose(loop.plant.t, 1.0)
+    with pytest.raises(Exception, match="has run all 6 steps"):
+        loop.step()
