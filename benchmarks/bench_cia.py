@@ -5,13 +5,13 @@ For each problem file (``examples/lotka_volterra_fishing.py`` at its ``META`` N 
 
 1. the relaxed (embedded) problem is solved with IPOPT on the file's grid;
 2. for each switch limit (2, 4, 8, 16, none) the CIA schedule is computed by the branch
-   and bound (:func:`~wmr_ocp.switched.solve.cia.cia_bnb`, with its status, bound and gap) and,
+   and bound (:func:`~wmr_ocp.switched.solving.cia.cia_bnb`, with its status, bound and gap) and,
    for comparison, by the HiGHS MILP with a short time limit;
 3. the schedule's switched cost: the schedule simulated with the relaxed solution's
-   continuous controls (:func:`~wmr_ocp.switched.solve.switching.simulate_schedule`; the
+   continuous controls (:func:`~wmr_ocp.switched.solving.switching.simulate_schedule`; the
    gallery problems have no continuous controls, so this is also the schedule re-solved);
 4. the cost after switching-time optimization
-   (:func:`~wmr_ocp.switched.solve.switching.optimize_switching_times`) of the schedule's
+   (:func:`~wmr_ocp.switched.solving.switching.optimize_switching_times`) of the schedule's
    mode sequence, on a stage grid of ``max(intervals of the stage, ceil(N / stages))``
    sub-intervals with steps of at most ``2 T / N``;
 5. as a check on the grids, the CIA schedule and the STO schedule integrated in
@@ -94,9 +94,9 @@ from scipy.integrate import solve_ivp
 from wmr_ocp.switched.backends import solver_config
 from wmr_ocp.switched.files.problemfile import load_problem
 from wmr_ocp.switched.results.solution import Solution
-from wmr_ocp.switched.solve.cia import CIAConstraints, cia_bnb, cia_milp, evaluate_schedule
-from wmr_ocp.switched.solve.rounding import sum_up_rounding
-from wmr_ocp.switched.solve.switching import (
+from wmr_ocp.switched.solving.cia import CIAConstraints, cia_bnb, cia_milp, evaluate_schedule
+from wmr_ocp.switched.solving.rounding import sum_up_rounding
+from wmr_ocp.switched.solving.switching import (
     optimize_switching_times,
     simulate_schedule,
     stages_from_schedule,

@@ -78,7 +78,7 @@ from wmr_ocp.hilare.controller import build_wmr_model
 from wmr_ocp.switched.backends import solver_config, translate
 from wmr_ocp.switched.model.discretize import discretization
 from wmr_ocp.switched.model.points import interpolate_solution
-from wmr_ocp.switched.solve.continuation import solve_formulation
+from wmr_ocp.switched.solving.continuation import solve_formulation
 
 ROOT = Path(__file__).resolve().parents[1]
 IPOPT = {"print_level": 0, "sb": "yes", "tol": 1e-8, "max_iter": 3000}

@@ -10,7 +10,7 @@ import pytest
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.results.solution import count_switches
-from wmr_ocp.switched.solve.cia import (
+from wmr_ocp.switched.solving.cia import (
     CIAConstraints,
     as_indices,
     cia,
@@ -22,7 +22,7 @@ from wmr_ocp.switched.solve.cia import (
     schedule_violations,
     stages,
 )
-from wmr_ocp.switched.solve.rounding import sum_up_rounding
+from wmr_ocp.switched.solving.rounding import sum_up_rounding
 
 
 def relaxed(rng, N: int, K: int, smooth: bool = False) -> np.ndarray:

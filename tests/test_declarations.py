@@ -13,7 +13,7 @@ from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched import Mode, SwitchedOCP, build_model, discretize, initialize_linear
 from wmr_ocp.switched.backends import solver_config
 from wmr_ocp.switched.model.discretize import discretization
-from wmr_ocp.switched.solve.continuation import solve_formulation
+from wmr_ocp.switched.solving.continuation import solve_formulation
 
 
 def _ok(**changes) -> SwitchedOCP:

@@ -16,7 +16,7 @@ from wmr_ocp.hilare.controller import build_wmr_model, hilare_ocp, metrics
 from wmr_ocp.switched import build_model, discretize, initialize_linear
 from wmr_ocp.switched.backends import solver_config
 from wmr_ocp.switched.model.discretize import discretization
-from wmr_ocp.switched.solve.continuation import solve_formulation
+from wmr_ocp.switched.solving.continuation import solve_formulation
 
 from .conftest import MODELS, one_third
 

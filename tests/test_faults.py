@@ -802,7 +802,7 @@ def _die(*args, **kwargs):
 @pytest.mark.slow
 def test_dead_start_worker_is_one_line_and_exit_1(tmp_path, capsys, monkeypatch):
     """It used to be a BrokenProcessPool traceback."""
-    import wmr_ocp.switched.solve.parallel as parallel_starts
+    import wmr_ocp.switched.solving.starts.parallel as parallel_starts
 
     monkeypatch.setattr(parallel_starts, "_start_worker", _die)
     out = tmp_path / "solve"

@@ -13,7 +13,7 @@ from wmr_ocp.switched.loop.closed_loop import run_closed_loop
 from wmr_ocp.switched.loop.plants import VectorFieldPlant
 from wmr_ocp.switched.results.plots import save_figure
 from wmr_ocp.switched.results.solution import Solution
-from wmr_ocp.switched.solve.starts import solve
+from wmr_ocp.switched.solving.starts import solve
 
 
 def gears() -> SwitchedOCP:

@@ -8,7 +8,7 @@ import shutil
 import pytest
 
 from wmr_ocp.switched.backends import casadi_plugins, solver_config
-from wmr_ocp.switched.solve.continuation import solve_formulation
+from wmr_ocp.switched.solving.continuation import solve_formulation
 
 from .conftest import one_third
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "wmr_ocp"
 
-LAYERS = ("model", "results", "backends", "solve", "loop", "study", "files")
+LAYERS = ("model", "results", "backends", "solving", "loop", "study", "files")
 """The role folders of ``wmr_ocp.switched``, in the direction of their imports."""
 
 SHARED = ("errors", "tomlreader", "interrupts", "pool", "jsonout", "limits", "outdir")

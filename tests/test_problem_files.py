@@ -70,8 +70,37 @@ def test_closed_loop_of_a_problem_file(tmp_path):
     assert s["steps"] == 20 and s["failed_steps"] == 0 and s["translations"] == 1
     assert len(pd.read_csv(out / "steps.csv")) == 20
     assert (out / "closed_loop.png").stat().st_size > 0
-    # The robot's real-time modes are not a problem file's: a clear error, not ignored.
-    assert main([*args, "--quiet", "--mode", "rti"]) == 2
+    # The default step policy with ipopt is the budget one, as for the robot.
+    assert s["mode"] == "budget"
+    assert set(pd.read_csv(out / "steps.csv")["solve"]) <= {"converged", "real_time", "rescued"}
+
+
+@pytest.mark.parametrize("mode", ["budget", "rti", "converged"])
+def test_every_step_policy_runs_a_problem_file(tmp_path, mode):
+    """A problem file has the robot's real-time loop too (issue 19): the policy is generic."""
+    out = tmp_path / mode
+    lv = CATALYST.parent / "lotka_volterra_fishing.py"
+    args = ["run", str(lv), "--steps", "12", "--start", "linear", "--mode", mode]
+    assert main([*args, "--out", str(out), "--quiet", "--no-plot"]) == 0
+    steps = pd.read_csv(out / "steps.csv")
+    assert list(steps.columns)[:9] == [
+        "step", "t", "status", "normalized", "iterations", "solve_time_s", "objective",
+        "fallback", "solve",
+    ]  # fmt: skip
+    assert len(steps) == 12 and not steps["fallback"].any()
+    later = set(steps["solve"][1:])
+    assert later == ({"converged"} if mode == "converged" else {"real_time"})
+    s = json.loads((out / "summary.json").read_text())
+    assert s["mode"] == mode and s["failed_steps"] == 0
+    if mode == "rti":
+        assert steps["iterations"][1:].max() == 1  # one QP per step
+
+
+def test_the_budget_policy_needs_ipopt_or_sqp_for_a_problem_file(tmp_path, capsys):
+    args = ["run", str(CATALYST), "--mode", "budget", "--solver", "pounce"]
+    assert main([*args, "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "--mode budget: the budget mode needs ipopt or sqp" in _one_error(capsys)
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize(

@@ -14,7 +14,7 @@ from wmr_ocp.switched.backends import solver_config, translate
 from wmr_ocp.switched.backends.options import FATROP_OPTIONS
 from wmr_ocp.switched.backends.stages import pyomo_stages, stage_translation
 from wmr_ocp.switched.model.discretize import discretization
-from wmr_ocp.switched.solve.continuation import solve_formulation
+from wmr_ocp.switched.solving.continuation import solve_formulation
 
 from .conftest import ROOT
 from .conftest import one_third as _one_third

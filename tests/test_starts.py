@@ -14,8 +14,8 @@ from wmr_ocp.switched import Mode, SwitchedOCP, build_model, discretize, initial
 from wmr_ocp.switched.backends import solver_config
 from wmr_ocp.switched.model.discretize import discretization
 from wmr_ocp.switched.model.points import interpolate_solution, randomize_controls
-from wmr_ocp.switched.solve.continuation import solve_formulation
-from wmr_ocp.switched.solve.starts import parse_start, solve, start_plan
+from wmr_ocp.switched.solving.continuation import solve_formulation
+from wmr_ocp.switched.solving.starts import parse_start, solve, start_plan
 
 
 def _gears(N: int, T: float = 2.0) -> pyo.ConcreteModel:

@@ -22,7 +22,7 @@ from wmr_ocp.switched import set_mode_domain
 from wmr_ocp.switched.backends import solver_config, structure_signature
 from wmr_ocp.switched.backends.output import bonmin_log_numbers
 from wmr_ocp.switched.model.discretize import discretization
-from wmr_ocp.switched.solve.starts import DEFAULT_START, solve
+from wmr_ocp.switched.solving.starts import DEFAULT_START, solve
 
 from .conftest import MODELS, ROOT
 

@@ -13,9 +13,9 @@ from wmr_ocp.switched import Mode, SwitchedOCP, build_model, discretize, initial
 from wmr_ocp.switched.backends import solver_config
 from wmr_ocp.switched.files.problemfile import load_problem
 from wmr_ocp.switched.results.solution import Solution
-from wmr_ocp.switched.solve.cia import CIAConstraints, cia_bnb
-from wmr_ocp.switched.solve.rounding import sum_up_rounding
-from wmr_ocp.switched.solve.switching import (
+from wmr_ocp.switched.solving.cia import CIAConstraints, cia_bnb
+from wmr_ocp.switched.solving.rounding import sum_up_rounding
+from wmr_ocp.switched.solving.switching import (
     build_sto_model,
     optimize_switching_times,
     simulate_schedule,

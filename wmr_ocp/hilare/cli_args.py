@@ -37,7 +37,7 @@ def workers_flag(value: int | None) -> None:
 
 def start_flags(args: argparse.Namespace, *, open_loop: bool):
     """The parsed ``--start`` and ``--seed``, or an error naming the flag."""
-    from wmr_ocp.switched.solve.starts import parse_start
+    from wmr_ocp.switched.solving.starts import parse_start
 
     if args.seed < 0:
         raise WmrOcpError(f"--seed must be an integer >= 0, got {args.seed}")
@@ -103,7 +103,7 @@ def out_dir_flag(given: str | None, default: str) -> Path:
 
 
 def add_start_arguments(p: argparse.ArgumentParser, parallel: bool) -> None:
-    from wmr_ocp.switched.solve.starts import DEFAULT_START
+    from wmr_ocp.switched.solving.starts import DEFAULT_START
 
     p.add_argument(
         "--start",

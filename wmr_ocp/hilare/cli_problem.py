@@ -51,6 +51,7 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
     from tqdm import tqdm
 
     from wmr_ocp.switched.files.commands import problem_plant, run_problem
+
     pf = load_problem(args.scenario)
     cfg = solver_for(args, warm=True)
     args.mode = mode_flag(args.mode, cfg)  # the same rule as for the robot

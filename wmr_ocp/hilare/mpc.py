@@ -32,7 +32,7 @@ from wmr_ocp.switched.loop import (
     step_columns,
     step_frame,
 )
-from wmr_ocp.switched.solve import DEFAULT_START, StartStrategy
+from wmr_ocp.switched.solving import DEFAULT_START, StartStrategy
 
 STEP_COLUMNS = tuple(
     step_columns(MODES, [(k, f"u{i}") for k in MODES for i in (1, 2) if k[i - 1] == "p"])

@@ -11,7 +11,7 @@ Everything the tutorial uses comes from here::
 
 The package is grouped by role, and imports run one way (``tests/test_layers.py``):
 ``model`` (declaration, builder, discretization) <- ``results`` (the solution object,
-figures) <- ``backends`` (solver registry, translation to CasADi, the solvers) <- ``solve``
+figures) <- ``backends`` (solver registry, translation to CasADi, the solvers) <- ``solving``
 (start strategies, continuation, rounding, CIA, switching times) <- ``loop`` (the closed
 loop, its step policies, plants) <- ``study`` and ``files`` (studies; problem files and
 their commands). Nothing in it imports a particular system.
@@ -51,7 +51,7 @@ from wmr_ocp.switched.model import (
     set_mode_domain,
 )
 from wmr_ocp.switched.results import Solution, plot_solution
-from wmr_ocp.switched.solve import (
+from wmr_ocp.switched.solving import (
     DEFAULT_PENALTY_WEIGHTS,
     DEFAULT_START,
     StartOutcome,
@@ -64,8 +64,8 @@ from wmr_ocp.switched.solve import (
     solve_formulation,
     sum_up_rounding,
 )
-from wmr_ocp.switched.solve.cia import CIAConstraints, CIAResult, cia
-from wmr_ocp.switched.solve.switching import STOResult, optimize_switching_times
+from wmr_ocp.switched.solving.cia import CIAConstraints, CIAResult, cia
+from wmr_ocp.switched.solving.switching import STOResult, optimize_switching_times
 
 __all__ = [
     "DEFAULT_PENALTY_WEIGHTS",

@@ -3,7 +3,7 @@
 from wmr_ocp.hilare.plant.result import EnergyLedger, RegimeEvent, SimulationResult, SurfaceEvent
 from wmr_ocp.hilare.plant.schedule import ControlPlan, Segment, constant, duty_cycle
 from wmr_ocp.hilare.plant.simulator import ROLLING, SLIDING, HybridPlant, PlantOptions, simulate
-from wmr_ocp.switched.solve.rounding import sum_up_rounding
+from wmr_ocp.switched.solving.rounding import sum_up_rounding
 
 __all__ = [
     "ROLLING",

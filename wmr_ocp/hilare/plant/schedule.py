@@ -15,7 +15,7 @@ import numpy as np
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.config import MODES
-from wmr_ocp.switched.solve.rounding import duty_cycle_pieces
+from wmr_ocp.switched.solving.rounding import duty_cycle_pieces
 
 
 @dataclass(frozen=True)
@@ -90,7 +90,7 @@ def duty_cycle(
 
     Interval ``j`` of length ``h`` becomes one segment per mode with ``alpha_k >= min_weight``,
     lasting ``alpha_k h`` (the kept weights are renormalized to sum to 1), in the order
-    pp, pb, bp, bb (:func:`~wmr_ocp.switched.solve.rounding.duty_cycle_pieces`).
+    pp, pb, bp, bb (:func:`~wmr_ocp.switched.solving.rounding.duty_cycle_pieces`).
 
     Parameters
     ----------

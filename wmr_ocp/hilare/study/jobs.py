@@ -35,9 +35,9 @@ from wmr_ocp.switched.backends.registry import solver_config
 from wmr_ocp.switched.backends.result import SolveResult, finite_number
 from wmr_ocp.switched.model.discretize import discretization
 from wmr_ocp.switched.results.solution import bang_bang_fraction
-from wmr_ocp.switched.solve import parse_start, solve
-from wmr_ocp.switched.solve.continuation import solve_formulation
-from wmr_ocp.switched.solve.resolve import round_and_resolve, unfix_modes
+from wmr_ocp.switched.solving import parse_start, solve
+from wmr_ocp.switched.solving.continuation import solve_formulation
+from wmr_ocp.switched.solving.resolve import round_and_resolve, unfix_modes
 from wmr_ocp.switched.study.runner import WRITE_ERROR
 
 RESULT_COLUMNS = (

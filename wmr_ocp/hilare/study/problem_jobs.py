@@ -16,9 +16,9 @@ from wmr_ocp.switched.backends.registry import solver_config
 from wmr_ocp.switched.files.problemfile import build_problem, load_problem
 from wmr_ocp.switched.model.discretize import set_mode_domain
 from wmr_ocp.switched.results.solution import Solution
-from wmr_ocp.switched.solve import parse_start, solve
-from wmr_ocp.switched.solve.continuation import solve_formulation
-from wmr_ocp.switched.solve.resolve import round_and_resolve, unfix_modes
+from wmr_ocp.switched.solving import parse_start, solve
+from wmr_ocp.switched.solving.continuation import solve_formulation
+from wmr_ocp.switched.solving.resolve import round_and_resolve, unfix_modes
 
 
 def _embedded(run, backend=None):

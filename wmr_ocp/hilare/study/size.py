@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from wmr_ocp.hilare.study.spec import MethodSpec, StudySpec
 from wmr_ocp.switched.backends.registry import TIME_LIMIT_OPTION
-from wmr_ocp.switched.solve.starts import parse_start
+from wmr_ocp.switched.solving.starts import parse_start
 
 RUN_S_BASE = 0.5
 """Seconds of every run besides its solves: the model, its translation, the process."""

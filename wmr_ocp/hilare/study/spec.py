@@ -36,7 +36,7 @@ neighbouring problem (initial state moved by ``warm_perturbation``), then the st
 problem from there; with the penalty formulation that second solve is at the last ``c4``
 of the continuation only.
 
-The start strategy (:mod:`wmr_ocp.switched.solve.starts`) applies where an embedded problem is
+The start strategy (:mod:`wmr_ocp.switched.solving.starts`) applies where an embedded problem is
 solved cold: the ``embedded`` method, and the embedded solve that ``duty_cycle`` and
 ``sur`` start from. Every start is recorded in the run's ``starts`` column.
 
@@ -58,7 +58,7 @@ from wmr_ocp.hilare.config import SCHEMES, STATE_NAMES, Scenario, load_scenario
 from wmr_ocp.limits import intervals_problem
 from wmr_ocp.switched.backends.registry import MINLP_SOLVERS, REGISTRY, solver_config
 from wmr_ocp.switched.files.problemfile import ProblemFile, load_problem
-from wmr_ocp.switched.solve.starts import DEFAULT_START, parse_start
+from wmr_ocp.switched.solving.starts import DEFAULT_START, parse_start
 from wmr_ocp.tomlreader import Table, read_toml
 
 METHOD_FORMULATIONS = ("embedded", "minlp", "duty_cycle", "sur")

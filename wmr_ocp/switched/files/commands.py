@@ -26,7 +26,7 @@ from wmr_ocp.switched.files.problemfile import ProblemFile, build_problem
 from wmr_ocp.switched.loop import VectorFieldPlant, run_closed_loop
 from wmr_ocp.switched.model import discretization, set_mode_domain, target_error
 from wmr_ocp.switched.results import Solution, plot_solution, save_figure
-from wmr_ocp.switched.solve import (
+from wmr_ocp.switched.solving import (
     DEFAULT_PENALTY_WEIGHTS,
     StartRecord,
     StartStrategy,

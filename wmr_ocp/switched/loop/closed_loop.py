@@ -10,7 +10,7 @@ off by a Param). The model is built and translated once; :meth:`ClosedLoop.step`
 2. sets the measured state as ``z0`` and switches off the intervals before ``t_j`` (and,
    with a receding window, those past it); the past intervals' variables are pinned by
    equal bounds, so the solver drops them and the NLP shrinks without a new translation;
-3. solves: the first plan with a start strategy (:func:`~wmr_ocp.switched.solve.solve`),
+3. solves: the first plan with a start strategy (:func:`~wmr_ocp.switched.solving.solve`),
    the later steps by the step policy (:mod:`~wmr_ocp.switched.loop.policies`: converged,
    budget or real-time iteration, with rescue and replanning);
 4. applies the first active interval to the plant, its mode weights realized by the duty
@@ -43,9 +43,9 @@ from wmr_ocp.switched.loop.plants import Plant
 from wmr_ocp.switched.loop.policies import StepPolicy, make_policy
 from wmr_ocp.switched.model import discretization, set_formulation
 from wmr_ocp.switched.model.points import clip_to_bounds
-from wmr_ocp.switched.solve.continuation import DEFAULT_PENALTY_WEIGHTS
-from wmr_ocp.switched.solve.rounding import RunningRounding, duty_cycle_pieces
-from wmr_ocp.switched.solve.starts import DEFAULT_START, StartRecord, parse_start
+from wmr_ocp.switched.solving.continuation import DEFAULT_PENALTY_WEIGHTS
+from wmr_ocp.switched.solving.rounding import RunningRounding, duty_cycle_pieces
+from wmr_ocp.switched.solving.starts import DEFAULT_START, StartRecord, parse_start
 
 REALIZATIONS = ("duty_cycle", "sur")
 """How fractional mode weights reach the plant."""

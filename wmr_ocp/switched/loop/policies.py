@@ -1,6 +1,6 @@
 """Step policies: how each step of a closed loop is solved, with the backends they own.
 
-The first plan is a cold solve with a start strategy (:func:`~wmr_ocp.switched.solve.solve`)
+The first plan is a cold solve with a start strategy (:func:`~wmr_ocp.switched.solving.solve`)
 by the policy's ``backend``; the steps after it, warm-started from the previous primal-dual
 solution, follow the policy (:data:`POLICIES`, the command line's ``--mode``):
 
@@ -31,7 +31,7 @@ from wmr_ocp.switched.backends.protocol import Backend
 from wmr_ocp.switched.backends.registry import REGISTRY, SolverConfig, solver_config
 from wmr_ocp.switched.backends.result import SolveResult
 from wmr_ocp.switched.model.points import restore, snapshot
-from wmr_ocp.switched.solve.starts import StartOutcome, StartStrategy, solve
+from wmr_ocp.switched.solving.starts import StartOutcome, StartStrategy, solve
 
 POLICIES = ("converged", "budget", "rti")
 """How the steps after the first are solved (see the module's text)."""

@@ -1,7 +1,7 @@
 """Points of a model: take, put back, move between builds, draw at random, refine.
 
 Plain functions on the values of a discretized model's variables, used by the start
-strategies (:mod:`wmr_ocp.switched.solve.starts`) and the closed loop.
+strategies (:mod:`wmr_ocp.switched.solving.starts`) and the closed loop.
 """
 
 from __future__ import annotations

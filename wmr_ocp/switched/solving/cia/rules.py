@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wmr_ocp.errors import WmrOcpError
-from wmr_ocp.switched.solve.cia.model import CIAConstraints, as_indices, stages
+from wmr_ocp.switched.solving.cia.model import CIAConstraints, as_indices, stages
 
 
 @dataclass(frozen=True, eq=False)

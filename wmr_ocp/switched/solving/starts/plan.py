@@ -1,5 +1,5 @@
 """Start strategies as data: their names, parsed; the list of starts of each; the record
-of a start and the outcome of a strategy (see :mod:`wmr_ocp.switched.solve.starts`)."""
+of a start and the outcome of a strategy (see :mod:`wmr_ocp.switched.solving.starts`)."""
 
 from __future__ import annotations
 
@@ -126,7 +126,7 @@ class StartRecord:
 
 @dataclass
 class StartOutcome:
-    """What :func:`~wmr_ocp.switched.solve.solve` did.
+    """What :func:`~wmr_ocp.switched.solving.solve` did.
 
     Attributes
     ----------

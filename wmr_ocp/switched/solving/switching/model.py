@@ -2,7 +2,7 @@
 
 One node label per point of the stage grid, each stage on its own normalized time with
 its duration ``m.d[s]`` as a variable, the implicit midpoint rule per sub-interval (see
-:mod:`wmr_ocp.switched.solve.switching`).
+:mod:`wmr_ocp.switched.solving.switching`).
 
 What the declaration's functions see: ``z`` and ``u`` are dicts of Pyomo expressions by
 name, as in :func:`~wmr_ocp.switched.model.declaration.build_model`; the model has ``m.S``, ``m.K``,

@@ -8,8 +8,8 @@ from wmr_ocp.switched.backends.protocol import Backend
 from wmr_ocp.switched.backends.result import SolveResult
 from wmr_ocp.switched.model import discretization
 from wmr_ocp.switched.results.solution import Solution, count_switches
-from wmr_ocp.switched.solve.continuation import solve_formulation
-from wmr_ocp.switched.solve.rounding import sum_up_rounding
+from wmr_ocp.switched.solving.continuation import solve_formulation
+from wmr_ocp.switched.solving.rounding import sum_up_rounding
 
 
 def round_and_resolve(

@@ -13,8 +13,8 @@ from wmr_ocp.switched.backends import Backend, SolverConfig, solver_config
 from wmr_ocp.switched.backends.result import SolveResult
 from wmr_ocp.switched.model.discretize import discretization
 from wmr_ocp.switched.results.solution import Solution, count_switches
-from wmr_ocp.switched.solve.cia.model import as_indices
-from wmr_ocp.switched.solve.continuation import solve_formulation
+from wmr_ocp.switched.solving.cia.model import as_indices
+from wmr_ocp.switched.solving.continuation import solve_formulation
 
 
 def backend_of(solver: str | SolverConfig | Backend) -> Backend:
@@ -68,7 +68,7 @@ def simulate_schedule(
     """Solve a discretized model with its mode weights fixed to a binary schedule.
 
     The weights are fixed on every point of each interval (as
-    :func:`~wmr_ocp.switched.solve.continuation.round_and_resolve` does); with ``controls`` (for
+    :func:`~wmr_ocp.switched.solving.continuation.round_and_resolve` does); with ``controls`` (for
     example ``Solution.controls`` of the relaxed solution) the continuous controls are
     fixed too, and the solve only integrates the state equations: the switched cost of
     the schedule simulated with those controls. Without them the controls are optimized

@@ -9,13 +9,13 @@ import time
 
 import numpy as np
 
-from wmr_ocp.switched.solve.cia.model import (
+from wmr_ocp.switched.solving.cia.model import (
     CIAConstraints,
     check_weights,
     deviation_of_indices,
     stages,
 )
-from wmr_ocp.switched.solve.cia.rules import Rules, feasible_indices, make_rules
+from wmr_ocp.switched.solving.cia.rules import Rules, feasible_indices, make_rules
 
 
 def _greedy(alpha: np.ndarray, h: np.ndarray, R: Rules, theta: float) -> np.ndarray | None:

@@ -46,10 +46,10 @@ from wmr_ocp.switched.backends.protocol import Backend
 from wmr_ocp.switched.backends.registry import SolverConfig
 from wmr_ocp.switched.backends.result import SolveResult
 from wmr_ocp.switched.model import set_formulation
-from wmr_ocp.switched.solve.continuation import DEFAULT_PENALTY_WEIGHTS
-from wmr_ocp.switched.solve.starts.grid import run_grid
-from wmr_ocp.switched.solve.starts.parallel import run_parallel
-from wmr_ocp.switched.solve.starts.plan import (
+from wmr_ocp.switched.solving.continuation import DEFAULT_PENALTY_WEIGHTS
+from wmr_ocp.switched.solving.starts.grid import run_grid
+from wmr_ocp.switched.solving.starts.parallel import run_parallel
+from wmr_ocp.switched.solving.starts.plan import (
     DEFAULT_START,
     MAX_STARTS,
     START_KINDS,
@@ -59,7 +59,7 @@ from wmr_ocp.switched.solve.starts.plan import (
     parse_start,
     start_plan,
 )
-from wmr_ocp.switched.solve.starts.serial import restart, run_serial
+from wmr_ocp.switched.solving.starts.serial import restart, run_serial
 
 __all__ = [
     "DEFAULT_START",

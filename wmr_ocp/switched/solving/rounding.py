@@ -9,9 +9,9 @@ problem:
   lasting ``alpha_k h`` (paper III-E);
 * :class:`RunningRounding` is sum-up rounding carried over the steps of a closed loop.
 
-:func:`~wmr_ocp.switched.solve.resolve.round_and_resolve` rounds a solved model's weights
+:func:`~wmr_ocp.switched.solving.resolve.round_and_resolve` rounds a solved model's weights
 and solves again what is left free; combinatorial integral approximation, with switch
-limits and dwell times, is :mod:`wmr_ocp.switched.solve.cia`.
+limits and dwell times, is :mod:`wmr_ocp.switched.solving.cia`.
 """
 
 from __future__ import annotations

@@ -9,8 +9,8 @@ from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.backends.protocol import Backend
 from wmr_ocp.switched.model import discretization
 from wmr_ocp.switched.model.points import interpolate_solution
-from wmr_ocp.switched.solve.starts.plan import StartRecord, make_record
-from wmr_ocp.switched.solve.starts.serial import one_start
+from wmr_ocp.switched.solving.starts.plan import StartRecord, make_record
+from wmr_ocp.switched.solving.starts.serial import one_start
 
 
 def run_grid(m, backend: Backend, formulation, weights, strategy, rebuild, on_start) -> tuple:

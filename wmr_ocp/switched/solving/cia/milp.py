@@ -7,15 +7,15 @@ import time
 
 import numpy as np
 
-from wmr_ocp.switched.solve.cia.heuristic import heuristic_indices
-from wmr_ocp.switched.solve.cia.model import (
+from wmr_ocp.switched.solving.cia.heuristic import heuristic_indices
+from wmr_ocp.switched.solving.cia.model import (
     CIAConstraints,
     CIAResult,
     check_weights,
     make_result,
     one_hot,
 )
-from wmr_ocp.switched.solve.cia.rules import Rules, make_rules
+from wmr_ocp.switched.solving.cia.rules import Rules, make_rules
 
 
 def cia_milp(

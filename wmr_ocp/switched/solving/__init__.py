@@ -10,10 +10,10 @@
 * :mod:`~.switching`: switching-time optimization of a fixed mode sequence.
 """
 
-from wmr_ocp.switched.solve.continuation import DEFAULT_PENALTY_WEIGHTS, solve_formulation
-from wmr_ocp.switched.solve.resolve import round_and_resolve, unfix_modes
-from wmr_ocp.switched.solve.rounding import RunningRounding, duty_cycle_pieces, sum_up_rounding
-from wmr_ocp.switched.solve.starts import (
+from wmr_ocp.switched.solving.continuation import DEFAULT_PENALTY_WEIGHTS, solve_formulation
+from wmr_ocp.switched.solving.resolve import round_and_resolve, unfix_modes
+from wmr_ocp.switched.solving.rounding import RunningRounding, duty_cycle_pieces, sum_up_rounding
+from wmr_ocp.switched.solving.starts import (
     DEFAULT_START,
     START_KINDS,
     StartOutcome,

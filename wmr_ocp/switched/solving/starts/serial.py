@@ -8,8 +8,8 @@ from wmr_ocp.switched.backends.protocol import Backend
 from wmr_ocp.switched.backends.result import SolveResult, best_index
 from wmr_ocp.switched.model import discretization, set_formulation
 from wmr_ocp.switched.model.points import randomize_controls, randomize_sequence, restore, snapshot
-from wmr_ocp.switched.solve.continuation import solve_formulation
-from wmr_ocp.switched.solve.starts.plan import StartRecord, make_record, start_plan
+from wmr_ocp.switched.solving.continuation import solve_formulation
+from wmr_ocp.switched.solving.starts.plan import StartRecord, make_record, start_plan
 
 
 def one_start(m, backend: Backend, kind, seed, formulation, weights) -> tuple:

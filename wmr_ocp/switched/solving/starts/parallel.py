@@ -12,8 +12,8 @@ from wmr_ocp.switched.backends.protocol import Backend
 from wmr_ocp.switched.backends.result import best_index
 from wmr_ocp.switched.model import discretization, set_formulation
 from wmr_ocp.switched.model.points import load_by_name, values_by_name
-from wmr_ocp.switched.solve.starts.plan import StartRecord, make_record, start_plan
-from wmr_ocp.switched.solve.starts.serial import one_start
+from wmr_ocp.switched.solving.starts.plan import StartRecord, make_record, start_plan
+from wmr_ocp.switched.solving.starts.serial import one_start
 
 
 def run_parallel(m, backend: Backend, formulation, weights, strategy, rebuild, workers, on_start):

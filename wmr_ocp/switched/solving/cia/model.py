@@ -1,6 +1,6 @@
 """CIA's plain data: constraints, results, relaxed weights and schedules.
 
-See :mod:`wmr_ocp.switched.solve.cia` for the problem and the conventions (stages, switches,
+See :mod:`wmr_ocp.switched.solving.cia` for the problem and the conventions (stages, switches,
 the dwell time of the first and the last stage).
 """
 

@@ -8,15 +8,15 @@ import time
 
 import numpy as np
 
-from wmr_ocp.switched.solve.cia.heuristic import heuristic_indices
-from wmr_ocp.switched.solve.cia.model import (
+from wmr_ocp.switched.solving.cia.heuristic import heuristic_indices
+from wmr_ocp.switched.solving.cia.model import (
     CIAConstraints,
     CIAResult,
     check_weights,
     deviation_of_indices,
     make_result,
 )
-from wmr_ocp.switched.solve.cia.rules import make_rules
+from wmr_ocp.switched.solving.cia.rules import make_rules
 
 
 def cia_bnb(

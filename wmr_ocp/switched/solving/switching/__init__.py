@@ -1,6 +1,6 @@
 """Switching-time optimization (STO), and the cost of a fixed schedule.
 
-A binary schedule from sum-up rounding or CIA (:mod:`wmr_ocp.switched.solve.cia`) switches only
+A binary schedule from sum-up rounding or CIA (:mod:`wmr_ocp.switched.solving.cia`) switches only
 at grid points, and its cost lies above the relaxed optimum. With the *mode sequence*
 fixed, what is left is a smooth problem: the stage durations ``d_s >= 0`` with
 ``sum_s d_s = T`` and the active modes' continuous controls.
@@ -23,7 +23,7 @@ and the continuous controls fixed to given values (for example the relaxed solut
 the switched cost of the schedule simulated with the relaxed controls) or left free (the
 schedule re-solved), then the rest solved.
 
-The model itself: :mod:`wmr_ocp.switched.solve.switching.model`.
+The model itself: :mod:`wmr_ocp.switched.solving.switching.model`.
 """
 
 from __future__ import annotations
@@ -40,9 +40,13 @@ from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.backends.result import SolveResult
 from wmr_ocp.switched.model.declaration import SwitchedOCP
 from wmr_ocp.switched.results.solution import Solution
-from wmr_ocp.switched.solve.cia.model import as_indices, stages
-from wmr_ocp.switched.solve.switching.model import build_sto_model, initialize_sto
-from wmr_ocp.switched.solve.switching.schedule import ScheduleResult, backend_of, simulate_schedule
+from wmr_ocp.switched.solving.cia.model import as_indices, stages
+from wmr_ocp.switched.solving.switching.model import build_sto_model, initialize_sto
+from wmr_ocp.switched.solving.switching.schedule import (
+    ScheduleResult,
+    backend_of,
+    simulate_schedule,
+)
 
 # --------------------------------------------------------------------------------------
 # Stages of a schedule

@@ -1,6 +1,6 @@
 """Combinatorial integral approximation (CIA): the best binary schedule for relaxed weights.
 
-Sum-up rounding (:func:`~wmr_ocp.switched.solve.rounding.sum_up_rounding`) turns the relaxed mode
+Sum-up rounding (:func:`~wmr_ocp.switched.solving.rounding.sum_up_rounding`) turns the relaxed mode
 weights ``alpha`` of an embedded solution into one active mode per interval, greedily. CIA
 (Sager, Jung, Kirches 2011; Jung's thesis 2013; Bürger et al.'s pycombina 2020) asks for
 the schedule ``w`` that is closest to ``alpha`` in the integrated sense,
@@ -50,10 +50,10 @@ Conventions
 from __future__ import annotations
 
 from wmr_ocp.errors import WmrOcpError
-from wmr_ocp.switched.solve.cia.bnb import cia_bnb
-from wmr_ocp.switched.solve.cia.heuristic import heuristic_schedule
-from wmr_ocp.switched.solve.cia.milp import cia_milp
-from wmr_ocp.switched.solve.cia.model import (
+from wmr_ocp.switched.solving.cia.bnb import cia_bnb
+from wmr_ocp.switched.solving.cia.heuristic import heuristic_schedule
+from wmr_ocp.switched.solving.cia.milp import cia_milp
+from wmr_ocp.switched.solving.cia.model import (
     STATUSES,
     WEIGHT_TOL,
     CIAConstraints,
@@ -63,7 +63,7 @@ from wmr_ocp.switched.solve.cia.model import (
     one_hot,
     stages,
 )
-from wmr_ocp.switched.solve.cia.rules import schedule_violations
+from wmr_ocp.switched.solving.cia.rules import schedule_violations
 
 
 def cia(

@@ -28,7 +28,7 @@ def solve_formulation(
     ``"penalty"`` runs the continuation: one solve per weight, each started from the
     previous solution. ``m.penalty_weight`` is a mutable Param, so the stages re-use one
     translation (a rescaling, not a rebuild). The start strategies
-    (:func:`~wmr_ocp.switched.solve.solve`) call this once per start.
+    (:func:`~wmr_ocp.switched.solving.solve`) call this once per start.
 
     Returns
     -------
