@@ -520,11 +520,20 @@ def _disk_error(code: int) -> OSError:
     return OSError(code, os.strerror(code))  # as write() raises it: no file name
 
 
+def _named(path, name_ends: str) -> bool:
+    """Whether ``path`` is the file ``name_ends`` or its temporary (files are written
+    atomically: ``report.tmp.md`` first, then renamed)."""
+    from wmr_ocp.outdir import temporary
+
+    name = Path(str(path)).name
+    return name.endswith(name_ends) or temporary(Path(name_ends)).name == name
+
+
 def _fail_write_text(monkeypatch, name_ends: str, code: int) -> None:
     real = Path.write_text
 
     def write_text(self, *args, **kwargs):
-        if self.name.endswith(name_ends):
+        if _named(self, name_ends):
             raise _disk_error(code)
         return real(self, *args, **kwargs)
 
@@ -535,7 +544,7 @@ def _fail_table(monkeypatch, code: int = errno.ENOSPC) -> None:
     real = pd.DataFrame.to_csv
 
     def to_csv(self, path=None, *args, **kwargs):
-        if Path(str(path)).name == "results.csv":
+        if path is not None and _named(path, "results.csv"):
             raise _disk_error(code)
         return real(self, path, *args, **kwargs)
 

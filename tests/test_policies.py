@@ -208,3 +208,81 @@ def test_the_loop_writes_its_rows_as_it_goes(tmp_path):
     assert loop.done and math.isclose(loop.plant.t, 1.0)
     with pytest.raises(Exception, match="has run all 6 steps"):
         loop.step()
+
+
+class SlowBackend(FakeBackend):
+    """A fake whose solves take a scripted time (wall_time_s), per step."""
+
+    def __init__(self, name, clock, seconds: dict, fail_at=()) -> None:
+        super().__init__(name, clock, fail_at)
+        self.seconds = seconds
+
+    def solve(self, model) -> SolveResult:
+        res = super().solve(model)
+        res.wall_time_s = self.seconds.get(self.clock.j, 0.01)
+        if res.success:  # a plan that differs per step: weights tell which step made it
+            for k, c, t in model.u:
+                if model.u[k, c, t].lb != model.u[k, c, t].ub:
+                    model.u[k, c, t].set_value(min(0.99, 0.1 * self.clock.j))
+        return res
+
+
+def _timed_loop(seconds: dict, delay="none", deadline=None):
+    clock = Clock()
+    first = FakeBackend("first", clock)
+    fast = SlowBackend("fast", clock, seconds)
+    policy = StepPolicy("budget", first, fast, real_time=True)
+    loop = ClosedLoop(
+        _model(), FakePlant(), policy, start="linear", before_step=clock.hook, delay=delay,
+        deadline=deadline,
+    )  # fmt: skip
+    return loop
+
+
+def test_a_step_that_misses_its_deadline_applies_the_previous_plan():
+    """The sample is 1/6 s: step 3 takes 0.5 s. It is late: the plan of step 2 drives
+    interval 3, and the loop goes on (step 4 uses step 3's plan and its own solve)."""
+    loop = _timed_loop({3: 0.5})
+    rows = []
+    while not loop.done:
+        rows.append(loop.step())
+    assert [r["late"] for r in rows] == [False, False, False, True, False, False]
+    assert rows[3]["u_a"] == pytest.approx(0.2)  # step 2's plan for interval 3
+    assert rows[4]["u_a"] == pytest.approx(0.4)  # back on time: its own
+    assert not rows[3]["fallback"]  # the solve succeeded, it was only late
+    s = loop.run.summary()
+    assert s["late_steps"] == 1 and s["max_step_after_first_s"] == pytest.approx(0.5)
+
+
+def test_the_measured_delay_holds_the_previous_control_for_the_compute_time():
+    loop = _timed_loop({2: 0.05}, delay="measured")
+    loop.run_steps()
+    rows = loop.run.steps
+    assert rows[2]["delay_s"] == pytest.approx(0.05) and rows[0]["delay_s"] == 0.0
+    h = 1 / 6
+    # Step 2's pieces: the control of step 1's last piece until 2 h + 0.05, then its own.
+    mine = [p for p in loop.plant.pieces if 2 * h - 1e-12 <= p[1] < 3 * h - 1e-12]
+    assert mine[0][1] == pytest.approx(2 * h) and mine[0][2] == pytest.approx(2 * h + 0.05)
+    held = [p for p in loop.plant.pieces if p[2] == pytest.approx(2 * h)][-1]
+    assert mine[0][0] == held[0] and mine[0][3] == held[3]
+    assert mine[-1][2] == pytest.approx(3 * h)
+    assert loop.run.summary()["delay"] == "measured"
+
+
+def test_the_one_step_delay_applies_each_plan_one_sample_later():
+    loop = _timed_loop({}, delay="one-step")
+    loop.run_steps()
+    u = [r["u_a"] for r in loop.run.steps]
+    # Step j applies what step j - 1 planned for interval j (the first plan's interval 1
+    # at step 1): the plan of step j shows at j + 1.
+    assert u[0] == pytest.approx(0.0) and u[1] == pytest.approx(0.0)
+    assert u[2:] == pytest.approx([0.1, 0.2, 0.3, 0.4])
+
+
+def test_bad_delay_and_deadline_are_refused():
+    from wmr_ocp.errors import WmrOcpError
+
+    with pytest.raises(WmrOcpError, match="delay must be one of none, measured, one-step"):
+        _timed_loop({}, delay="later")
+    with pytest.raises(WmrOcpError, match="deadline must be a number of seconds > 0"):
+        _timed_loop({}, deadline=0.0)

@@ -85,6 +85,8 @@ def file_problem(path: Path) -> str | None:
         return problem
     if path.is_dir():
         return f"{path} is a folder, where a file is written"
+    if path.exists() and not path.is_file():
+        return f"{path} is not a regular file (a pipe or a device), where a file is written"
     if path.exists() and not os.access(path, os.W_OK):
         return f"{path} is read-only"
     return None
@@ -186,7 +188,7 @@ def folder_lock(folder: str | Path, what: str = "a study") -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def output_folder(out: str | Path, command: str) -> Iterator[Path]:
+def output_folder(out: str | Path, command: str, inputs=()) -> Iterator[Path]:
     """The output folder of one command, locked, without an earlier run's files.
 
     Parameters
@@ -195,13 +197,28 @@ def output_folder(out: str | Path, command: str) -> Iterator[Path]:
         The folder (made if missing).
     command
         The command that writes it (``"wmr-ocp run"``), for the lock's message.
+    inputs
+        The command's input files: none may be one of the files it writes (a scenario
+        named ``events.csv`` in its own ``--out`` would be written over).
 
     Yields
     ------
     Path
         The folder.
+
+    Raises
+    ------
+    WmrOcpError
+        If the folder cannot be used, an input is an output, or another command holds it.
     """
     out = Path(out)
+    for given in inputs:
+        p = Path(given)
+        if p.name in OUTPUT_FILES and p.resolve().parent == out.resolve():
+            raise WmrOcpError(
+                f"{given} is an input of {command}, and {command} writes a file of that "
+                f"name into --out {out}: give another --out, or rename the input"
+            )
     _make_folder(out)
     with folder_lock(out, command):
         for name in OUTPUT_FILES:
@@ -297,3 +314,34 @@ class LineLog:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class Figures:
+    """Figures written after the data files: a figure that cannot be written (a full
+    disk, a file-size limit) does not stop the others nor lose the data, and is said at
+    the end (:meth:`check`) as one :class:`OutputError`.
+
+    Use::
+
+        figures = Figures()
+        figures.write(out / "plan.png", lambda path: save_figure(make(), path))
+        ...
+        figures.check()  # raises for the first figure that failed
+    """
+
+    def __init__(self) -> None:
+        self.failed: list[tuple[Path, str]] = []
+
+    def write(self, path: Path, save: Callable[[Path], object]) -> None:
+        """Run ``save(path)``; a write fault of it is kept for :meth:`check`."""
+        try:
+            save(path)
+        except UnwrittenFileError as exc:
+            self.failed.append((Path(path), exc.reason))
+
+    def check(self, kept: str = "") -> None:
+        """Raise for the first failed figure, saying what was kept."""
+        if self.failed:
+            path, why = self.failed[0]
+            more = f" (and {len(self.failed) - 1} more figures)" if len(self.failed) > 1 else ""
+            raise UnwrittenFileError(path, f"{why}{more}; {kept}" if kept else why + more)

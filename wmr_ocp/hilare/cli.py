@@ -21,10 +21,10 @@ from wmr_ocp.errors import ConfigError, FaultError, WmrOcpError
 from wmr_ocp.hilare.cli_args import (
     build_parser,
     finite_flag,
-    mode_flag,
     out_dir_flag,
     positive_int_flag,
-    solver_flag,
+    run_flags,
+    run_solver,
     solver_for,
     start_flags,
     start_printer,
@@ -35,7 +35,7 @@ from wmr_ocp.hilare.cli_study import study_command
 from wmr_ocp.hilare.config import load_scenario
 from wmr_ocp.jsonout import dumps_json
 from wmr_ocp.limits import intervals_problem, samples_problem
-from wmr_ocp.outdir import output_folder, write_csv, write_text
+from wmr_ocp.outdir import Figures, output_folder, write_csv, write_text
 from wmr_ocp.switched.files.problemfile import is_problem_file
 
 
@@ -44,9 +44,20 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from wmr_ocp.hilare.plots import plot_simulation
     from wmr_ocp.switched.results.plots import save_figure
 
+    if is_problem_file(args.scenario):
+        raise WmrOcpError(
+            f"simulate runs the robot's exact plant from a scenario file (.toml), got the "
+            f"problem file {args.scenario}; a problem file's plant runs in 'wmr-ocp run FILE.py'"
+        )
     sc = load_scenario(args.scenario)
-    finite_flag("--u1", args.u1, " [N m]")
-    finite_flag("--u2", args.u2, " [N m]")
+    u_max = sc.robot.u_max
+    for flag, u in (("--u1", args.u1), ("--u2", args.u2)):
+        finite_flag(flag, u, " [N m]")
+        if abs(u) > u_max:  # the drive saturates: the plant would run another torque
+            raise WmrOcpError(
+                f"{flag} must be within the torque limit [-{u_max:g}, {u_max:g}] N m "
+                f"(the robot file's robot.u_max), got {u:g}"
+            )
     duration = sc.T if args.duration is None else args.duration
     if not (duration > 0 and math.isfinite(duration)):
         raise WmrOcpError(f"--duration must be > 0 and finite [s], got {duration}")
@@ -177,10 +188,7 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from wmr_ocp.switched.backends import solver_config
-
-    positive_int_flag("--steps", args.steps, " (MPC steps)")
-    positive_int_flag("--window", args.window, " (intervals)")
+    run_flags(args)
     start = start_flags(args, open_loop=False)
     if is_problem_file(args.scenario):
         return run_problem_file(args, start)
@@ -192,18 +200,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
             f"is {sc.scheme!r}; run (MPC) needs 'midpoint', whose intervals it switches off "
             "one by one (solve and study take every scheme)",
         )
-    solver_flag(args.solver)
-    cfg = solver_config(args.solver, warm_start=True)
-    args.mode = mode_flag(args.mode, cfg)  # real time where the solver allows it
+    if args.N is not None:  # a faster (or slower) rate: h = T / N
+        sc = sc.with_(N=args.N)
+    cfg = run_solver(args)  # real time where the solver allows it
     out = out_dir_flag(args.out, f"out/{sc.name}-run")
-    with output_folder(out, "wmr-ocp run"):
+    with output_folder(out, "wmr-ocp run", inputs=[args.scenario]):
         return _run_into(args, sc, cfg, start, out)
 
 
 def _run_into(args, sc, cfg, start, out) -> int:
     from tqdm import tqdm
 
-    from wmr_ocp.hilare.mpc import run_mpc, run_tables, save_run
+    from wmr_ocp.hilare.mpc import run_mpc, save_run
     from wmr_ocp.hilare.plots import animate_run, plot_closed_loop
     from wmr_ocp.switched.results.plots import save_figure
 
@@ -236,22 +244,32 @@ def _run_into(args, sc, cfg, start, out) -> int:
         realization=args.realization,
         start=start,
         policy=args.mode,
+        delay=args.delay,
+        deadline=args.deadline,
     )
     bar.close()
-    traj, ev = run_tables(run, sc)
+    # The data first, summary.json with them (the run finished); the figures after, so
+    # that one that cannot be written loses nothing else.
+    traj, ev, summary = save_run(run, sc, out)
+    figures = Figures()
     if not args.no_plot:
-        fig, _ = plot_closed_loop(
-            traj, ev, sc.plant_friction, title=f"{sc.name}: hybrid MPC against the exact plant"
+        title = f"{sc.name}: hybrid MPC against the exact plant"
+        figures.write(
+            out / "closed_loop.png",
+            lambda p: save_figure(plot_closed_loop(traj, ev, sc.plant_friction, title=title)[0], p),
         )
-        save_figure(fig, out / "closed_loop.png")
     if args.gif:
-        animate_run(traj, out / "closed_loop.gif", sc.plant_friction, L=sc.robot.L)
-    _, _, summary = save_run(run, sc, out, tables=(traj, ev))  # summary.json last
+        figures.write(
+            out / "closed_loop.gif",
+            lambda p: animate_run(traj, p, sc.plant_friction, L=sc.robot.L),
+        )
+    figures.check(f"the run's data and summary.json are in {out}/")
     print(
         f"{sc.name}: final error {summary['final_error']:.4f}, position error "
         f"{summary['position_error']:.4f}, {summary['failed_steps']} failed steps, wall "
         f"{run.wall_time_s:.1f} s (median step {summary['median_step_s']:.3f} s, p95 "
-        f"{summary['p95_step_s'] or 0:.3f} s)"
+        f"{summary['p95_step_s'] or 0:.3f} s, max after the first "
+        f"{summary['max_step_after_first_s'] or 0:.3f} s, {summary['late_steps']} late)"
         + (
             f", {summary['rescued_steps']} rescued and {summary['replanned_steps']} replanned steps"
             if args.mode != "converged"

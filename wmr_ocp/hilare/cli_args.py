@@ -13,7 +13,7 @@ from pathlib import Path
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.config import MODES
-from wmr_ocp.limits import MAX_STUDY_RUNS, workers_problem
+from wmr_ocp.limits import MAX_STUDY_RUNS, intervals_problem, workers_problem
 from wmr_ocp.outdir import broken_link
 
 
@@ -51,6 +51,33 @@ def start_flags(args: argparse.Namespace, *, open_loop: bool):
             "step allows linear, penalty or multistart:K"
         )
     return strategy
+
+
+def run_flags(args: argparse.Namespace) -> None:
+    """The flags of ``run`` that need no file: counts, the deadline."""
+    positive_int_flag("--steps", args.steps, " (MPC steps)")
+    positive_int_flag("--window", args.window, " (intervals)")
+    positive_int_flag("--N", args.N)
+    if args.N is not None and (problem := intervals_problem(args.N)):
+        raise WmrOcpError(f"--N {problem}")
+    if args.deadline is not None and not (math.isfinite(args.deadline) and args.deadline > 0):
+        raise WmrOcpError(f"--deadline must be a finite number of seconds > 0, got {args.deadline}")
+
+
+def run_solver(args: argparse.Namespace):
+    """The solver of ``run`` (warm-started): an NLP solver, checked against ``--mode``."""
+    from wmr_ocp.switched.backends import solver_config
+    from wmr_ocp.switched.backends.registry import MINLP_SOLVERS
+
+    solver_flag(args.solver)
+    cfg = solver_config(args.solver, warm_start=True)
+    if cfg.name in MINLP_SOLVERS:
+        raise WmrOcpError(
+            f"--solver {cfg.name} is a mixed-integer solver; the closed loop solves the "
+            "embedded problem at every step: use an NLP solver (ipopt, sqp, ...)"
+        )
+    args.mode = mode_flag(args.mode, cfg)
+    return cfg
 
 
 def mode_flag(mode: str | None, cfg) -> str:
@@ -219,6 +246,24 @@ def build_parser() -> argparse.ArgumentParser:
         "--solver per step (real time; the default with ipopt and sqp); rti, one SQP "
         "iteration per step; converged, every step to convergence (the default with other "
         "solvers)",
+    )
+    run.add_argument(
+        "--delay",
+        choices=("none", "measured", "one-step"),
+        default="none",
+        help="how a step's compute time reaches the plant: none (the ideal, default), "
+        "measured (the previous control runs for the step's compute time), one-step (each "
+        "step plans one sample ahead and its control is applied at the next sample)",
+    )
+    run.add_argument(
+        "--deadline",
+        type=float,
+        default=None,
+        help="the longest compute time of a step after the first [s] (default: the "
+        "sample); a step that misses it applies the previous plan and is marked late",
+    )
+    run.add_argument(
+        "--N", type=int, default=None, help="number of intervals (default: the file's)"
     )
     run.add_argument("--out", default=None, help="output folder (default out/<scenario>-run)")
     run.add_argument(

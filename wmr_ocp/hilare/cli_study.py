@@ -29,6 +29,11 @@ def study_command(args: argparse.Namespace) -> int:
     from wmr_ocp.switched.study.runner import STORE, TABLE, check_out_folder
 
     workers_flag(args.workers)
+    if args.address is not None:
+        from wmr_ocp.switched.study.runner import address_problem
+
+        if problem := address_problem(args.address):
+            raise WmrOcpError(f"--address {args.address!r}: {problem}")
     study = load_study(args.study)  # every error surfaces here, before any run
     out = out_dir_flag(args.out, f"out/{study.name}")
     workers = args.workers or min(2, os.cpu_count() or 1)

@@ -164,6 +164,8 @@ def run_mpc(
     start: str | StartStrategy = DEFAULT_START,
     seed: int = 0,
     policy: str = "converged",
+    delay: str = "none",
+    deadline: float | None = None,
 ) -> ClosedLoopRun:
     """Run the shrinking-horizon MPC of scenario ``sc`` against the exact plant.
 
@@ -193,6 +195,9 @@ def run_mpc(
     policy
         The step policy (:data:`~wmr_ocp.switched.loop.POLICIES`): ``converged``,
         ``budget`` or ``rti`` (:mod:`wmr_ocp.switched.loop.policies`).
+    delay, deadline
+        How a step's compute time reaches the plant, and the time a step may take
+        (:class:`~wmr_ocp.switched.loop.ClosedLoop`).
     """
     if sc.scheme != "midpoint":
         raise WmrOcpError(f"MPC needs the midpoint scheme (interval switching), got {sc.scheme!r}")
@@ -214,4 +219,6 @@ def run_mpc(
         penalty_weights=sc.c4,
         before_step=patch_sensor(sc),
         pin_past=pin_past,
+        delay=delay,
+        deadline=deadline,
     )

@@ -20,7 +20,7 @@ from wmr_ocp.hilare.study.jobs import EXTRA_COLUMNS, RESULT_COLUMNS
 from wmr_ocp.hilare.study.size import study_size
 from wmr_ocp.hilare.study.spec import StudySpec
 from wmr_ocp.hilare.study.table_ii import REL_TOL, growth_exponent, table_ii, time_notes
-from wmr_ocp.outdir import writing
+from wmr_ocp.outdir import write_text
 from wmr_ocp.switched.backends.result import row_failed
 from wmr_ocp.switched.results.plots import save_figure
 from wmr_ocp.switched.study.figures import (
@@ -330,8 +330,7 @@ REPORT_FILES = ("report.md", "time_vs_N.png", "switched_gaps.png", "configuratio
 
 
 def _save(fig, path: Path) -> Path:
-    with writing(path):
-        return save_figure(fig, path)
+    return save_figure(fig, path)  # atomic; a write fault is an UnwrittenFileError
 
 
 def write_report(study: StudySpec, rows: list[dict], out: str | Path) -> Path:
@@ -397,7 +396,4 @@ def write_report(study: StudySpec, rows: list[dict], out: str | Path) -> Path:
     lines += _config_section(df)
     if figures:
         lines += ["## Figures", "", *[f"![{p.stem}]({p.name})" for p in figures], ""]
-    path = out / "report.md"
-    with writing(path):
-        path.write_text("\n".join(lines))
-    return path
+    return write_text(out / "report.md", "\n".join(lines))

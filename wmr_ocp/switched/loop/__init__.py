@@ -9,6 +9,7 @@
 """
 
 from wmr_ocp.switched.loop.closed_loop import (
+    DELAYS,
     REALIZATIONS,
     ClosedLoop,
     ClosedLoopRun,
@@ -33,6 +34,7 @@ from wmr_ocp.switched.loop.policies import (
 __all__ = [
     "BASE_COLUMNS",
     "BUDGET_OPTIONS",
+    "DELAYS",
     "POLICIES",
     "REALIZATIONS",
     "RTI_OPTIONS",

@@ -50,6 +50,21 @@ from wmr_ocp.switched.solving.starts import DEFAULT_START, StartRecord, parse_st
 REALIZATIONS = ("duty_cycle", "sur")
 """How fractional mode weights reach the plant."""
 
+DELAYS = ("none", "measured", "one-step")
+"""How the computation time of a step reaches the plant:
+
+* ``none``: the step's control is applied from ``t_j`` exactly, as if it took no time
+  (the paper's ideal, and the default);
+* ``measured``: the plant goes on with the previous control for the step's measured
+  compute time, then switches to the step's own (column ``delay_s``);
+* ``one-step``: the step solves for the state one sample ahead (its first interval fixed
+  to the control already sent, so the controller's model predicts the state at
+  ``t_{j+1}``), and its control is applied at the next sample: a step has a whole sample
+  to compute (Diehl's real-time iteration with delay compensation).
+
+The first plan is computed before the plant starts (``initial_plan_s``): it has no delay.
+"""
+
 
 @dataclass
 class ClosedLoopRun:
@@ -76,6 +91,8 @@ class ClosedLoopRun:
         ``summary.json``).
     grid : tuple of float
         The model's exact time grid (step ``j`` runs on ``[grid[j], grid[j + 1]]``).
+    delay : str
+        How the steps' compute time reached the plant (:data:`DELAYS`).
     """
 
     plant: object
@@ -88,6 +105,7 @@ class ClosedLoopRun:
     starts: list[StartRecord] = field(default_factory=list)
     policy: str = "converged"
     grid: tuple[float, ...] = ()
+    delay: str = "none"
 
     def summary(self) -> dict:
         """The numbers of the run any problem has (``summary.json``): steps, failed
@@ -110,6 +128,9 @@ class ClosedLoopRun:
             "median_step_s": float(np.median(times)) if len(times) else None,
             "max_step_s": float(np.max(times)) if len(times) else None,
             "p95_step_s": float(np.percentile(times[1:], 95)) if len(times) > 1 else None,
+            "max_step_after_first_s": float(np.max(times[1:])) if len(times) > 1 else None,
+            "delay": self.delay,
+            "late_steps": int(sum(bool(r["late"]) for r in rows)),
             "steps_after_first_s": float(np.sum(times[1:])),
             "translations": self.translations,
             "initial_plan_s": self.initial_plan_s,
@@ -158,6 +179,13 @@ class ClosedLoop:
         Where each step is written as it finishes (:class:`RunLog`), or None.
     pin_past
         Pin the past intervals' variables by equal bounds (False: keep them free).
+    delay
+        One of :data:`DELAYS`.
+    deadline
+        The longest compute time of a step after the first [s] (None: the interval's
+        length, the sample). A step that misses it is *late*: the previous plan's
+        interval is applied instead of its own (its result still serves the next step).
+        ``math.inf``: no deadline.
     """
 
     def __init__(
@@ -175,11 +203,17 @@ class ClosedLoop:
         before_step: Callable | None = None,
         log: RunLog | None = None,
         pin_past: bool = True,
+        delay: str = "none",
+        deadline: float | None = None,
     ) -> None:
         if realization not in REALIZATIONS:
             raise WmrOcpError(f"realization must be 'duty_cycle' or 'sur', got {realization!r}")
         if window is not None and (not isinstance(window, int) or window < 1):
             raise WmrOcpError(f"window must be an integer >= 1 (intervals), got {window!r}")
+        if delay not in DELAYS:
+            raise WmrOcpError(f"delay must be one of {', '.join(DELAYS)}, got {delay!r}")
+        if deadline is not None and not (isinstance(deadline, int | float) and deadline > 0):
+            raise WmrOcpError(f"deadline must be a number of seconds > 0, got {deadline!r}")
         disc = discretization(m)
         if not disc.switchable:
             raise WmrOcpError(
@@ -196,15 +230,18 @@ class ClosedLoop:
         self.formulation, self.penalty_weights = formulation, tuple(penalty_weights)
         self.window, self.realization = window, realization
         self.before_step, self.pin_past = before_step, pin_past
+        self.delay, self.deadline = delay, deadline
         self.disc = disc
         # The exact grid t_j = j T / N: the plant's pieces end on it, so the plant is at
         # t_j when step j starts, for every N (the points of m.t are the same numbers).
         self.times = list(disc.grid)
         self.modes = list(m.K)
         self.columns = step_columns(self.modes, list(m.KU))
-        self.run = ClosedLoopRun(plant=plant, grid=disc.grid, policy=policy.name)
+        self.run = ClosedLoopRun(plant=plant, grid=disc.grid, policy=policy.name, delay=delay)
         self.j = 0
         self._last_good: list | None = None
+        self._pending = None  # one-step delay: the control sent for the next interval
+        self._last_piece = None  # measured delay: what the plant runs until the new one
         self._rounder = RunningRounding(len(self.modes))
         first_u = {(k, c): clip_to_bounds(m.u[k, c, disc.first_points[0]], 0.0) for k, c in m.KU}
         self._fallback = (np.eye(len(self.modes))[-1], first_u)  # the last mode, controls 0
@@ -241,6 +278,15 @@ class ClosedLoop:
                         _pin(m.alpha[k, t], 1.0 if n == 0 else 0.0)
                     for k, c in m.KU:
                         _pin(m.u[k, c, t], clip_to_bounds(m.u[k, c, t], 0.0))
+        if self.delay == "one-step" and self._pending is not None:
+            # Interval j runs the control sent at the last step: fixed, the model
+            # integrates the measured state to t_{j+1}, and the solve plans from there.
+            alpha, controls = self._pending
+            for t in self.disc.elements[j][2]:
+                for k, a in zip(self.modes, alpha, strict=True):
+                    _pin(m.alpha[k, t], float(a))
+                for (k, c), v in controls.items():
+                    _pin(m.u[k, c, t], v)
 
     def _solve(self, j: int, events: list) -> tuple[SolveResult, str]:
         if self._last_good is None:
@@ -265,22 +311,52 @@ class ClosedLoop:
         events = list(hook(j, self.plant, m) or ()) if hook is not None else []
         self.run.environment += events
         self._measure(j)
+        before = self._last_good  # the plan this step's solve may replace
         res, how = self._solve(j, events)
         ok = res.success
         if ok:
             self._last_good = [interval_plan(m, i) for i in range(self.disc.N)]
-            alpha, controls = self._last_good[j]
-        elif self._last_good is not None:
-            alpha, controls = self._last_good[j]
+        # A step after the first must be ready by its deadline; the first plan is made
+        # before the plant starts. A late step's plan is not applied (it came too late
+        # for this interval), but it is the plan of the steps after it.
+        limit = (t_next - t_j) if self.deadline is None else self.deadline
+        late = j > 0 and res.wall_time_s > limit
+        ready = self._last_good if ok and not late else before
+        if self.delay == "one-step" and j > 0:
+            alpha, controls = self._pending
         else:
-            alpha, controls = self._fallback
+            alpha, controls = ready[j] if ready is not None else self._fallback
+        if self.delay == "one-step":
+            nxt = ready if j > 0 else self._last_good
+            last = j + 1 >= self.disc.N or nxt is None
+            self._pending = self._fallback if last else nxt[j + 1]
         if self.realization == "sur":
             alpha = self._rounder.step(alpha, t_next - t_j)
+        delay_s = 0.0
+        if self.delay == "measured" and j > 0 and not late:
+            delay_s = min(res.wall_time_s, t_next - t_j)
+        start = t_j + delay_s if delay_s < t_next - t_j else t_j  # all of it: the old one
         pieces = [
             (self.modes[k], a, b, {c: v for (kk, c), v in controls.items() if kk == self.modes[k]})
-            for k, a, b in duty_cycle_pieces(alpha, t_j, t_next)
+            for k, a, b in duty_cycle_pieces(alpha, start, t_next)
         ]
+        if delay_s >= t_next - t_j:
+            pieces = []  # the step's control never reached this interval
+        if delay_s > 0 and self._last_piece is not None:
+            mode, _, _, held = self._last_piece
+            pieces = [(mode, t_j, t_j + delay_s if pieces else t_next, held), *pieces]
+        if not pieces:  # nothing held yet: the step's control from t_j
+            pieces = [
+                (
+                    self.modes[k],
+                    a,
+                    b,
+                    {c: v for (kk, c), v in controls.items() if kk == self.modes[k]},
+                )
+                for k, a, b in duty_cycle_pieces(alpha, t_j, t_next)
+            ]
         self.plant.apply(pieces)
+        self._last_piece = pieces[-1]
         row = {
             "step": j,
             "t": t_j,
@@ -293,6 +369,8 @@ class ClosedLoop:
             "solve": how,
             **{f"alpha_{k}": float(a) for k, a in zip(self.modes, alpha, strict=True)},
             **{f"{c}_{k}": v for (k, c), v in controls.items()},
+            "late": late,
+            "delay_s": delay_s,
         }
         self.run.steps.append(row)
         if self.log is not None:

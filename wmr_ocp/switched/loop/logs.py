@@ -31,14 +31,24 @@ BASE_COLUMNS = (
     "fallback",
     "solve",
 )
-"""The first columns of ``steps.csv``; ``alpha_<mode>`` (the applied weights) and
-``<control>_<mode>`` (the applied controls) follow. ``solve`` says how the step was
-solved (:data:`~wmr_ocp.switched.loop.policies.STEP_SOLVES`)."""
+"""The first columns of ``steps.csv``; ``alpha_<mode>`` (the applied weights),
+``<control>_<mode>`` (the applied controls) and :data:`TIMING_COLUMNS` follow. ``solve``
+says how the step was solved (:data:`~wmr_ocp.switched.loop.policies.STEP_SOLVES`)."""
+
+TIMING_COLUMNS = ("late", "delay_s")
+"""The last columns of ``steps.csv``: whether the step missed its deadline (the previous
+plan's interval was applied instead of its own), and how long the plant went on with the
+previous control before the step's own reached it (the ``measured`` delay)."""
 
 
 def step_columns(modes: Sequence[str], controls: Sequence[tuple[str, str]]) -> list[str]:
     """Every column of ``steps.csv`` for these modes and ``(mode, control)`` pairs."""
-    return [*BASE_COLUMNS, *(f"alpha_{k}" for k in modes), *(f"{c}_{k}" for k, c in controls)]
+    return [
+        *BASE_COLUMNS,
+        *(f"alpha_{k}" for k in modes),
+        *(f"{c}_{k}" for k, c in controls),
+        *TIMING_COLUMNS,
+    ]
 
 
 def step_frame(plant_frame, steps: list[dict], modes):

@@ -240,9 +240,10 @@ def check_policy(name: str, solver: SolverConfig) -> None:
     if name not in POLICIES:
         raise WmrOcpError(f"the policy must be one of {', '.join(POLICIES)}, got {name!r}")
     # Uno's cap is max_iterations, Fatrop counts one more, the .nl solvers cannot take
-    # multipliers: the budget mode is for the solvers whose cap and status are IPOPT's.
-    if name == "budget" and REGISTRY[solver.name].plugin not in ("ipopt", "sqpmethod"):
-        raise WmrOcpError(f"the budget mode needs ipopt or sqp as the solver, got {solver.name!r}")
+    # multipliers: the budget mode is for the solvers whose cap and status are IPOPT's,
+    # and the real-time iteration hands multipliers to and from the first plan's solver.
+    if name in ("budget", "rti") and REGISTRY[solver.name].plugin not in ("ipopt", "sqpmethod"):
+        raise WmrOcpError(f"the {name} mode needs ipopt or sqp as the solver, got {solver.name!r}")
 
 
 def default_policy(solver: SolverConfig) -> str:

@@ -29,6 +29,7 @@ from wmr_ocp.errors import UserCodeError
 from wmr_ocp.switched.model.declaration import SwitchedOCP, _clip, fixed_states
 from wmr_ocp.switched.model.usercode import (
     call_declare,
+    check_finite,
     cost_value,
     keys_hint,
     quiet_pyomo,
@@ -110,9 +111,15 @@ def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
     fields: dict = {}
     index = {s: i for i, s in enumerate(ocp.states)}
 
+    t0 = m.t.first()
+
     def f_rule(m, k, s, t):
         if (k, t) not in fields:
             fields[(k, t)] = _field_at(m, k, t, t)
+            if t == t0:  # where the solver starts: the values must be numbers
+                values = {f"d{x}/dt": e for x, e in zip(ocp.states, fields[(k, t)], strict=True)}
+                where = f"mode {k!r} at {time_text(t)}"
+                check_finite("SwitchedOCP.vector_field", ocp.vector_field, where, values)
         return fields[(k, t)][index[s]]
 
     m.f = pyo.Expression(m.K, m.S, m.t, rule=f_rule)
@@ -131,6 +138,8 @@ def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
     m.init = pyo.Constraint(m.S, rule=lambda m, s: m.z[s, m.t.first()] == m.z0[s])
 
     m.running = pyo.Expression(m.t, rule=lambda m, t: _running_at(m, t, t))
+    check_finite("SwitchedOCP.running_cost", ocp.running_cost, f"at {time_text(t0)}",
+                 {"the running cost": m.running[t0]})  # fmt: skip
 
     def terminal_rule(m):
         tf = m.t.last()

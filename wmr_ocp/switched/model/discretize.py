@@ -361,8 +361,19 @@ def interval_values(m: pyo.ConcreteModel, var, index_prefix: tuple) -> np.ndarra
 
 
 def max_defect(m: pyo.ConcreteModel) -> float:
-    """Largest state-equation residual ``|dz - sum alpha f|`` over the collocation points."""
-    return max(abs(pyo.value(m.defect[s, t])) for t in discretization(m).colloc for s in m.S)
+    """Largest state-equation residual ``|dz - sum alpha f|`` over the collocation points
+    (NaN where one cannot be evaluated: a division by zero at the model's point)."""
+    worst = 0.0
+    for t in discretization(m).colloc:
+        for s in m.S:
+            try:
+                r = abs(pyo.value(m.defect[s, t]))
+            except (ArithmeticError, ValueError):
+                return math.nan
+            if math.isnan(r):
+                return math.nan
+            worst = max(worst, r)
+    return float(worst)
 
 
 def initialize_linear(m: pyo.ConcreteModel, z_end: dict | None = None) -> None:

@@ -35,6 +35,7 @@ from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
 
 import numpy as np
+import pyomo.environ as pyo
 from pyomo.core.expr.numvalue import native_numeric_types
 
 from wmr_ocp.errors import UserCodeError, WmrOcpError
@@ -246,6 +247,43 @@ def vector_field_values(ocp, m, k: str, t, z: dict, u: dict, context="") -> list
                 f"returned {problem} as d{s}/dt; each entry must be a number or a Pyomo expression",
             )
     return list(f)
+
+
+def check_finite(name: str, fn, context: str, values: dict) -> None:
+    """The values of a user's function at the model's start point, each a finite number.
+
+    The solver starts there: a division by zero or a NaN in a vector field or a cost
+    would end the solve with an evaluation error far from its cause.
+
+    Parameters
+    ----------
+    name, fn, context
+        The function (``SwitchedOCP.vector_field``), the user's function and where it
+        was called (``mode 'a' at t = 0``), for the message.
+    values
+        ``{what: expression}``: ``{"dv/dt": ..., ...}``.
+
+    Raises
+    ------
+    UserCodeError
+        For the first value that raises when evaluated, or is not finite.
+    """
+    for what, e in values.items():
+        try:
+            x = float(pyo.value(e))
+        except (ArithmeticError, ValueError) as exc:
+            why = f"{type(exc).__name__}: {exc}"
+        else:
+            if math.isfinite(x):
+                continue
+            why = f"it is {x}"
+        raise returned(
+            name,
+            fn,
+            context,
+            f"gives {what} that is not a finite number at the start point (the initial "
+            f"state, controls at 0): {why}; the solver starts there",
+        )
 
 
 def keys_hint(z: dict, u: dict | None = None) -> str:

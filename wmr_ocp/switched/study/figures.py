@@ -53,7 +53,12 @@ def plot_study_scaling(df: pd.DataFrame, title: str = ""):
         )
         if b.any():
             a_j.plot(g["N"][b], g["bound"][b], "--", color=c, alpha=0.6, label=f"{name} bound")
-    a_t.set_yscale("log")
+    # A log axis only with positive data to show: a study whose runs all failed has no
+    # objective, and a negative cost (catalyst mixing's) none that a log axis can hold.
+    times = pd.to_numeric(df["wall_time_s"], errors="coerce")
+    objectives = pd.to_numeric(df["objective"], errors="coerce")
+    if (times > 0).any():
+        a_t.set_yscale("log")
     Ns = sorted(df["N"].unique())
     for a in (a_t, a_j):
         a.set_xscale("log")
@@ -62,14 +67,16 @@ def plot_study_scaling(df: pd.DataFrame, title: str = ""):
     a_t.set_xlabel("N (intervals)")
     a_t.set_ylabel("wall time [s]")
     a_t.set_title("solve time (hollow: not proven optimal)")
-    a_j.set_yscale("log")
+    if objectives.notna().any() and (objectives.dropna() > 0).all():
+        a_j.set_yscale("log")
     a_j.set_xlabel("N (intervals)")
     a_j.set_ylabel("objective J")
     a_j.set_title("objective per method (dashed: best bound)")
     for a in (a_t, a_j):
         a.grid(alpha=0.3, which="both")
-    a_t.legend(fontsize=7)
-    a_j.legend(fontsize=7, ncol=2)
+    for a, cols in ((a_t, 1), (a_j, 2)):
+        if a.get_legend_handles_labels()[0]:  # a legend of nothing is a warning
+            a.legend(fontsize=7, ncol=cols)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

@@ -37,8 +37,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from wmr_ocp.errors import FaultError, WmrOcpError
-from wmr_ocp.outdir import file_problem, folder_problem, reason
+from wmr_ocp.errors import FaultError, UnwrittenFileError, WmrOcpError
+from wmr_ocp.outdir import atomic, file_problem, folder_problem, reason
 from wmr_ocp.pool import process_pool
 from wmr_ocp.switched.backends.result import row_failed
 from wmr_ocp.switched.study.store import RunStore, folder_lock
@@ -202,6 +202,8 @@ def run_jobs(
         raise WmrOcpError(f"unknown executor {executor!r}; allowed: {', '.join(EXECUTORS)}")
     if address is not None and executor != "dask":
         raise WmrOcpError("--address is a Dask scheduler address: use it with --executor dask")
+    if address is not None and (problem := address_problem(address)):
+        raise WmrOcpError(f"--address {address!r}: {problem}")
     if workers is None:
         workers = os.cpu_count() or 1
     if workers < 1:
@@ -256,10 +258,14 @@ def run_jobs(
             # it would hide the exception that stopped the study.
             stored = store.finished()
             rows = [stored[h] for h, _ in runs if h in stored]
-            try:
-                results_frame(rows, columns).to_csv(out / TABLE, index=False, float_format="%.10g")
-            except OSError as exc:
-                unwritten.insert(0, f"{out / TABLE} ({reason(exc)})")
+            try:  # atomically: a table cut mid-row never replaces a whole one
+                frame = results_frame(rows, columns)
+                atomic(
+                    out / TABLE,
+                    lambda tmp: frame.to_csv(tmp, index=False, float_format="%.10g"),
+                )
+            except UnwrittenFileError as exc:
+                unwritten.insert(0, f"{out / TABLE} ({exc.reason})")
     return StudyOutcome(
         total=len(runs),
         skipped=skipped,
@@ -311,6 +317,29 @@ def _run_processes(job, payloads, workers: int, collect) -> None:
                         "if memory ran out)"
                     ) from None
                 collect(row)
+
+
+SCHEDULER_PROTOCOLS = ("tcp", "tls", "ucx", "ws", "wss")
+"""The protocols of a Dask scheduler address (``tcp://host:8786``)."""
+
+
+def address_problem(address: str) -> str | None:
+    """Why ``address`` is not a Dask scheduler address ``protocol://host:port``, or None."""
+    from urllib.parse import urlsplit
+
+    allowed = f"must be protocol://host:port with protocol one of {', '.join(SCHEDULER_PROTOCOLS)}"
+    try:
+        parts = urlsplit(address)
+        port = parts.port
+    except ValueError as exc:
+        return f"{allowed} ({exc})"
+    if parts.scheme not in SCHEDULER_PROTOCOLS or not parts.hostname:
+        return f"{allowed}, for example tcp://127.0.0.1:8786"
+    if port is None:
+        return f"{allowed}: the port is missing (the scheduler's default is 8786)"
+    if parts.path not in ("", "/") or parts.query or parts.fragment:
+        return f"{allowed}, with nothing after the port"
+    return None
 
 
 def _run_dask(job, payloads, workers: int, address: str | None, collect) -> None:
