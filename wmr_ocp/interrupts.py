@@ -29,20 +29,35 @@ import threading
 _pending: list[int] = []
 
 
+SIGNALS = tuple(
+    getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
+)
+"""The signals that stop a command: Ctrl-C, a kill, and the terminal going away."""
+
+
 def _handler(signum, frame) -> None:
     _pending.append(signum)
-    raise KeyboardInterrupt(signal.Signals(signum).name)
+    # Only the first signal raises: a second one (Ctrl-C pressed twice, a SIGTERM after
+    # a SIGINT) while the first unwinds would raise inside cleanup code and finalizers
+    # ("Exception ignored in ..."); it is recorded, and the first is what stops the work.
+    if len(_pending) == 1:
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def _record(signum, frame) -> None:
+    _pending.append(signum)
 
 
 def install() -> dict:
-    """Record SIGINT and SIGTERM and raise KeyboardInterrupt on them (main thread only).
+    """Record SIGINT, SIGTERM and SIGHUP and raise KeyboardInterrupt on the first (main
+    thread only).
 
     Returns the previous handlers, for :func:`restore`.
     """
     if threading.current_thread() is not threading.main_thread():
         return {}
     _pending.clear()
-    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.getsignal(s) for s in SIGNALS}
     for s in previous:
         signal.signal(s, _handler)
     return previous
@@ -62,6 +77,15 @@ def handled():
         yield
     finally:
         restore(previous)
+
+
+def ignore_further() -> None:
+    """Only record the stop signals from now on: a command that was interrupted is
+    stopping, and a second signal during its last cleanup (worker pools, Dask) would
+    kill it with the default handler's status (143) after it said what it kept (130)."""
+    if threading.current_thread() is threading.main_thread():
+        for s in SIGNALS:
+            signal.signal(s, _record)
 
 
 INTERRUPT_STATUSES = ("userinterrupt", "user_requested_stop", "interrupted")

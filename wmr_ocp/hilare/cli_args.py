@@ -111,8 +111,17 @@ def out_dir_flag(given: str | None, default: str) -> Path:
     or a symbolic link that leads nowhere (dangling, or in a loop): ``mkdir`` would fail
     with FileExistsError after the work is done.
     """
+    if given is not None and not given.strip():
+        raise WmrOcpError("--out must name a folder, got an empty name")
     out = Path(given or default)
     which = "--out" if given else f"the default output folder {out} (choose one with --out)"
+    try:
+        return _checked_out(out, given, which)
+    except OSError as exc:  # a name too long for the file system, a loop of links, ...
+        raise WmrOcpError(f"{which} cannot be used: {exc.strerror or exc}: {out}") from None
+
+
+def _checked_out(out: Path, given, which: str) -> Path:
     for p in (out, *out.parents):
         if problem := broken_link(p):
             raise WmrOcpError(
@@ -325,6 +334,11 @@ def solver_for(args: argparse.Namespace, warm: bool = False):
     solver_flag(args.solver)
     cfg = solver_config(args.solver, warm_start=warm or None)
     integer = getattr(args, "integer", False)
+    if integer and getattr(args, "relaxed", False):
+        raise WmrOcpError(
+            "--integer (alpha in {0, 1}) and --relaxed (alpha in [0, 1]) contradict each "
+            "other; give one of them"
+        )
     if integer and cfg.name not in MINLP_SOLVERS:
         raise WmrOcpError(
             f"--integer solves the mixed-integer problem (alpha in {{0, 1}}): --solver must "

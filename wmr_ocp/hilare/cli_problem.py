@@ -8,7 +8,8 @@ import argparse
 import os
 from pathlib import Path
 
-from wmr_ocp.hilare.cli_args import mode_flag, out_dir_flag, solver_for, start_printer
+from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.hilare.cli_args import out_dir_flag, run_solver, solver_for, start_printer
 from wmr_ocp.outdir import output_folder
 from wmr_ocp.switched.files.problemfile import load_problem
 
@@ -53,12 +54,17 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
     from wmr_ocp.switched.files.commands import problem_plant, run_problem
 
     pf = load_problem(args.scenario)
-    cfg = solver_for(args, warm=True)
-    args.mode = mode_flag(args.mode, cfg)  # the same rule as for the robot
+    if args.gif:
+        raise WmrOcpError(
+            "--gif animates the robot's closed loop; a problem file's run writes "
+            "closed_loop.png (drop --gif)"
+        )
+    cfg = run_solver(args)  # the same rules as for the robot
     out = out_dir_flag(args.out, f"out/{Path(args.scenario).stem}-run")
     plant = problem_plant(pf)  # a field it cannot evaluate is said before any output
-    n = pf.N if args.steps is None else min(args.steps, pf.N)
-    with output_folder(out, "wmr-ocp run"):
+    N = pf.N if args.N is None else args.N
+    n = N if args.steps is None else min(args.steps, N)
+    with output_folder(out, "wmr-ocp run", inputs=[args.scenario]):
         bars = []  # the bar starts with the first step: an error before it is one line alone
 
         def progress(row):
@@ -71,11 +77,14 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
             pf,
             cfg,
             out,
-            steps=args.steps if args.steps is None else min(args.steps, pf.N),
+            N=N,
+            steps=args.steps if args.steps is None else min(args.steps, N),
             window=args.window,
             realization=args.realization,
             strategy=start,
             policy=args.mode,
+            delay=args.delay,
+            deadline=args.deadline,
             plot=not args.no_plot,
             on_step=progress,
             plant=plant,
@@ -85,8 +94,8 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
     err = "" if s["final_error"] is None else f"final error {s['final_error']:.4g}, "
     print(
         f"{pf.name} ({s['mode']} steps): {err}{s['failed_steps']} failed steps, wall "
-        f"{s['wall_time_s']:.1f} s (median step {s['median_step_s']:.3f} s, max "
-        f"{s['max_step_s']:.3f} s), {s['rescued_steps']} rescued and {s['replanned_steps']} "
-        f"replanned steps; wrote {out}/"
+        f"{s['wall_time_s']:.1f} s (median step {s['median_step_s']:.3f} s, max after the "
+        f"first {s['max_step_after_first_s'] or 0:.3f} s, {s['late_steps']} late), "
+        f"{s['rescued_steps']} rescued and {s['replanned_steps']} replanned steps; wrote {out}/"
     )
     return 1 if s["failed_steps"] == s["steps"] else 0  # no step had a usable plan

@@ -269,7 +269,7 @@ class CasadiBackend:
                     sol = solver(**args)
                 error = ""
             except RuntimeError as exc:  # an evaluation error inside the solver
-                sol, error = None, str(exc)
+                sol, error = None, _solver_error(str(exc))
         # An interrupted solve is an interrupt, not a result: nothing is loaded.
         call.check(self._status(solver.stats()))
         if self.plugin == "bonmin" and self.options.get("print_level", 0) > 0:
@@ -451,3 +451,19 @@ class Structure:
     lam_x: np.ndarray | None = None
     lam_g: np.ndarray | None = None
     cold: object | None = None
+
+
+def _solver_error(text: str) -> str:
+    """A solver's exception text, in one sentence where CasADi's is a page: a plugin
+    whose shared library is missing (the casadi wheel's blockSQP needs HSL's MA27)."""
+    import re
+
+    found = re.search(r"Cannot load shared library '([^']+)'", text)
+    if found:
+        missing = re.findall(r"Error code: ([\w.+-]+\.so[.\d]*)", text)
+        lib = missing[0] if missing else found.group(1)
+        return (
+            f"the solver cannot run in this install: CasADi could not load {found.group(1)} "
+            f"({lib} is missing; the casadi wheel does not ship HSL's linear solvers)"
+        )
+    return text

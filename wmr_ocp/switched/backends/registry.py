@@ -203,6 +203,10 @@ def solver_config(
     ConfigError
         Unknown solver or option, or a bad value.
     """
+    if overrides is not None and not isinstance(overrides, dict):
+        raise ConfigError(
+            "<memory>", "overrides", f"must be a dict of options, got {type(overrides).__name__}"
+        )
     text = str(name_or_file)
     path = Path(text)
     if text in REGISTRY and not path.suffix:

@@ -149,7 +149,12 @@ def translate(model: pyo.Block) -> Translation:
     sig = structure_signature(model)
     objs = list(model.component_data_objects(pyo.Objective, active=True))
     if len(objs) != 1:
-        raise WmrOcpError(f"the model must have exactly one active objective, it has {len(objs)}")
+        hint = ""
+        if not objs and hasattr(model, "ocp"):
+            hint = " (a model of build_model gets its objectives from discretize(m, N))"
+        raise WmrOcpError(
+            f"the model must have exactly one active objective, it has {len(objs)}{hint}"
+        )
     obj = objs[0]
     sense = 1 if obj.sense == pyo.minimize else -1
     graph = ExprGraph()

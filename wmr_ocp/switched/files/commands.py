@@ -173,11 +173,14 @@ def run_problem(
     cfg: SolverConfig,
     out: Path,
     *,
+    N: int | None = None,
     steps: int | None = None,
     window: int | None = None,
     realization: str = "duty_cycle",
     strategy=None,
     policy: str = "converged",
+    delay: str = "none",
+    deadline: float | None = None,
     plot: bool = True,
     on_step=None,
     plant: VectorFieldPlant | None = None,
@@ -187,7 +190,7 @@ def run_problem(
     ``steps.csv``, ``trajectory.csv``, ``summary.json`` and ``closed_loop.png``."""
     ocp = pf.declaration()
     plant = problem_plant(pf) if plant is None else plant
-    m = pf.build()
+    m = pf.build(N)
     with pf.in_file():  # the plant's integration of the file's field, for one
         run = run_closed_loop(
             m,
@@ -200,6 +203,8 @@ def run_problem(
             start=strategy or "linear",
             on_step=on_step,
             out_dir=out,
+            delay=delay,
+            deadline=deadline,
         )
     z = plant.state()
     summary = {

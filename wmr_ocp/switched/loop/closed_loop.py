@@ -210,6 +210,11 @@ class ClosedLoop:
             raise WmrOcpError(f"realization must be 'duty_cycle' or 'sur', got {realization!r}")
         if window is not None and (not isinstance(window, int) or window < 1):
             raise WmrOcpError(f"window must be an integer >= 1 (intervals), got {window!r}")
+        if not isinstance(plant, Plant):
+            raise WmrOcpError(
+                "the plant must have t, state(), apply(pieces) and frame() (the Plant "
+                f"protocol), got {type(plant).__name__}"
+            )
         if delay not in DELAYS:
             raise WmrOcpError(f"delay must be one of {', '.join(DELAYS)}, got {delay!r}")
         if deadline is not None and not (isinstance(deadline, int | float) and deadline > 0):

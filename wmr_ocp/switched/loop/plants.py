@@ -135,8 +135,27 @@ class VectorFieldPlant:
         return self.z.copy()
 
     def apply(self, pieces) -> None:
-        """Run ``(mode, t0, t1, {control: value})`` pieces one after the other."""
-        for mode, t0, t1, controls in pieces:
+        """Run ``(mode, t0, t1, {control: value})`` pieces one after the other.
+
+        Raises
+        ------
+        WmrOcpError
+            For a piece that is not ``(mode, t0, t1, controls)`` with a known mode,
+            numbers ``t0 < t1`` starting where the plant is, and a dict of controls.
+        """
+        for piece in pieces:
+            if not (isinstance(piece, tuple | list) and len(piece) == 4):
+                raise WmrOcpError(
+                    f"a piece must be (mode, t0, t1, {{control: value}}), got {piece!r}"
+                )
+            mode, t0, t1, controls = piece
+            if not isinstance(controls, dict) or not all(
+                isinstance(x, int | float) for x in (t0, t1)
+            ):
+                raise WmrOcpError(
+                    f"a piece must be (mode, t0, t1, {{control: value}}) with numbers t0 "
+                    f"and t1, got {piece!r}"
+                )
             if mode not in self._f:
                 raise WmrOcpError(f"unknown mode {mode!r}; modes: {', '.join(self.modes)}")
             # The loop's pieces end on the exact grid, so a piece starts where the last

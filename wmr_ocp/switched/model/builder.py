@@ -22,10 +22,12 @@ The user may add constraints, change Params or fix variables before
 
 from __future__ import annotations
 
+import math
+
 import pyomo.dae as dae
 import pyomo.environ as pyo
 
-from wmr_ocp.errors import UserCodeError
+from wmr_ocp.errors import UserCodeError, WmrOcpError
 from wmr_ocp.switched.model.declaration import SwitchedOCP, _clip, fixed_states
 from wmr_ocp.switched.model.usercode import (
     call_declare,
@@ -61,6 +63,8 @@ def build_model(ocp: SwitchedOCP) -> pyo.ConcreteModel:
 
 
 def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
+    if not isinstance(ocp, SwitchedOCP):
+        raise WmrOcpError(f"build_model takes a SwitchedOCP, got {type(ocp).__name__}")
     m = pyo.ConcreteModel(name="ESOCP")
     m.ocp = ocp  # the declaration travels with the model (plain attribute, not a component)
     m.t = dae.ContinuousSet(bounds=(0.0, float(ocp.T)))
@@ -105,6 +109,14 @@ def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
 
     if ocp.declare is not None:
         call_declare(ocp.declare, m, LATER_COMPONENTS)
+        for name in ("z0", "z_target", "w_terminal"):  # the builder's Params it may set
+            for key, p in getattr(m, name).items():
+                if not math.isfinite(float(pyo.value(p))):
+                    raise UserCodeError(
+                        f"SwitchedOCP.declare set m.{name}"
+                        f"{'' if key is None else f'[{key!r}]'} to {pyo.value(p)}, which is "
+                        "not a finite number"
+                    )
 
     # One call of the vector field per mode and time point: its entries then share the
     # subexpressions they have in common (sin(theta), friction laws ...).

@@ -9,9 +9,11 @@ terminal target; it knows nothing of any particular system. The builder
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
 import pyomo.environ as pyo
 
 from wmr_ocp.errors import WmrOcpError
@@ -108,7 +110,8 @@ def _field_error(name: str, message: str) -> WmrOcpError:
 
 
 def _finite(x) -> bool:
-    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+    # numbers.Real: NumPy's scalars too (np.float64, np.int64, np.float32)
+    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_) and math.isfinite(x)
 
 
 def _sequence(name: str, value) -> tuple:

@@ -29,6 +29,7 @@ import numpy as np
 import pyomo.environ as pyo
 
 from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.limits import intervals_problem
 from wmr_ocp.switched.model.declaration import fixed_states
 from wmr_ocp.switched.model.midpoint import MidpointTransformation  # noqa: F401 (registers it)
 
@@ -144,6 +145,8 @@ def discretize(m: pyo.ConcreteModel, N: int, scheme: str = "midpoint") -> pyo.Co
         )
     if not isinstance(N, int | np.integer) or isinstance(N, bool) or N < 1:
         raise WmrOcpError(f"the number of intervals N must be an integer >= 1, got {N!r}")
+    if problem := intervals_problem(int(N)):  # a slip of the keyboard, said at once
+        raise WmrOcpError(f"the number of intervals N {problem}")
     if not hasattr(m, "ocp") or not hasattr(m, "t"):
         raise WmrOcpError("discretize() takes a model from build_model(declaration)")
     if is_discretized(m):
