@@ -1258,7 +1258,89 @@ STUDY_OUT_CASES = [
     ),
 ]
 
-ALL_CASES = ROBOT_CASES + SCENARIO_CASES + SOLVER_CASES + STUDY_CASES + CLI_CASES + STUDY_OUT_CASES
+# The flags and neighbours a hostile sweep found unchecked (issue 18), and the loop's new
+# flags (issue 20): each one line before any work.
+SWEEP_CASES = [
+    flag("run-deadline-zero", (*RUN, "--deadline", "0"), "--deadline", "> 0"),
+    flag("run-deadline-nan", (*RUN, "--deadline", "nan"), "--deadline", "finite"),
+    flag("run-deadline-inf", (*RUN, "--deadline", "inf"), "--deadline", "finite"),
+    flag("run-deadline-negative", (*RUN, "--deadline", "-0.1"), "--deadline", "> 0"),
+    flag("run-N-zero", (*RUN, "--N", "0"), "--N", ">= 1"),
+    flag("run-N-huge", (*RUN, "--N", "100000"), "--N", "at most 5000"),
+    flag("run-delay-unknown", (*RUN, "--delay", "later"), "--delay", "invalid choice"),
+    flag("run-mode-unknown", (*RUN, "--mode", "fast"), "--mode", "invalid choice"),
+    flag(
+        "run-rti-with-pounce",
+        (*RUN, "--mode", "rti", "--solver", "pounce"),
+        "--mode rti",
+        "needs ipopt or sqp",
+    ),
+    flag(
+        "run-budget-with-uno",
+        (*RUN, "--mode", "budget", "--solver", "uno"),
+        "--mode budget",
+        "needs ipopt or sqp",
+    ),
+    flag(
+        "run-minlp-bonmin", (*RUN, "--solver", "bonmin"), "--solver bonmin", "mixed-integer solver"
+    ),
+    flag("run-minlp-scip", (*RUN, "--solver", "scip"), "--solver scip", "mixed-integer"),
+    flag("run-minlp-mindtpy", (*RUN, "--solver", "mindtpy"), "--solver mindtpy", "NLP solver"),
+    flag("run-out-empty", (*RUN[:-2], "--out", ""), "--out", "empty name"),
+    flag("solve-out-empty", (*SOLVE[:-2], "--out", ""), "--out", "empty name"),
+    flag("solve-out-too-long", (*SOLVE[:-2], "--out", "x" * 300), "--out", "too long"),
+    flag(
+        "solve-integer-and-relaxed",
+        (*SOLVE, "--solver", "bonmin", "--integer", "--relaxed"),
+        "--integer",
+        "--relaxed",
+        "contradict",
+    ),
+    flag("simulate-u1-above-limit", (*SIM, "--u1", "31"), "--u1", "[-30, 30]"),
+    flag("simulate-u2-below-limit", (*SIM, "--u2", "-100"), "--u2", "torque limit"),
+    flag("simulate-u1-huge", (*SIM, "--u1", "1e308"), "--u1", "torque limit"),
+    _case(
+        "cli-simulate-problem-file",
+        ("simulate", "{tmp}/cart.py", "--out", OUT),
+        words=("scenario file (.toml)", "wmr-ocp run FILE.py"),
+        setup=("cart.py",),
+    ),
+    flag(
+        "study-address-no-port",
+        (*STUDY, "--executor", "dask", "--address", "tcp://127.0.0.1"),
+        "--address",
+        "port is missing",
+    ),
+    flag(
+        "study-address-words",
+        (*STUDY, "--executor", "dask", "--address", "not a url"),
+        "--address",
+        "protocol://host:port",
+    ),
+    flag(
+        "study-address-http",
+        (*STUDY, "--executor", "dask", "--address", "http://h:8786"),
+        "--address",
+        "tcp",
+    ),
+    flag(
+        "study-address-bad-port",
+        (*STUDY, "--executor", "dask", "--address", "tcp://h:x"),
+        "--address",
+        "protocol://host:port",
+    ),
+    flag(
+        "study-address-path",
+        (*STUDY, "--executor", "dask", "--address", "tcp://h:8786/a"),
+        "--address",
+        "nothing after the port",
+    ),
+]
+
+ALL_CASES = (
+    ROBOT_CASES + SCENARIO_CASES + SOLVER_CASES + STUDY_CASES + CLI_CASES + STUDY_OUT_CASES
+    + SWEEP_CASES
+)  # fmt: skip
 
 
 @pytest.fixture

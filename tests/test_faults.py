@@ -1284,3 +1284,157 @@ def test_python_api_errors_of_a_problem_file_name_it(tmp_path):
     path = _problem_file(tmp_path, name="branch", field="[1.0 if t < 0.5 else 0.0]")
     with pytest.raises(UserCodeError, match=r"branch.py: SwitchedOCP.vector_field: mode 'a' chan"):
         problem_plant(load_problem(path))
+
+
+# -- issue 18: what a hostile sweep found ------------------------------------------------
+@pytest.mark.parametrize(
+    ("field", "words"),
+    [
+        ('[1.0 / (z["x"] - z["x"])]', "ZeroDivisionError"),
+        ('[float("nan") * z["x"]]', "it is nan"),
+        ('[float("inf") + z["x"]]', "it is inf"),
+    ],
+)
+def test_a_field_that_is_not_finite_where_the_solver_starts_is_the_users_error(
+    tmp_path, capsys, field, words
+):
+    """A division by zero once ended in a ZeroDivisionError traceback from max_defect,
+    and a NaN in four CasADi lines and "objective 0.0"."""
+    path = _problem_file(tmp_path, field=field)
+    code, err = _cli_line(["solve", path, "--start", "linear", "--out", tmp_path / "o"], capsys)
+    line = _error_line(err, "SwitchedOCP.vector_field", "mode 'a' at t = 0", words)
+    assert code == 2 and "start point" in line
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def test_a_running_cost_that_is_nan_at_the_start_is_the_users_error(tmp_path, capsys):
+    path = _problem_file(tmp_path, cost='float("nan")')
+    code, err = _cli_line(["solve", path, "--start", "linear", "--out", tmp_path / "o"], capsys)
+    assert code == 2
+    _error_line(err, "SwitchedOCP.running_cost", "not a finite number")
+
+
+def test_declare_that_sets_a_param_to_nan_is_the_users_error():
+    from wmr_ocp.errors import UserCodeError
+    from wmr_ocp.switched import build_model
+
+    def declare(m):
+        m.z0["x"].set_value(float("nan"))
+
+    with pytest.raises(UserCodeError, match=r"declare set m\.z0\['x'\] to nan"):
+        build_model(_ocp(lambda m, k, t, z, u: [1.0], declare=declare))
+
+
+def test_max_defect_of_a_point_that_cannot_be_evaluated_is_nan():
+    from wmr_ocp.switched import build_model, discretize, max_defect
+
+    m = build_model(_ocp(lambda m, k, t, z, u: [1.0 / (z["x"] + 2.0)]))
+    discretize(m, 3)
+    for v in m.z.values():
+        v.set_value(-2.0)  # 1 / 0 at every point
+    assert math.isnan(max_defect(m))
+
+
+def test_a_figure_that_cannot_be_written_keeps_the_runs_data(tmp_path, capsys, monkeypatch):
+    """A full disk at closed_loop.png used to lose events.csv and summary.json too."""
+    from wmr_ocp.errors import UnwrittenFileError
+    from wmr_ocp.hilare import plots
+
+    def full(*args, **kwargs):
+        raise UnwrittenFileError(tmp_path / "o" / "closed_loop.png", "No space left on device")
+
+    monkeypatch.setattr("wmr_ocp.hilare.cli.save_figure", full, raising=False)
+    monkeypatch.setattr("wmr_ocp.switched.results.plots.save_figure", full)
+    assert plots is not None
+    out = tmp_path / "o"
+    argv = ["run", MODELS / "case1.toml", "--steps", "2", "--start", "linear", "--quiet"]
+    code, err = _cli_line([*argv, "--out", out], capsys)
+    assert code == 1
+    _error_line(err, "closed_loop.png", "No space left on device", "summary.json are in")
+    s = json.loads((out / "summary.json").read_text())
+    assert s["steps"] == 2 and (out / "events.csv").exists()
+
+
+def test_a_study_whose_runs_all_fail_still_writes_its_report(tmp_path, capsys):
+    """No objective at all: the log axis of the objective panel crashed the report."""
+    methods = EMBEDDED.replace('solver = "ipopt"', 'solver = "ipopt"\noptions = { max_iter = 1 }')
+    path = _study(tmp_path, [2, 3], methods, extra=LINEAR)
+    out = tmp_path / "out"
+    assert _cli_study(path, out, report=True) == 1  # every run failed: exit 1
+    assert (out / "report.md").exists() and (out / "time_vs_N.png").stat().st_size > 0
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs named pipes")
+def test_a_pipe_where_the_study_table_goes_is_refused_before_any_run(tmp_path, capsys):
+    path = _study(tmp_path, [2], EMBEDDED, LINEAR)
+    out = tmp_path / "out"
+    out.mkdir()
+    os.mkfifo(out / "results.csv")
+    assert _cli_study(path, out) == 2
+    line = _error_line(capsys.readouterr().err, "results.csv", "not a regular file")
+    assert "pipe" in line and not (out / "results.sqlite").exists()
+
+
+def test_an_input_named_like_an_output_in_its_own_folder_is_refused(tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    scenario = out / "events.csv"
+    scenario.write_text((MODELS / "case1.toml").read_text().replace('"hilare.toml"',
+                        f'"{(MODELS / "hilare.toml").as_posix()}"'))  # fmt: skip
+    before = scenario.read_text()
+    code, err = _cli_line(["run", scenario, "--steps", "1", "--out", out, "--quiet"], capsys)
+    assert code == 2
+    _error_line(err, "is an input of wmr-ocp run", "give another --out")
+    assert scenario.read_text() == before
+
+
+def test_blocksqp_says_why_it_cannot_run_here():
+    from .conftest import one_third
+
+    res = solver_config("blocksqp").backend().solve(one_third(4))
+    assert not res.success
+    assert res.message.startswith("the solver cannot run in this install")
+    assert "libcasadi_linsol_ma27" in res.message and "\n" not in res.message
+
+
+def test_python_api_misuse_is_a_clear_error():
+    from wmr_ocp.errors import ConfigError
+    from wmr_ocp.switched import build_model, discretize, run_closed_loop
+
+    with pytest.raises(WmrOcpError, match="build_model takes a SwitchedOCP, got NoneType"):
+        build_model(None)
+    with pytest.raises(WmrOcpError, match="build_model takes a SwitchedOCP, got dict"):
+        build_model({"states": ("x",)})
+    with pytest.raises(ConfigError, match="must be a dict of options, got list"):
+        solver_config("ipopt", [("tol", 1e-6)])
+    ocp = _ocp(lambda m, k, t, z, u: [1.0])
+    m = build_model(ocp)
+    with pytest.raises(WmrOcpError, match="must be at most 5000 intervals"):
+        discretize(m, 10**7)  # refused at once, before hours of building
+    with pytest.raises(WmrOcpError, match="objectives from discretize"):
+        solver_config("ipopt").backend().solve(m)
+    discretize(m, 3)
+    with pytest.raises(WmrOcpError, match="the Plant protocol"):
+        run_closed_loop(m, solver_config("ipopt"), None)
+    plant = VectorFieldPlant(ocp)
+    for bad in ("garbage", [("a", 0.0, 0.5)], [("a", "0", 0.5, {})], [("a", 0.0, 0.5, 3)]):
+        with pytest.raises(WmrOcpError, match=r"a piece must be \(mode, t0, t1"):
+            plant.apply(bad)
+
+
+@pytest.mark.slow
+def test_signals_in_a_row_stop_a_run_once(tmp_path):
+    """SIGINT, SIGINT, SIGTERM 50 ms apart: exit 130, one line, no 'Exception ignored'."""
+    out = tmp_path / "run"
+    proc = _cli(
+        "run", str(MODELS / "case1.toml"), "--steps", "40", "--start", "linear", "--out",
+        str(out), "--quiet", "--no-plot", cwd=tmp_path,
+    )  # fmt: skip
+    _wait_for(lambda: _rows(out / "steps.csv") >= 2, 120, proc)
+    for sig in (signal.SIGINT, signal.SIGINT, signal.SIGTERM):
+        proc.send_signal(sig)
+        time.sleep(0.05)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "Exception ignored" not in err and "Traceback" not in err
+    assert "wmr-ocp: interrupted; kept" in err

@@ -70,22 +70,26 @@ def restore(previous: dict) -> None:
 
 
 @contextlib.contextmanager
-def handled():
-    """:func:`install` for the duration of a block (the CLI's commands)."""
+def handled(process_ends: bool = False):
+    """:func:`install` for the duration of a block (the CLI's commands).
+
+    Parameters
+    ----------
+    process_ends
+        The process ends after the block (the console script): after an interrupt, the
+        stop signals are then only recorded, not given back to their default handlers,
+        since a second signal during the last cleanup (worker pools, Dask) would kill the
+        process with the default status (143) after it said what it kept (130).
+    """
     previous = install()
     try:
         yield
     finally:
-        restore(previous)
-
-
-def ignore_further() -> None:
-    """Only record the stop signals from now on: a command that was interrupted is
-    stopping, and a second signal during its last cleanup (worker pools, Dask) would
-    kill it with the default handler's status (143) after it said what it kept (130)."""
-    if threading.current_thread() is threading.main_thread():
-        for s in SIGNALS:
-            signal.signal(s, _record)
+        if process_ends and _pending and threading.current_thread() is threading.main_thread():
+            for s in previous:
+                signal.signal(s, _record)
+        else:
+            restore(previous)
 
 
 INTERRUPT_STATUSES = ("userinterrupt", "user_requested_stop", "interrupted")

@@ -284,7 +284,7 @@ def _run_into(args, sc, cfg, start, out) -> int:
 COMMANDS = {"simulate": _cmd_simulate, "solve": _cmd_solve, "run": _cmd_run, "study": study_command}
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, process_ends: bool = False) -> int:
     """Entry point of the ``wmr-ocp`` console script.
 
     Exit status: 0 done, 1 a solve that did not succeed (a closed loop of which every
@@ -292,11 +292,12 @@ def main(argv: list[str] | None = None) -> int:
     the disk or the output folder failed: one line naming the path and what was kept),
     2 bad input (one line naming the file or flag and the key), 130 interrupted by SIGINT
     or SIGTERM (the message says what was kept; an interrupted solve is never stored or
-    applied).
+    applied). ``process_ends``: the console script, whose process ends with the command
+    (:func:`wmr_ocp.interrupts.handled`).
     """
     args = build_parser().parse_args(argv)
     args.kept = "nothing was written"
-    with interrupts.handled():
+    with interrupts.handled(process_ends):
         try:
             return COMMANDS[args.command](args)
         except FaultError as exc:  # the input was fine: the same command may succeed
