@@ -1438,3 +1438,21 @@ def test_signals_in_a_row_stop_a_run_once(tmp_path):
     assert proc.returncode == 130, err
     assert "Exception ignored" not in err and "Traceback" not in err
     assert "wmr-ocp: interrupted; kept" in err
+
+
+def test_a_success_whose_point_violates_the_constraints_is_a_failure(tmp_path, capsys):
+    """Tolerances of 1e10 made IPOPT's first point a "success", the state equations off
+    by 13: the backend checks the point it returns."""
+    cfg = _solver_file(
+        tmp_path,
+        "ipopt",
+        "tol = 1e10\nconstr_viol_tol = 1e10\ndual_inf_tol = 1e10\ncompl_inf_tol = 1e10",
+    )
+    out = tmp_path / "out"
+    argv = ["solve", MODELS / "case1.toml", "--N", "4", "--start", "linear", "--no-plot"]
+    code = main([str(a) for a in [*argv, "--solver", cfg, "--out", out]])
+    s = json.loads((out / "summary.json").read_text())
+    assert code == 1 and s["normalized"] == "infeasible" and s["success"] is False
+    assert "violates the constraints by" in s["message"]
+    said = capsys.readouterr().out.strip().splitlines()[-1]
+    assert said.startswith("Solve_Succeeded (infeasible: the solver said Solve_Succeeded")

@@ -28,6 +28,7 @@ from wmr_ocp.hilare.cli_args import (
     solver_for,
     start_flags,
     start_printer,
+    status_text,
     workers_flag,
 )
 from wmr_ocp.hilare.cli_problem import run_problem_file, solve_problem_file
@@ -169,17 +170,20 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
     }
     df = solution_table(m, sc)
     write_csv(out / "solution.csv", df)
+    write_text(out / "summary.json", dumps_json(summary) + "\n")  # the solve finished
+    figures = Figures()  # after the data: a figure that cannot be written loses nothing
     if not args.no_plot:
-        fig, _ = plot_plan(
-            df,
-            sc.controller.friction,
-            title=f"{sc.name}: planned solution ({cfg.name}, {kind}, N = {disc.N}, "
-            f"{disc.scheme}); J = {res.objective:.5g}",
+        title = (
+            f"{sc.name}: planned solution ({cfg.name}, {kind}, N = {disc.N}, "
+            f"{disc.scheme}); J = {res.objective:.5g}"
         )
-        save_figure(fig, out / "plan.png")
-    write_text(out / "summary.json", dumps_json(summary) + "\n")  # last: the run finished
+        figures.write(
+            out / "plan.png",
+            lambda p: save_figure(plot_plan(df, sc.controller.friction, title=title)[0], p),
+        )
+    figures.check(f"summary.json and solution.csv are in {out}/")
     print(
-        f"{res.status}: objective {res.objective:.6g}, terminal error "
+        f"{status_text(res)}: objective {res.objective:.6g}, terminal error "
         f"{res.metrics['terminal_error']:.4f}, max defect {res.metrics['max_defect']:.2e}, "
         f"bang-bang share {res.metrics['bang_bang_fraction']:.3f}, {res.wall_time_s:.2f} s; "
         f"wrote {out}/"

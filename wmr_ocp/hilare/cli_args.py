@@ -359,6 +359,17 @@ def solver_for(args: argparse.Namespace, warm: bool = False):
     return cfg
 
 
+def status_text(res) -> str:
+    """A solve's status for the last line: the solver's word, and for a failure its
+    normalized status and why (a solver that says ``Solve_Succeeded`` of a point that
+    violates the constraints is a failure too)."""
+    get = res.get if isinstance(res, dict) else lambda k: getattr(res, k)
+    if get("normalized") in ("optimal", "acceptable"):
+        return str(get("status"))
+    why = f": {get('message')}" if get("message") else ""
+    return f"{get('status')} ({get('normalized')}{why})"
+
+
 def start_printer(N: int):
     def show(rec):
         print(

@@ -9,7 +9,13 @@ import os
 from pathlib import Path
 
 from wmr_ocp.errors import WmrOcpError
-from wmr_ocp.hilare.cli_args import out_dir_flag, run_solver, solver_for, start_printer
+from wmr_ocp.hilare.cli_args import (
+    out_dir_flag,
+    run_solver,
+    solver_for,
+    start_printer,
+    status_text,
+)
 from wmr_ocp.outdir import output_folder
 from wmr_ocp.switched.files.problemfile import load_problem
 
@@ -37,7 +43,7 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
             on_start=start_printer(args.N or pf.N),
         )
     pub = s["published"]["integer" if args.integer else "relaxed"]
-    said = f"{s['status']}: objective {s['objective']}"
+    said = f"{status_text(s)}: objective {s['objective']}"
     if pub is not None and "relative_error" in s:
         said += f" (published {pub:.6g}, relative error {s['relative_error']:.1e})"
     if "switched_objective" in s:

@@ -32,7 +32,9 @@ from wmr_ocp.switched.backends.cache import load as load_cached
 from wmr_ocp.switched.backends.cache import save as save_cached
 from wmr_ocp.switched.backends.casadi_plugins import (
     DEFAULT_STEP_VIOLATION,
+    MAX_VIOLATION,
     budgeted_step,
+    constraint_violation,
     nlpsol,
     sqp_options,
     status_table,
@@ -338,6 +340,17 @@ class CasadiBackend:
             normalized, error = budgeted_step(
                 entry, args, sol, args["lbg"], args["ubg"], g_val, self.step_violation
             )
+        elif normalized in SUCCESS and sol is not None:
+            # The solver's word is checked against the point it returned: options that
+            # ask for nothing (a tolerance of 1e10) would otherwise make any point a
+            # success, with the state equations far from holding.
+            viol = constraint_violation(entry, args, sol)
+            if viol > MAX_VIOLATION:
+                normalized = "infeasible"
+                error = (
+                    f"the solver said {status}, but its point violates the constraints by "
+                    f"{viol:.3g} (more than {MAX_VIOLATION:g}); check its tolerance options"
+                )
         found = bonmin_log_numbers(log) if log else {}
         return SolveResult(
             solver=self.name,

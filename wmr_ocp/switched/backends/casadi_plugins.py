@@ -138,6 +138,19 @@ no limit by default, since a limit rescues more steps at the price of the slowes
 (benchmarks/README.md)."""
 
 
+MAX_VIOLATION = 1e-2
+"""The largest constraint violation a successful solve's point may have: IPOPT's own
+``acceptable_constr_viol_tol`` (its converged points have at most ``constr_viol_tol``,
+1e-4)."""
+
+
+def constraint_violation(entry, args, sol) -> float:
+    """The largest violation of the rows (outside their bounds) at a solution's point."""
+    g = np.array(entry.rows(np.array(sol["x"]).ravel(), args["p"])[0]).ravel()
+    lbg, ubg = args["lbg"], args["ubg"]
+    return float(np.max(np.maximum(lbg - g, 0.0) + np.maximum(g - ubg, 0.0), initial=0.0))
+
+
 def budgeted_step(
     entry, args, sol, lbg, ubg, g_before, limit: float = DEFAULT_STEP_VIOLATION
 ) -> tuple[str, str]:

@@ -20,7 +20,7 @@ from pathlib import Path
 import pyomo.environ as pyo
 
 from wmr_ocp.jsonout import dumps_json
-from wmr_ocp.outdir import write_csv, write_text
+from wmr_ocp.outdir import Figures, write_csv, write_text
 from wmr_ocp.switched.backends import BOUND_KIND, SolverConfig, SolveResult
 from wmr_ocp.switched.files.problemfile import ProblemFile, build_problem
 from wmr_ocp.switched.loop import VectorFieldPlant, run_closed_loop
@@ -136,10 +136,6 @@ def solve_problem(
         summary["relative_error"] = abs(res.objective - ref) / abs(ref)
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "solution.csv", sol.to_dataframe())
-    if plot:
-        title = f"{pf.name}: N = {disc.N}, {disc.scheme}, {part['mode_domain']}"
-        fig, _ = plot_solution(sol, title=f"{title}; J = {res.objective:.6g}")
-        save_figure(fig, out / "plan.png")
     if not integer and res.success:
         # A switched schedule from the relaxed solution: sum-up rounding, then the rest
         # solved again (a simulation when the problem has no continuous controls).
@@ -151,7 +147,17 @@ def solve_problem(
             "switched_success": switched.success,
             "switched_switches": switches,
         }
-    write_text(out / "summary.json", dumps_json(summary) + "\n")  # last: the run finished
+    write_text(out / "summary.json", dumps_json(summary) + "\n")  # the solve finished
+    figures = Figures()  # after the data: a figure that cannot be written loses nothing
+    if plot:
+        title = f"{pf.name}: N = {disc.N}, {disc.scheme}, {part['mode_domain']}"
+        figures.write(
+            out / "plan.png",
+            lambda p: save_figure(
+                plot_solution(sol, title=f"{title}; J = {res.objective:.6g}")[0], p
+            ),
+        )
+    figures.check(f"summary.json and solution.csv are in {out}/")
     return summary
 
 
@@ -214,13 +220,17 @@ def run_problem(
         "final_error": target_error(ocp, z),
         **run.summary(),
     }
+    write_text(out / "summary.json", dumps_json(summary) + "\n")  # the run finished
+    figures = Figures()  # after the data: a figure that cannot be written loses nothing
     if plot:
         # What was applied (each step's weights and controls, the plant's states), not
         # the last plan, whose past intervals are pinned and say nothing of the run.
         frame = plant.frame()
         applied = Solution.from_closed_loop(frame, run.steps, run.grid, m.K, m.KU)
         title = f"{pf.name}: closed loop, the applied schedule and the plant (dotted)"
-        fig, _ = plot_solution(applied, title=title, closed_loop=frame)
-        save_figure(fig, out / "closed_loop.png")
-    write_text(out / "summary.json", dumps_json(summary) + "\n")  # last: the run finished
+        figures.write(
+            out / "closed_loop.png",
+            lambda p: save_figure(plot_solution(applied, title=title, closed_loop=frame)[0], p),
+        )
+    figures.check(f"the run's data and summary.json are in {out}/")
     return summary
