@@ -143,3 +143,59 @@ def test_study_of_a_problem_file_writes_table_ii(tmp_path):
     df = pd.read_csv(out / "results.csv")
     assert set(df["formulation"]) == {"embedded", "minlp", "sur"}
     assert (df["scenario"] == "Lotka-Volterra fishing (mintOC)").all()
+
+
+LV = CATALYST.parent / "lotka_volterra_fishing.py"
+
+
+def test_cia_with_a_switch_limit_and_switching_times_from_the_command_line(tmp_path):
+    """Issue 23: the 2-switch schedule of the fishing problem, its switching times
+    optimized, within 0.5 % of mintOC's 2-switch solution (1.38276) or better."""
+    out = tmp_path / "cia"
+    args = ["solve", str(LV), "--N", "100", "--start", "linear", "--rounding", "cia"]
+    args += ["--max-switches", "2", "--switch-times", "--no-plot", "--out", str(out)]
+    assert main(args) == 0
+    s = json.loads((out / "summary.json").read_text())
+    r = s["rounding"]
+    assert r["method"] == "cia" and r["max_switches"] == 2 and r["switches"] <= 2
+    assert r["status"] == "optimal" and r["deviation"] > 0
+    assert s["switched_switches"] == r["switches"]  # the summary's older keys agree
+    assert s["switched_objective"] == pytest.approx(r["resolved_objective"])
+    assert r["simulated_objective"] >= r["resolved_objective"] - 1e-9  # controls re-solved
+    assert r["sto_objective"] <= 1.38276 * 1.005
+    assert len(r["sto_switch_times"]) == 2 and r["sto_switches"] <= 2
+
+
+def test_sur_is_the_default_rounding_and_cia_unlimited_is_no_worse(tmp_path):
+    runs = {}
+    for name, extra in (("sur", []), ("cia", ["--rounding", "cia"])):
+        out = tmp_path / name
+        args = ["solve", str(LV), "--N", "60", "--start", "linear", "--no-plot"]
+        assert main([*args, *extra, "--out", str(out)]) == 0
+        runs[name] = json.loads((out / "summary.json").read_text())["rounding"]
+    assert runs["sur"]["method"] == "sur" and runs["sur"]["sto_objective"] is None
+    assert runs["cia"]["deviation"] <= runs["sur"]["deviation"] + 1e-12
+
+
+@pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        (["--max-switches", "2"], "--max-switches needs --rounding cia"),
+        (["--min-dwell", "1"], "--min-dwell needs --rounding cia"),
+        (["--rounding", "cia", "--max-switches", "-1"], "--max-switches must be an integer >= 0"),
+        (["--rounding", "cia", "--min-dwell", "0"], "--min-dwell must be a finite number"),
+        (["--rounding", "cia", "--min-dwell", "nan"], "--min-dwell must be a finite number"),
+        (["--rounding", "cia", "--solver", "bonmin", "--integer"], "drop --integer"),
+    ],
+)
+def test_bad_rounding_flags_are_one_line(tmp_path, capsys, extra, words):
+    args = ["solve", str(LV), "--out", str(tmp_path / "o"), *extra]
+    assert main(args) == 2
+    assert words in _one_error(capsys)
+    assert not (tmp_path / "o").exists()
+
+
+def test_rounding_flags_are_for_problem_files(tmp_path, capsys):
+    args = ["solve", str(CATALYST.parents[1] / "models" / "case1.toml"), "--rounding", "cia"]
+    assert main([*args, "--out", str(tmp_path / "o")]) == 2
+    assert "--rounding is for problem files" in _one_error(capsys)

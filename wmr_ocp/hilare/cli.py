@@ -23,6 +23,7 @@ from wmr_ocp.hilare.cli_args import (
     finite_flag,
     out_dir_flag,
     positive_int_flag,
+    rounding_flags,
     run_flags,
     run_solver,
     solver_for,
@@ -113,6 +114,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         raise WmrOcpError(f"--scheme {args.scheme!r} is unknown; allowed: {', '.join(SCHEMES)}")
     strategy = start_flags(args, open_loop=True)
     workers_flag(args.workers)
+    args.rounding = rounding_flags(args, is_problem_file(args.scenario))
     if is_problem_file(args.scenario):
         return solve_problem_file(args, strategy)
     return _solve_scenario(args, strategy)

@@ -53,6 +53,39 @@ def start_flags(args: argparse.Namespace, *, open_loop: bool):
     return strategy
 
 
+def rounding_flags(args: argparse.Namespace, problem_file: bool) -> str:
+    """``--rounding``, ``--max-switches``, ``--min-dwell``, ``--switch-times`` checked;
+    the rounding (``sur`` by default)."""
+    asked = [
+        f
+        for f, v in (
+            ("--rounding", args.rounding),
+            ("--max-switches", args.max_switches),
+            ("--min-dwell", args.min_dwell),
+            ("--switch-times", args.switch_times or None),
+        )
+        if v is not None
+    ]
+    if asked and not problem_file:
+        raise WmrOcpError(
+            f"{asked[0]} is for problem files (a switched schedule of the relaxed solution "
+            "of examples/*.py); the robot's switched schedules are the study's"
+        )
+    if asked and args.integer:
+        raise WmrOcpError(f"{asked[0]} rounds a relaxed solution; drop --integer")
+    rounding = args.rounding or "sur"
+    if (args.max_switches is not None or args.min_dwell is not None) and rounding != "cia":
+        which = "--max-switches" if args.max_switches is not None else "--min-dwell"
+        raise WmrOcpError(f"{which} needs --rounding cia (sum-up rounding has no limits)")
+    if args.max_switches is not None and args.max_switches < 0:
+        raise WmrOcpError(f"--max-switches must be an integer >= 0, got {args.max_switches}")
+    if args.min_dwell is not None and not (math.isfinite(args.min_dwell) and args.min_dwell > 0):
+        raise WmrOcpError(
+            f"--min-dwell must be a finite number of seconds > 0, got {args.min_dwell}"
+        )
+    return rounding
+
+
 def run_flags(args: argparse.Namespace) -> None:
     """The flags of ``run`` that need no file: counts, the deadline."""
     positive_int_flag("--steps", args.steps, " (MPC steps)")
@@ -233,6 +266,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_start_arguments(sol, parallel=True)
     sol.add_argument("--out", default=None, help="output folder (default out/<scenario>-solve)")
+    sol.add_argument(
+        "--rounding",
+        choices=("sur", "cia"),
+        default=None,
+        help="how a problem file's relaxed solution becomes a switched schedule: sum-up "
+        "rounding (sur, the default) or combinatorial integral approximation (cia, with "
+        "--max-switches and --min-dwell)",
+    )
+    sol.add_argument(
+        "--max-switches", type=int, default=None, help="cia: at most this many switches"
+    )
+    sol.add_argument(
+        "--min-dwell", type=float, default=None, help="cia: minimum time in a mode [s]"
+    )
+    sol.add_argument(
+        "--switch-times",
+        action="store_true",
+        help="also optimize the switching times of the schedule's mode sequence",
+    )
     sol.add_argument("--no-plot", action="store_true", help="skip the figure")
 
     run = sub.add_parser(

@@ -20,6 +20,10 @@ from wmr_ocp.outdir import output_folder
 from wmr_ocp.switched.files.problemfile import load_problem
 
 
+def _num(x) -> str:
+    return "failed" if x is None else f"{x:.6g}"
+
+
 def solve_problem_file(args: argparse.Namespace, strategy) -> int:
     from wmr_ocp.switched.files.commands import solve_problem
 
@@ -41,15 +45,25 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
             integer=args.integer,
             plot=not args.no_plot,
             on_start=start_printer(args.N or pf.N),
+            rounding=args.rounding,
+            max_switches=args.max_switches,
+            min_dwell=args.min_dwell,
+            switch_times=args.switch_times,
         )
     pub = s["published"]["integer" if args.integer else "relaxed"]
     said = f"{status_text(s)}: objective {s['objective']}"
     if pub is not None and "relative_error" in s:
         said += f" (published {pub:.6g}, relative error {s['relative_error']:.1e})"
-    if "switched_objective" in s:
+    if "rounding" in s:
+        r = s["rounding"]
+        limit = "" if r["max_switches"] is None else f" (at most {r['max_switches']})"
         said += (
-            f"; sum-up rounded: {s['switched_objective']:.6g}, {s['switched_switches']} switches"
+            f"; {'sum-up rounded' if r['method'] == 'sur' else 'CIA'}{limit}: "
+            f"{_num(r['resolved_objective'])}, {r['switches']} switches, deviation "
+            f"{r['deviation']:.3g}"
         )
+        if r["sto_objective"] is not None or r["sto_status"] is not None:
+            said += f"; switching times optimized: {_num(r['sto_objective'])}"
     print(f"{said}; wrote {out}/")
     return 0 if s["success"] else 1
 

@@ -30,9 +30,9 @@ from wmr_ocp.switched.solving import (
     DEFAULT_PENALTY_WEIGHTS,
     StartRecord,
     StartStrategy,
-    round_and_resolve,
     solve,
 )
+from wmr_ocp.switched.solving.schedules import switched_schedule
 
 
 def solve_minlp(m, cfg: SolverConfig) -> dict:
@@ -98,8 +98,17 @@ def solve_problem(
     integer: bool = False,
     plot: bool = True,
     on_start=None,
+    rounding: str = "sur",
+    max_switches: int | None = None,
+    min_dwell: float | None = None,
+    switch_times: bool = False,
 ) -> dict:
     """Solve a problem file and write ``summary.json``, ``solution.csv`` and ``plan.png``.
+
+    A relaxed solution is then rounded to a switched schedule (``rounding``: ``sur``, or
+    ``cia`` with ``max_switches`` and ``min_dwell``), costed, and with ``switch_times``
+    its switching times optimized (:func:`~wmr_ocp.switched.solving.schedules.switched_schedule`;
+    ``summary.json``'s ``rounding``).
 
     Returns
     -------
@@ -137,15 +146,23 @@ def solve_problem(
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "solution.csv", sol.to_dataframe())
     if not integer and res.success:
-        # A switched schedule from the relaxed solution: sum-up rounding, then the rest
-        # solved again (a simulation when the problem has no continuous controls).
+        # A switched schedule from the relaxed solution: rounded, then costed (the rest
+        # solved again: a simulation when the problem has no continuous controls).
         # (``switches`` stays the relaxed solution's, as in every other summary.)
-        switched, _, switches = round_and_resolve(m, cfg.backend(), formulation)
+        schedule, _ = switched_schedule(
+            m,
+            cfg.backend(),
+            rounding,
+            max_switches=max_switches,
+            min_dwell=min_dwell,
+            switch_times=switch_times,
+        )
         summary |= {
-            "switched_objective": switched.objective,
-            "switched_status": switched.status,
-            "switched_success": switched.success,
-            "switched_switches": switches,
+            "switched_objective": schedule.resolved_objective,
+            "switched_status": schedule.resolved_status,
+            "switched_success": schedule.resolved_success,
+            "switched_switches": schedule.switches,
+            "rounding": schedule.to_dict(),
         }
     write_text(out / "summary.json", dumps_json(summary) + "\n")  # the solve finished
     figures = Figures()  # after the data: a figure that cannot be written loses nothing

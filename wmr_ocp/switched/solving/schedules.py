@@ -1,0 +1,208 @@
+"""A switched schedule from a solved embedded model, and what it costs.
+
+:func:`switched_schedule` rounds the relaxed mode weights of a solved model to one mode
+per interval, by sum-up rounding (``sur``) or by combinatorial integral approximation
+(``cia``, :mod:`~wmr_ocp.switched.solving.cia`, with a switch limit and a minimum dwell
+time), and says what the schedule is worth:
+
+* its CIA deviation (the largest accumulated difference to the relaxed weights) and its
+  switches;
+* the switched cost with the relaxed solution's continuous controls (the schedule
+  simulated, the controls fixed);
+* the switched cost after the continuous controls are solved again with the schedule
+  fixed (what ``summary.json`` has called ``switched_objective``);
+* with ``switch_times``, the cost after switching-time optimization of its mode sequence
+  (:mod:`~wmr_ocp.switched.solving.switching`).
+
+It works on any declaration; the model is left with the relaxed solution.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.switched.backends.protocol import Backend
+from wmr_ocp.switched.model.points import restore, snapshot
+from wmr_ocp.switched.results.solution import Solution
+from wmr_ocp.switched.solving.cia import CIAConstraints, cia, evaluate_schedule
+from wmr_ocp.switched.solving.rounding import sum_up_rounding
+from wmr_ocp.switched.solving.switching import optimize_switching_times, stages_from_schedule
+from wmr_ocp.switched.solving.switching.schedule import simulate_schedule
+
+ROUNDINGS = ("sur", "cia")
+"""How the relaxed weights become a switched schedule."""
+
+
+@dataclass
+class ScheduleSummary:
+    """What a switched schedule of a relaxed solution is worth (``summary.json``'s
+    ``rounding``; every cost is the objective of the same discretized problem).
+
+    Attributes
+    ----------
+    method : str
+        ``sur`` or ``cia``.
+    max_switches, min_dwell : int, float or None
+        The CIA constraints (None: none).
+    status : str
+        ``optimal`` for SUR; the CIA solve's status (``optimal``, ``time_limit``, ...).
+    gap : float or None
+        The CIA solve's relative gap (None for SUR).
+    deviation : float
+        The schedule's CIA deviation.
+    switches : int
+        Its switches.
+    simulated_objective : float or None
+        The schedule with the relaxed solution's continuous controls.
+    resolved_objective : float or None
+        The schedule with the continuous controls solved again.
+    resolved_status : str
+        The solver's status word of that solve.
+    resolved_success : bool
+        Whether it succeeded.
+    sto_objective : float or None
+        After switching-time optimization (None if not asked for).
+    sto_status : str or None
+        The status of that solve.
+    sto_switch_times : list of float or None
+        The optimized switch times.
+    sto_switches : int or None
+        The switches left after it (a stage may shrink to nothing).
+    time_s : float
+        The rounding's time (the solves of the costs not included).
+    """
+
+    method: str
+    max_switches: int | None
+    min_dwell: float | None
+    status: str
+    gap: float | None
+    deviation: float
+    switches: int
+    simulated_objective: float | None
+    resolved_objective: float | None
+    resolved_status: str
+    resolved_success: bool
+    sto_objective: float | None = None
+    sto_status: str | None = None
+    sto_switch_times: list[float] | None = None
+    sto_switches: int | None = None
+    time_s: float = 0.0
+
+    def to_dict(self) -> dict:
+        """JSON-ready (NaN as None)."""
+        d = asdict(self)
+        return {
+            k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in d.items()
+        }
+
+
+def _finite_or_none(v):
+    return None if isinstance(v, float) and not math.isfinite(v) else v
+
+
+def _value(res) -> float | None:
+    return res.objective if res.success else None
+
+
+def switched_schedule(
+    m,
+    backend: Backend,
+    method: str = "sur",
+    *,
+    max_switches: int | None = None,
+    min_dwell: float | None = None,
+    switch_times: bool = False,
+    time_limit: float = 60.0,
+) -> tuple[ScheduleSummary, np.ndarray]:
+    """Round a solved model's weights and cost the schedule (see the module's text).
+
+    Parameters
+    ----------
+    m
+        A discretized model holding its relaxed (embedded) solution.
+    backend
+        The NLP backend for the costs.
+    method
+        One of :data:`ROUNDINGS`.
+    max_switches, min_dwell
+        CIA's switch limit and minimum dwell time [in the model's time]; only with
+        ``cia``.
+    switch_times
+        Also optimize the switching times of the schedule's mode sequence.
+    time_limit
+        CIA's time limit [s]; the gap says how far from proven its schedule is.
+
+    Returns
+    -------
+    (summary, schedule)
+        The :class:`ScheduleSummary` and the ``(N, K)`` 0/1 schedule.
+
+    Raises
+    ------
+    WmrOcpError
+        For an unknown method, or constraints with ``sur``.
+    """
+    import time
+
+    if method not in ROUNDINGS:
+        raise WmrOcpError(f"unknown rounding {method!r}; allowed: {', '.join(ROUNDINGS)}")
+    if method == "sur" and (max_switches is not None or min_dwell is not None):
+        raise WmrOcpError("a switch limit or a dwell time needs the rounding 'cia'")
+    sol = Solution.from_model(m)
+    h = np.diff(sol.t)
+    keep = snapshot(m)
+    t0 = time.perf_counter()
+    if method == "sur":
+        w = sum_up_rounding(sol.alpha, h)
+        status, gap = "optimal", None
+    else:
+        c = CIAConstraints(max_switches=max_switches, min_dwell=min_dwell)
+        res = cia(sol.alpha, h, c, time_limit=time_limit)
+        if not res.has_schedule:
+            raise WmrOcpError(
+                f"CIA found no schedule ({res.status}): {res.message or 'the constraints'}"
+            )
+        w, status, gap = res.w, res.status, res.gap
+    rounding_s = time.perf_counter() - t0
+    deviation, switches = evaluate_schedule(w, sol.alpha, h)
+    simulated = simulate_schedule(m, w, backend, controls=sol.controls)
+    resolved = simulate_schedule(m, w, backend)
+    out = ScheduleSummary(
+        method=method,
+        max_switches=max_switches,
+        min_dwell=min_dwell,
+        status=status,
+        gap=gap,
+        deviation=float(deviation),
+        switches=int(switches),
+        simulated_objective=_value(simulated),
+        resolved_objective=_value(resolved),
+        resolved_status=resolved.result.status,
+        resolved_success=resolved.success,
+        time_s=rounding_s,
+    )
+    if switch_times:
+        seq, dur, cnt = stages_from_schedule(w, sol.t, list(m.K))
+        N = len(h)
+        sto = optimize_switching_times(
+            m.ocp,
+            seq,
+            dur,
+            # At least an even share of the grid per stage: a stage of one interval
+            # would be integrated by one step, whose error the optimizer exploits.
+            intervals=np.maximum(cnt, math.ceil(N / len(seq))),
+            solver=backend,
+            start=resolved.solution if resolved.success else sol,
+            max_step=2 * float(sol.t[-1] - sol.t[0]) / N,
+        )
+        out.sto_objective = sto.objective if sto.success else None
+        out.sto_status = sto.status
+        out.sto_switch_times = [float(x) for x in sto.switch_times]
+        out.sto_switches = int(sto.switches)
+    restore(m, keep)
+    return out, w
