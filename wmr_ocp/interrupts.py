@@ -44,10 +44,6 @@ def _handler(signum, frame) -> None:
         raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
-def _record(signum, frame) -> None:
-    _pending.append(signum)
-
-
 def install() -> dict:
     """Record SIGINT, SIGTERM and SIGHUP and raise KeyboardInterrupt on the first (main
     thread only).
@@ -77,9 +73,11 @@ def handled(process_ends: bool = False):
     ----------
     process_ends
         The process ends after the block (the console script): after an interrupt, the
-        stop signals are then only recorded, not given back to their default handlers,
-        since a second signal during the last cleanup (worker pools, Dask) would kill the
-        process with the default status (143) after it said what it kept (130).
+        stop signals are then ignored, not given back to their default handlers, since a
+        second signal during the last cleanup (worker pools, Dask, the interpreter's own
+        finalization) would kill the process with the default status (143) after it said
+        what it kept (130). Ignored, not recorded by a Python handler: the interpreter
+        resets Python handlers to the default as it finalizes, but keeps ``SIG_IGN``.
     """
     previous = install()
     try:
@@ -87,7 +85,7 @@ def handled(process_ends: bool = False):
     finally:
         if process_ends and _pending and threading.current_thread() is threading.main_thread():
             for s in previous:
-                signal.signal(s, _record)
+                signal.signal(s, signal.SIG_IGN)
         else:
             restore(previous)
 
