@@ -30,6 +30,8 @@ from wmr_ocp.switched.study.store import folder_lock
 
 from .conftest import MODELS
 
+EXAMPLES = MODELS.parent / "examples"
+
 INTERRUPTED_WORDS = ("nonipopt_exception", "userinterrupt", "interrupt", "keyboard")
 
 
@@ -904,6 +906,30 @@ def test_real_file_size_limit(tmp_path, kib, code, words):
     assert all(w in line for w in words), line
     if kib > 2:
         assert len(_stored_rows(out)) == 2
+
+
+@pytest.mark.slow
+def test_an_address_space_limit_does_not_hang_the_solver(tmp_path):
+    """Under ``ulimit -v 700000`` CasADi's multi-threaded OpenBLAS used to spin for ever
+    inside MUMPS, deaf to SIGTERM; the console script runs it with one thread."""
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (700_000 * 1024, 700_000 * 1024))
+
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1])
+    argv = ["solve", str(EXAMPLES / "lotka_volterra_fishing.py"), "--N", "40"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "wmr_ocp.cli", *argv, "--start", "linear", "--no-plot"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        preexec_fn=limit,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
 
 
 # -- issue 18: user code -------------------------------------------------------------------
