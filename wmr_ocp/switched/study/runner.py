@@ -26,6 +26,7 @@ link) is said before the first run (:func:`check_out_folder`); a write that fail
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import time
 import warnings
@@ -371,4 +372,8 @@ def _run_dask(job, payloads, workers: int, address: str | None, collect) -> None
                 collect(fut.result())
         except BaseException:
             client.cancel(futures)
+            # The cluster then stops workers that are mid-solve; Dask says so in WARNING
+            # lines ("Worker process still alive after 4.0 seconds, killing") that bury
+            # the one line the command prints about what it kept.
+            logging.getLogger("distributed").setLevel(logging.ERROR)
             raise
