@@ -932,6 +932,27 @@ def test_an_address_space_limit_does_not_hang_the_solver(tmp_path):
     assert proc.returncode == 0, proc.stderr
 
 
+def test_a_too_small_address_space_is_one_line(tmp_path):
+    """Under 576 MiB an import fails or OpenBLAS spins: refused before anything loads."""
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (400_000 * 1024, 400_000 * 1024))
+
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    proc = subprocess.run(
+        [sys.executable, "-m", "wmr_ocp.cli", "solve", str(MODELS / "case1.toml")],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        preexec_fn=limit,
+        timeout=60,
+    )
+    assert proc.returncode == 1, proc.stderr
+    assert "ulimit -v" in _one_line(proc.stderr)
+
+
 # -- issue 18: user code -------------------------------------------------------------------
 # A user's problem file at run time: a vector field that reads its time argument, mode
 # names the user chose, bounds that keep the states away from 0, horizons of any scale.

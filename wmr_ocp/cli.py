@@ -1,6 +1,7 @@
 """The ``wmr-ocp`` command (its code is the robot's: :mod:`wmr_ocp.hilare.cli`)."""
 
 import os
+import resource
 import sys
 
 # One BLAS thread unless the user chose otherwise, set before CasADi loads its bundled
@@ -11,16 +12,44 @@ import sys
 # to SIGTERM; with one thread the same solve finishes (measured: ulimit -v 700000).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from wmr_ocp.hilare.cli import build_parser
-from wmr_ocp.hilare.cli import main as run_command
+MIN_ADDRESS_SPACE_MIB = 576
+"""The smallest address-space limit the command starts under. Measured on the smallest
+problem file: CasADi, Pyomo, pandas and their libraries map about 560 MiB before the first
+solve; under 488 MiB an import fails, under 400 MiB OpenBLAS spins for ever even with one
+thread."""
 
-__all__ = ["build_parser", "main"]
+
+def _address_space_problem() -> str | None:
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft == resource.RLIM_INFINITY or soft >= MIN_ADDRESS_SPACE_MIB * 2**20:
+        return None
+    return (
+        f"the address-space limit (ulimit -v) is {soft // 2**20} MiB; wmr-ocp needs at "
+        f"least {MIN_ADDRESS_SPACE_MIB} MiB (its solver libraries map about 560 MiB "
+        "before the first solve): raise the limit"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     """The console script: :func:`wmr_ocp.hilare.cli.main` in a process that ends with
     it (after an interrupt, further signals are ignored while it ends)."""
+    problem = _address_space_problem()
+    if problem is not None:
+        print(f"wmr-ocp: error: {problem}", file=sys.stderr)
+        return 1
+    from wmr_ocp.hilare.cli import main as run_command
+
     return run_command(argv, process_ends=True)
+
+
+def build_parser():
+    """The command's argument parser (:func:`wmr_ocp.hilare.cli.build_parser`)."""
+    from wmr_ocp.hilare.cli import build_parser as robot_parser
+
+    return robot_parser()
+
+
+__all__ = ["build_parser", "main"]
 
 
 if __name__ == "__main__":

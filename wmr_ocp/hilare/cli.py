@@ -316,6 +316,9 @@ def main(argv: list[str] | None = None, process_ends: bool = False) -> int:
             where = f"{exc.filename}: " if exc.filename else ""
             print(f"wmr-ocp: error: {where}{exc.strerror or exc}", file=sys.stderr)
             return 1
+        except MemoryError:  # the machine's memory or the process's limit (ulimit -v)
+            print(f"wmr-ocp: error: out of memory; {args.kept}", file=sys.stderr)
+            return 1
         except KeyboardInterrupt:
             print(f"wmr-ocp: interrupted; {args.kept}", file=sys.stderr)
             return 130
