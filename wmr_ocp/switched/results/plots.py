@@ -3,6 +3,7 @@ first use, with the Agg backend unless an interactive one is already chosen."""
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -97,5 +98,9 @@ def plot_solution(sol, title: str | None = None, closed_loop=None):
     ax.set_xlabel("t")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    with warnings.catch_warnings():
+        # Mode or state names too long for the margins: the figure is drawn as it is,
+        # and Matplotlib's two-line warning would bury the command's last line.
+        warnings.simplefilter("ignore", UserWarning)
+        fig.tight_layout()
     return fig, axes
