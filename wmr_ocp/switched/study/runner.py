@@ -343,6 +343,17 @@ def address_problem(address: str) -> str | None:
     return None
 
 
+def _quiet_resource_tracker() -> None:
+    """Keep multiprocessing's resource tracker from warning of the semaphores of workers
+    that an interrupt killed ("There appear to be 2 leaked semaphore objects"): the
+    tracker cleans them up either way, and its warning would come after the command's
+    last line. The tracker is a process of its own that reads ``PYTHONWARNINGS``."""
+    rule = "ignore::UserWarning:multiprocessing.resource_tracker"
+    rules = [r for r in os.environ.get("PYTHONWARNINGS", "").split(",") if r]
+    if rule not in rules:
+        os.environ["PYTHONWARNINGS"] = ",".join([*rules, rule])
+
+
 def _run_dask(job, payloads, workers: int, address: str | None, collect) -> None:
     try:
         from distributed import Client, LocalCluster, as_completed
@@ -352,6 +363,7 @@ def _run_dask(job, payloads, workers: int, address: str | None, collect) -> None
         ) from None
     with contextlib.ExitStack() as stack:
         if address is None:
+            _quiet_resource_tracker()
             cluster = stack.enter_context(
                 LocalCluster(
                     n_workers=workers,
