@@ -115,13 +115,26 @@ def test_corrupt_store_is_a_clear_error(tmp_path, capsys):
 
 
 # -- real processes, real signals ------------------------------------------------------------
-def _cli(*args: str, cwd: Path) -> subprocess.Popen:
+def _default_signals(ignored: tuple[int, ...] = ()):
+    """A preexec function: the stop signals at their defaults, whatever this process
+    inherited (a shell's background job starts with SIGINT ignored, and the command keeps
+    an inherited SIG_IGN), except those in ``ignored`` (as ``nohup`` ignores SIGHUP)."""
+
+    def apply():
+        for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(s, signal.SIG_IGN if s in ignored else signal.SIG_DFL)
+
+    return apply
+
+
+def _cli(*args: str, cwd: Path, ignored: tuple[int, ...] = ()) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "wmr_ocp.cli", *args],
         cwd=cwd,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=_default_signals(ignored),
     )
 
 
@@ -1287,6 +1300,24 @@ def test_an_interrupt_during_the_plants_integration_is_one(monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         plant.apply([("a", 0.0, 1.0, {})])
     assert len(calls) == 6
+
+
+@pytest.mark.slow
+def test_an_ignored_sighup_stays_ignored(tmp_path):
+    """Under ``nohup`` (SIGHUP ignored from the start) the terminal going away does not
+    stop a run; a SIGTERM still does."""
+    out = tmp_path / "run"
+    proc = _cli(
+        "run", str(MODELS / "case1.toml"), "--steps", "40", "--start", "linear", "--out",
+        str(out), "--quiet", "--no-plot", cwd=tmp_path, ignored=(signal.SIGHUP,),
+    )  # fmt: skip
+    _wait_for(lambda: _rows(out / "steps.csv") >= 2, 120, proc)
+    proc.send_signal(signal.SIGHUP)
+    n = _rows(out / "steps.csv")
+    _wait_for(lambda: _rows(out / "steps.csv") >= n + 2, 60, proc)  # it goes on
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
 
 
 @pytest.mark.slow

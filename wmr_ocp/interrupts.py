@@ -6,8 +6,9 @@ and without care that status becomes a "failed solve" that a study stores and an
 loop falls back from. Worse, with Python's default handler CasADi's IPOPT can lose the
 signal altogether and run on.
 
-:func:`install` replaces the SIGINT and SIGTERM handlers by one that records the signal
-and raises :class:`KeyboardInterrupt`. CasADi calls Python's signal check between
+:func:`install` replaces the SIGINT, SIGTERM and SIGHUP handlers (those not ignored since
+the process started, as under ``nohup``) by one that records the signal and raises
+:class:`KeyboardInterrupt`. CasADi calls Python's signal check between
 iterations, so the handler runs and the solve stops within an iteration. After every
 solver call the backends call :func:`check`, which raises :class:`KeyboardInterrupt` if a
 signal arrived during the call, whatever the solver returned. The CLI maps that to exit
@@ -53,7 +54,10 @@ def install() -> dict:
     if threading.current_thread() is not threading.main_thread():
         return {}
     _pending.clear()
-    previous = {s: signal.getsignal(s) for s in SIGNALS}
+    # A signal the process was started with ignored stays ignored: `nohup` ignores SIGHUP
+    # so that a study outlives its terminal, and a shell starts its background jobs with
+    # SIGINT ignored so that a Ctrl-C meant for the shell does not reach them.
+    previous = {s: h for s in SIGNALS if (h := signal.getsignal(s)) != signal.SIG_IGN}
     for s in previous:
         signal.signal(s, _handler)
     return previous
