@@ -27,6 +27,7 @@ from wmr_ocp.hilare.controller import (
     state_bounds,
 )
 from wmr_ocp.hilare.plant import duty_cycle, simulate
+from wmr_ocp.hilare.study.schedule_jobs import SCHEDULE_COLUMNS, cia_run, sur_columns
 from wmr_ocp.hilare.study.spec import RunSpec
 from wmr_ocp.outdir import reason
 from wmr_ocp.switched import set_formulation, set_mode_domain
@@ -79,6 +80,7 @@ EXTRA_COLUMNS = (
     "start_seed",
     "starts",
     "J_start",
+    *SCHEDULE_COLUMNS,
 )
 """Further columns: the method's label and axes, the normalized status, the embedded
 objective ``J_E`` a switched approximation came from and its relative gap, for MINLP runs
@@ -88,7 +90,11 @@ included in ``wall_time_s``; for a warm start: the neighbouring solve it started
 included), the worker (host:pid), the path of the run's solver log, and the start strategy of the
 embedded solve with its seed and every start (``starts``: a JSON list of kind, seed,
 status, objective, iterations and time per start); for SCIP, ``J_start``, the cost of
-the rounded embedded point it was started from, and in ``J_E`` the embedded optimum."""
+the rounded embedded point it was started from, and in ``J_E`` the embedded optimum; then
+the switched schedule's columns
+(:data:`~wmr_ocp.hilare.study.schedule_jobs.SCHEDULE_COLUMNS`: switches, CIA limits,
+deviation, status and gap, the cost with the embedded controls and after switching-time
+optimization)."""
 
 
 def _embedded(run: RunSpec, sc: Scenario) -> tuple:
@@ -238,6 +244,7 @@ def _sur(run: RunSpec, sc: Scenario) -> tuple[SolveResult, dict]:
     m, emb, backend, extra, failure = _from_embedded(run, sc)
     if failure is not None:
         return failure, extra
+    extra |= sur_columns(m)
     res, moved, _ = round_and_resolve(m, backend, run.state_equations, sc.c4)
     res.metrics = metrics(m)
     res.wall_time_s += emb.wall_time_s
@@ -246,6 +253,14 @@ def _sur(run: RunSpec, sc: Scenario) -> tuple[SolveResult, dict]:
         f"moved), continuous controls re-solved. {res.message}"
     ).strip()
     return res, extra
+
+
+def _cia(run: RunSpec, sc: Scenario) -> tuple[SolveResult, dict]:
+    m, emb, backend, extra, failure = _from_embedded(run, sc)
+    if failure is not None:
+        return failure, extra
+    res, cols = cia_run(run, m, backend, emb)
+    return res, extra | cols
 
 
 def _derived_failure(emb: SolveResult, why: str) -> SolveResult:
@@ -275,6 +290,7 @@ _METHODS = {
     "minlp": _minlp,
     "duty_cycle": _duty_cycle,
     "sur": _sur,
+    "cia": _cia,
 }
 
 
@@ -336,8 +352,10 @@ def execute_run(payload: dict, log_dir: str | None = None) -> dict:
         row[k] = d.get(k)
     for k in ("bang_bang_fraction", "max_defect", "terminal_error"):
         row[k] = res.metrics.get(k)
+    if run.formulation in ("minlp", "sur", "cia"):  # a switched point: its switches
+        row["switches"] = res.metrics.get("switches")
     row |= extra
-    for k in ("objective", "bound", "J_E", "J_E_restart"):
+    for k in ("objective", "bound", "J_E", "J_E_restart", "J_simulated", "J_sto"):
         row[k] = finite_number(row[k])  # None for NaN and infinities (JSON and CSV)
     if row["J_E"] is not None and row["objective"] is not None:
         row["gap"] = (row["objective"] - row["J_E"]) / abs(row["J_E"])

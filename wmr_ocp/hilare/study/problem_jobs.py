@@ -2,8 +2,10 @@
 
 The same methods as for the robot's scenarios, on any switched problem: ``embedded`` (the
 start strategy, IPOPT or another NLP solver), ``minlp`` (alpha in {0, 1}; SCIP is started
-from the rounded embedded solution) and ``sur`` (sum-up rounding of the embedded solution,
-the rest re-solved). Each returns ``(result, extra columns)`` like the robot's methods.
+from the rounded embedded solution), ``sur`` (sum-up rounding of the embedded solution,
+the rest re-solved) and ``cia`` (combinatorial integral approximation under a switch limit,
+:mod:`~wmr_ocp.hilare.study.schedule_jobs`). Each returns ``(result, extra columns)`` like
+the robot's methods.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import functools
 import math
 import time
 
+from wmr_ocp.hilare.study.schedule_jobs import cia_run, sur_columns
 from wmr_ocp.switched.backends.registry import solver_config
 from wmr_ocp.switched.files.problemfile import build_problem, load_problem
 from wmr_ocp.switched.model.discretize import set_mode_domain
@@ -44,11 +47,22 @@ def sur(run) -> tuple:
     extra = {"J_E": emb.objective, "reference_time_s": emb.wall_time_s, **out.columns()}
     if not emb.success:
         return emb, extra
+    extra |= sur_columns(m)
     res, moved, switches = round_and_resolve(m, backend, run.state_equations)
     res.metrics = Solution.from_model(m).metrics
     res.wall_time_s += emb.wall_time_s
     res.message = f"sum-up rounding ({moved} weights moved, {switches} switches). {res.message}"
     return res, extra
+
+
+def cia(run) -> tuple:
+    m, out, backend = _embedded(run)
+    emb = out.result
+    extra = {"J_E": emb.objective, "reference_time_s": emb.wall_time_s, **out.columns()}
+    if not emb.success:
+        return emb, extra
+    res, cols = cia_run(run, m, backend, emb)
+    return res, extra | cols
 
 
 def minlp(run) -> tuple:
@@ -81,4 +95,4 @@ def minlp(run) -> tuple:
     return res, extra
 
 
-METHODS = {"embedded": embedded, "minlp": minlp, "sur": sur}
+METHODS = {"embedded": embedded, "minlp": minlp, "sur": sur, "cia": cia}

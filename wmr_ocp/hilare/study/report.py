@@ -5,7 +5,9 @@ per grid size N: the embedded optimum ``J_E``, the best switched cost ``J_S`` fo
 the MINLP solvers and the sum-up-rounding re-solve, both feasible points of the
 mixed-integer problem), whether ``J_E <= J_S`` held, the bang-bang share of the embedded
 alpha, and the time ratio MINLP / embedded. Every relation that failed gets a note that
-says why, as far as the rows tell (a local optimum, a time limit, no solution).
+says why, as far as the rows tell (a local optimum, a time limit, no solution). A study
+with ``cia`` runs also gets ``J_E <= J_CIA(K)`` per switch limit ``K`` with the gap as
+``K`` grows, and the figure of the switched cost against the number of switches.
 """
 
 from __future__ import annotations
@@ -19,7 +21,13 @@ import pandas as pd
 from wmr_ocp.hilare.study.jobs import EXTRA_COLUMNS, RESULT_COLUMNS
 from wmr_ocp.hilare.study.size import study_size
 from wmr_ocp.hilare.study.spec import StudySpec
-from wmr_ocp.hilare.study.table_ii import REL_TOL, growth_exponent, table_ii, time_notes
+from wmr_ocp.hilare.study.table_ii import (
+    REL_TOL,
+    cia_table,
+    growth_exponent,
+    table_ii,
+    time_notes,
+)
 from wmr_ocp.outdir import write_text
 from wmr_ocp.switched.backends.result import row_failed
 from wmr_ocp.switched.results.plots import save_figure
@@ -28,6 +36,7 @@ from wmr_ocp.switched.study.figures import (
     plot_study_configs,
     plot_study_gaps,
     plot_study_scaling,
+    plot_study_switches,
 )
 from wmr_ocp.switched.study.runner import results_frame
 
@@ -85,9 +94,9 @@ def _minlp_section(df: pd.DataFrame, robot: bool) -> list[str]:
         f"**`J_E <= J_S (1 + {REL_TOL:g})` held at {held} of {checked} grid sizes** "
         f"({len(tab)} with an embedded solve), where `J_S` is the best cost of a switched "
         "point that any method found: the MINLP solvers' incumbents, optimal or not, and "
-        "the SUR re-solve. `best independent J_S` leaves out the points that started from the "
-        "embedded solution (SUR, and SCIP, which is given the rounded embedded solution): "
-        "the best switched cost the MINLP solvers found on their own.",
+        "the SUR and CIA re-solves. `best independent J_S` leaves out the points that started "
+        "from the embedded solution (SUR, CIA, and SCIP, which is given the rounded embedded "
+        "solution): the best switched cost the MINLP solvers found on their own.",
         "",
         "`J_E` comes from the embedded solve with the start strategy in `start`; its time "
         "counts every start. `J_E restarted` is the best embedded cost found when the "
@@ -163,6 +172,34 @@ def _switched_section(df: pd.DataFrame) -> list[str]:
         " ".join(meaning),
         "",
         _table(["N", "method", "J_E", "J", "gap [%]", "terminal error", "status"], rows),
+        "",
+    ]
+
+
+def _cia_section(df: pd.DataFrame, what: str) -> list[str]:
+    tab, notes = cia_table(df)
+    if tab.empty:
+        return []
+    held = int((tab["J_E <= J"] == "yes").sum())
+    checked = int((tab["J_E <= J"] != "-").sum())
+    cols = list(tab.columns)
+    return [
+        "## Switch limits: combinatorial integral approximation",
+        "",
+        f"**`J_E <= J_CIA(K) (1 + {REL_TOL:g})` held in {held} of {checked} switched runs** "
+        "(CIA at each switch limit K, and sum-up rounding beside it). CIA rounds the "
+        f"embedded mode weights of the {what} to the schedule of at most K switches that "
+        "is closest to them in the integrated sense (`deviation`: the largest accumulated "
+        "difference, `CIA`: its branch and bound's status); `J` is that schedule's cost "
+        "with the continuous controls solved again, a point of the mixed-integer problem "
+        "of the same grid, and `gap` is `(J - J_E) / |J_E|`, with `J_E` the embedded "
+        "optimum of the same N. `J after STO` is the cost once the switching times of "
+        "the schedule's mode sequence are optimized too (off the grid, on a stage grid of "
+        "its own), where asked; its `STO switches` may be fewer (a stage can vanish).",
+        "",
+        _table(cols, tab[cols].values.tolist()),
+        "",
+        *[f"- {n}" for n in notes],
         "",
     ]
 
@@ -325,7 +362,13 @@ def _failure_counts(df: pd.DataFrame) -> str:
     return f"{len(bad)} ({', '.join(f'{n} {k}' for k, n in by.items())})"
 
 
-REPORT_FILES = ("report.md", "time_vs_N.png", "switched_gaps.png", "configurations.png")
+REPORT_FILES = (
+    "report.md",
+    "time_vs_N.png",
+    "switched_gaps.png",
+    "switches_vs_cost.png",
+    "configurations.png",
+)
 """The files :func:`write_report` may write in the output folder."""
 
 
@@ -338,7 +381,9 @@ def write_report(study: StudySpec, rows: list[dict], out: str | Path) -> Path:
 
     Figures: ``time_vs_N.png`` (solve time against N, log scale, and objective against
     N per method; when the study has several N), ``switched_gaps.png`` (when it has
-    duty-cycle or SUR runs) and ``configurations.png`` (time and iterations per run).
+    duty-cycle, SUR or CIA runs), ``switches_vs_cost.png`` (when it has CIA runs: the
+    switched cost against the switches, one line per N, SUR and the MINLP solvers as
+    points) and ``configurations.png`` (time and iterations per run).
     The text is of the robot for a scenario's study and of the problem for a problem
     file's.
 
@@ -362,6 +407,9 @@ def write_report(study: StudySpec, rows: list[dict], out: str | Path) -> Path:
     if df["gap"].notna().any():
         fig, _ = plot_study_gaps(df)
         figures.append(_save(fig, out / "switched_gaps.png"))
+    if (df["formulation"] == "cia").any() and df["switches"].notna().any():
+        fig, _ = plot_study_switches(df, title=f"{study.name}: {study.case}")
+        figures.append(_save(fig, out / "switches_vs_cost.png"))
     if not df.empty:
         fig, _ = plot_study_configs(df, title=f"{study.name}: time and iterations per run")
         figures.append(_save(fig, out / "configurations.png"))
@@ -390,6 +438,7 @@ def write_report(study: StudySpec, rows: list[dict], out: str | Path) -> Path:
         ]
     if (df["formulation"] == "minlp").any():
         lines += _minlp_section(df, robot)
+    lines += _cia_section(df, "robot's plan" if robot else "problem's solution")
     lines += _switched_section(df)
     lines += _ranking_section(df)
     lines += _pivot_section(df)

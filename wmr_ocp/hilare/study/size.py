@@ -34,6 +34,10 @@ PENALTY_SOLVES = 3.0
 MINLP_SOLVES = 20.0
 """An MINLP run, counted in embedded solves (capped by the method's time limit)."""
 
+STO_SOLVES = 3.0
+"""A switching-time optimization, counted in embedded solves (two solves on a grid finer
+than the original one)."""
+
 
 @dataclass(frozen=True)
 class StudySize:
@@ -79,6 +83,9 @@ def run_seconds(study: StudySpec, method: MethodSpec, N: int, eq: str, warm: boo
         return RUN_S_BASE + minlp + (embedded if method.solver == "scip" else 0.0)
     if method.formulation == "sur":  # the re-solve with the rounded modes
         return RUN_S_BASE + embedded + solve
+    if method.formulation == "cia":  # the schedule simulated and re-solved (CIA is fast)
+        sto = STO_SOLVES * solve if method.switch_times else 0.0
+        return RUN_S_BASE + embedded + 2 * solve + sto
     return RUN_S_BASE + embedded
 
 

@@ -1,9 +1,8 @@
 """Study files (``studies/*.toml``): what to run, validated before anything runs.
 
 A study is a scenario (or a problem file, ``problem = "../examples/x.py"``: any switched
-problem, with the methods embedded, minlp and sur), a set of axes and a list of methods;
-its runs are the product of
-the axes and the methods::
+problem, with the methods embedded, minlp, sur and cia), a set of axes and a list of
+methods; its runs are the product of the axes and the methods::
 
     study = "minlp_vs_embedding"
     scenario = "../models/case1.toml"     # relative to the study file
@@ -20,7 +19,7 @@ the axes and the methods::
 
     [[method]]
     name = "embedded"                     # a label, unique in the file
-    formulation = "embedded"              # embedded | minlp | duty_cycle | sur
+    formulation = "embedded"              # embedded | minlp | duty_cycle | sur | cia
     solver = "ipopt"                      # a registry name (its defaults), or a solver
                                           # file relative to this one, such as
                                           # "../solvers_cfg/bonmin.toml"
@@ -28,17 +27,31 @@ the axes and the methods::
     N_max = 80                            # optional: skip this method on larger grids
     start = "linear"                      # optional: this method's own start strategy
 
+    [[method]]
+    name = "cia_4"
+    formulation = "cia"                   # combinatorial integral approximation
+    solver = "ipopt"
+    max_switches = 4                      # cia only: at most 4 switches (absent: no limit)
+    min_dwell = 0.5                       # cia only: minimum time in a mode [s]
+    switch_times = true                   # cia only: also optimize the switching times
+
 ``embedded`` solves the ESOCP (alpha in [0, 1]); ``minlp`` solves the same discretized
 problem with alpha in {0, 1}; ``duty_cycle`` and ``sur`` build a switched trajectory from
 the embedded solution (the duty cycle simulated on the exact plant; sum-up rounding of
-alpha followed by a re-solve of the continuous controls). A warm start first solves the
+alpha followed by a re-solve of the continuous controls); ``cia`` rounds the embedded
+alpha by combinatorial integral approximation under the method's switch limit and dwell
+time (:func:`~wmr_ocp.switched.solving.schedules.switched_schedule`), re-solves the
+continuous controls with the schedule fixed (the row's objective), and with
+``switch_times`` also optimizes the switching times of its mode sequence (``J_sto``).
+The keys ``max_switches``, ``min_dwell`` and ``switch_times`` belong to ``cia`` methods
+only, and a ``cia`` method solves the hard state equations. A warm start first solves the
 neighbouring problem (initial state moved by ``warm_perturbation``), then the study's
 problem from there; with the penalty formulation that second solve is at the last ``c4``
 of the continuation only.
 
 The start strategy (:mod:`wmr_ocp.switched.solving.starts`) applies where an embedded problem is
-solved cold: the ``embedded`` method, and the embedded solve that ``duty_cycle`` and
-``sur`` start from. Every start is recorded in the run's ``starts`` column.
+solved cold: the ``embedded`` method, and the embedded solve that ``duty_cycle``,
+``sur`` and ``cia`` start from. Every start is recorded in the run's ``starts`` column.
 
 Every run gets a configuration hash: the run's settings, the solver's resolved options
 and the loaded scenario's values (not the path of its file). A stored run with the same
@@ -61,10 +74,13 @@ from wmr_ocp.switched.files.problemfile import ProblemFile, load_problem
 from wmr_ocp.switched.solving.starts import DEFAULT_START, parse_start
 from wmr_ocp.tomlreader import Table, read_toml
 
-METHOD_FORMULATIONS = ("embedded", "minlp", "duty_cycle", "sur")
+METHOD_FORMULATIONS = ("embedded", "minlp", "duty_cycle", "sur", "cia")
 """The ``formulation`` column of ``results.csv``."""
 
 NLP_SOLVERS = tuple(n for n in REGISTRY if n not in MINLP_SOLVERS)
+
+CIA_KEYS = ("max_switches", "min_dwell", "switch_times")
+"""The method keys of ``cia`` methods only."""
 
 MAX_REPETITIONS = 1000
 """Most repetitions of every configuration (the runs are listed in memory up front)."""
@@ -90,6 +106,12 @@ class MethodSpec:
         Skip this method on grids with more intervals.
     start : str or None
         The method's own start strategy (None: the study's).
+    max_switches : int or None
+        ``cia``: at most this many switches (None: no limit).
+    min_dwell : float or None
+        ``cia``: the minimum time in a mode [in the problem's time] (None: none).
+    switch_times : bool
+        ``cia``: also optimize the switching times of the schedule's mode sequence.
     """
 
     name: str
@@ -98,6 +120,9 @@ class MethodSpec:
     options: dict
     N_max: int | None = None
     start: str | None = None
+    max_switches: int | None = None
+    min_dwell: float | None = None
+    switch_times: bool = False
 
 
 @dataclass(frozen=True)
@@ -120,12 +145,19 @@ class RunSpec:
     start: str = ""
     seed: int = 0
     config_hash: str = ""
+    max_switches: int | None = None
+    min_dwell: float | None = None
+    switch_times: bool = False
 
     def key(self) -> dict:
-        """What the configuration hash is made of (everything but the file's path)."""
+        """What the configuration hash is made of (everything but the file's path; the
+        CIA keys only when set, so the runs of other methods keep their hashes)."""
         d = asdict(self)
         d.pop("scenario_file")
         d.pop("config_hash")
+        for k in CIA_KEYS:
+            if d[k] in (None, False):
+                d.pop(k)
         return d
 
 
@@ -200,6 +232,9 @@ class StudySpec:
                                     # SCIP, which is started from the embedded solution.
                                     start=(meth.start or self.start) if uses_start else "",
                                     seed=self.seed if uses_start else 0,
+                                    max_switches=meth.max_switches,
+                                    min_dwell=meth.min_dwell,
+                                    switch_times=meth.switch_times,
                                 )
                                 out.append(_with_hash(run, fingerprint))
         return out
@@ -233,6 +268,16 @@ def _method(t: Table, base: Path, eqs: tuple[str, ...], warm: tuple[bool, ...]) 
     overrides._asked |= set(opts)
     N_max = t.integer("N_max", None, ge=1) if t.has("N_max") else None
     start = _start(t) if t.has("start") else None
+    for key in CIA_KEYS:
+        if t.has(key) and formulation != "cia":
+            raise t.error(
+                key,
+                f"is a key of cia methods (combinatorial integral approximation); this "
+                f"method's formulation is {formulation!r}",
+            )
+    max_switches = t.integer("max_switches", None, ge=0) if t.has("max_switches") else None
+    min_dwell = t.number("min_dwell", None, gt=0) if t.has("min_dwell") else None
+    switch_times = t.boolean("switch_times", False)
     t.finish()
     # Which solver it is first (a mismatch with the formulation is the clearer error),
     # then its options.
@@ -248,6 +293,12 @@ def _method(t: Table, base: Path, eqs: tuple[str, ...], warm: tuple[bool, ...]) 
             f"a {formulation} method solves NLPs; use one of {', '.join(NLP_SOLVERS)} "
             f"(got the MINLP solver {solver!r})",
         )
+    if formulation == "cia" and "penalty" in eqs:
+        raise t.error(
+            "formulation",
+            "cia methods cost their schedules with the hard state equations; the study "
+            "also asks for state_equations = 'penalty'",
+        )
     if formulation == "minlp" and ("penalty" in eqs or True in warm):
         raise t.error(
             "formulation",
@@ -259,7 +310,17 @@ def _method(t: Table, base: Path, eqs: tuple[str, ...], warm: tuple[bool, ...]) 
     except ConfigError as exc:  # said again at the study's own key
         key = exc.key.split(".", 1)[-1]
         raise t.error(f"options.{key}", exc.message) from None
-    return MethodSpec(name, formulation, cfg.name, dict(cfg.options), N_max, start)
+    return MethodSpec(
+        name,
+        formulation,
+        cfg.name,
+        dict(cfg.options),
+        N_max,
+        start,
+        max_switches=max_switches,
+        min_dwell=min_dwell,
+        switch_times=switch_times,
+    )
 
 
 def _toml_value(v) -> str:
@@ -361,7 +422,7 @@ def load_study(path: str | Path) -> StudySpec:
             raise top.error(
                 f"method[{i}].formulation",
                 "duty_cycle simulates the robot's exact plant; a problem file's study has "
-                "embedded, minlp and sur",
+                "embedded, minlp, sur and cia",
             )
     if all(m.N_max is not None and m.N_max < min(Ns) for m in methods):
         raise top.error(

@@ -1,15 +1,17 @@
 """The paper's Table II as data: the embedded problem against the mixed-integer one.
 
 :func:`table_ii` turns a study's rows into one row per grid size N: the embedded optimum
-``J_E``, the best switched cost ``J_S`` found (MINLP incumbents and the SUR re-solve,
-both feasible points of the mixed-integer problem), whether ``J_E <= J_S`` held, the
-bang-bang share of the embedded alpha, and per MINLP solver its ``J_S``, nodes and time
-over the embedded method's; plus notes that say why a relation failed, as far as the
-rows tell. :mod:`wmr_ocp.hilare.study.report` renders it.
+``J_E``, the best switched cost ``J_S`` found (MINLP incumbents and the SUR and CIA
+re-solves, all feasible points of the mixed-integer problem), whether ``J_E <= J_S``
+held, the bang-bang share of the embedded alpha, and per MINLP solver its ``J_S``, nodes
+and time over the embedded method's; plus notes that say why a relation failed, as far as
+the rows tell. :func:`cia_table` reads ``J_E <= J_CIA(K)`` and the gap per switch limit
+``K``. :mod:`wmr_ocp.hilare.study.report` renders them.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 
@@ -46,7 +48,7 @@ def table_ii(df: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
     """Per N: J_E, the best switched cost J_S, the relation, bang-bang share, times.
 
     ``J_S`` is the best cost of a switched point any method found: an MINLP solver's
-    incumbent (optimal or not) or the SUR re-solve. The relation checked is
+    incumbent (optimal or not), the SUR re-solve or a CIA re-solve. The relation checked is
     ``J_E <= J_S (1 + REL_TOL)``. Per MINLP method: its ``J_S``, nodes, and its wall time
     over the embedded method's (all starts included); for SCIP also its dual bound and the
     gap of ``J_E`` over it.
@@ -65,7 +67,7 @@ def table_ii(df: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
         e = emb.sort_values("objective").iloc[0]
         J_E, t_E = float(e["objective"]), float(e["wall_time_s"])
         n_starts = len(json.loads(e["starts"])) if isinstance(e.get("starts"), str) else 1
-        cands = g[g["formulation"].isin(["minlp", "sur"])].copy()
+        cands = g[g["formulation"].isin(["minlp", "sur", "cia"])].copy()
         cands["J"] = [_num(x) for x in cands["objective"]]
         cands = cands[cands["J"].notna()]
         best = cands.sort_values("J").iloc[0] if not cands.empty else None
@@ -82,7 +84,7 @@ def table_ii(df: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
             "embedded time [s]": t_E,
         }
         # Switched points found without the embedded solution's help: MINLP runs that
-        # were not started from it (SUR and SCIP's start come from the embedded solve).
+        # were not started from it (SUR, CIA and SCIP's start come from the embedded solve).
         own = cands[(cands["formulation"] == "minlp") & cands["J_start"].isna()]
         row["best independent J_S"] = float(own["J"].min()) if not own.empty else None
         restarts = [_num(x) for x in g["J_E_restart"]]
@@ -161,3 +163,118 @@ def time_notes(tab: pd.DataFrame, minlp_methods: list[str]) -> list[str]:
                 f"did not branch; time ratio {r.min():.2f} to {r.max():.2f}."
             )
     return out
+
+
+def _limit(x) -> float:
+    """A switch limit for sorting: no limit last."""
+    v = _num(x)
+    return math.inf if v is None else v
+
+
+def _cia_word(r) -> str:
+    status = r.get("cia_status")
+    if not isinstance(status, str):
+        return "-"
+    gap = _num(r.get("cia_gap"))
+    return status if not gap else f"{status} (gap {gap:.2g})"
+
+
+def cia_table(df: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
+    """Per N and switch limit ``K``: ``J_E <= J_CIA(K)`` and the gap as ``K`` grows.
+
+    One row per ``cia`` run (sorted by its limit, no limit last) and per ``sur`` run of
+    the grid: the schedule's switches and CIA deviation, the CIA solve's status, the
+    switched cost ``J`` (the continuous controls re-solved with the schedule fixed: a
+    point of the mixed-integer problem of the same grid), the relation
+    ``J_E <= J (1 + REL_TOL)``, the gap ``(J - J_E) / |J_E|`` and, where asked, the cost
+    after switching-time optimization and its gap. ``J_E`` is the best successful
+    embedded solve of the same N (without an ``embedded`` method: the best embedded solve
+    the schedules came from).
+
+    Returns
+    -------
+    (table, notes)
+        An empty table for a study without ``cia`` runs.
+    """
+    rows, notes = [], []
+    if not (df["formulation"] == "cia").any():
+        return pd.DataFrame(rows), notes
+    for N, g in df.groupby("N"):
+        sub = g[g["formulation"].isin(["cia", "sur"])].copy()
+        if sub.empty:
+            continue
+        emb = g[(g["formulation"] == "embedded") & g["success"].fillna(False).astype(bool)]
+        own = [x for x in map(_num, sub["J_E"]) if x is not None]
+        J_E = float(emb["objective"].min()) if not emb.empty else (min(own) if own else None)
+        if J_E is None:
+            notes.append(f"N = {N}: no successful embedded solve, so no relation to check.")
+            continue
+        sub["order"] = [
+            (1, 0.0) if f == "sur" else (0, _limit(k))
+            for f, k in zip(sub["formulation"], sub["max_switches"], strict=True)
+        ]
+        sub["ok"] = sub["success"].fillna(False).astype(bool)
+        trend = []
+        for _, r in sub.sort_values("order").iterrows():
+            J = _num(r["objective"]) if r["ok"] else None
+            held = None if J is None else J_E <= J * (1 + REL_TOL)
+            gap = None if J is None else (J - J_E) / abs(J_E)
+            J_sto = _num(r.get("J_sto"))
+            is_cia = r["formulation"] == "cia"
+            K = _num(r.get("max_switches"))
+            rows.append(
+                {
+                    "N": int(N),
+                    "method": r["method"],
+                    "K": ("none" if K is None else int(K)) if is_cia else "-",
+                    "switches": None if _num(r["switches"]) is None else int(r["switches"]),
+                    "deviation": _num(r.get("cia_deviation")),
+                    "CIA": _cia_word(r) if is_cia else "-",
+                    "J_E": J_E,
+                    "J": J,
+                    "J_E <= J": "-" if held is None else ("yes" if held else "NO"),
+                    "gap [%]": None if gap is None else 100 * gap,
+                    "J after STO": J_sto,
+                    "STO gap [%]": None if J_sto is None else 100 * (J_sto - J_E) / abs(J_E),
+                    "STO switches": _num(r.get("sto_switches")),
+                }
+            )
+            if J is None:
+                notes.append(
+                    f"N = {N}, {r['method']}: no switched cost ({r['status']}). "
+                    f"{r['message'] or ''}".strip()
+                )
+            elif held is False:
+                notes.append(
+                    f"N = {N}, {r['method']}: J = {J:.6g} < J_E = {J_E:.6g}: the relation "
+                    "failed. The schedule with its controls re-solved is a point of the "
+                    "embedded problem, so the embedded solve stopped at a local optimum "
+                    "that this switched point beats."
+                )
+            if is_cia and gap is not None:
+                trend.append(("none" if K is None else str(int(K)), gap))
+            if J_sto is not None and J_sto < J_E * (1 - REL_TOL):
+                notes.append(
+                    f"N = {N}, {r['method']}: after switching-time optimization "
+                    f"{J_sto:.6g}, below J_E = {J_E:.6g}. That cost is on the stage grid "
+                    "(each stage's steps scaled with its duration, up to 2 T / N long), not "
+                    "on the grid of J_E: on a problem whose discretized cost depends on the "
+                    "step, the optimizer can gain from the longer steps; compare such "
+                    "values on a finer grid or in continuous time before reading them as "
+                    "better switched trajectories."
+                )
+        if len(trend) > 1:
+            gaps = [x for _, x in trend]
+            falls = all(b <= a + REL_TOL for a, b in itertools.pairwise(gaps))
+            notes.append(
+                f"N = {N}: the gap over K = {', '.join(k for k, _ in trend)}: "
+                f"{', '.join(f'{100 * x:.3g} %' for x in gaps)}; "
+                + (
+                    "it falls as K grows."
+                    if falls
+                    else "it does not fall with every K: CIA minimizes the deviation from "
+                    "the embedded weights, not the cost, and a schedule closer to them can "
+                    "cost more."
+                )
+            )
+    return pd.DataFrame(rows), notes

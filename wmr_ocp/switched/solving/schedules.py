@@ -20,7 +20,7 @@ It works on any declaration; the model is left with the relaxed solution.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -31,7 +31,7 @@ from wmr_ocp.switched.results.solution import Solution
 from wmr_ocp.switched.solving.cia import CIAConstraints, cia, evaluate_schedule
 from wmr_ocp.switched.solving.rounding import sum_up_rounding
 from wmr_ocp.switched.solving.switching import optimize_switching_times, stages_from_schedule
-from wmr_ocp.switched.solving.switching.schedule import simulate_schedule
+from wmr_ocp.switched.solving.switching.schedule import ScheduleResult, simulate_schedule
 
 ROUNDINGS = ("sur", "cia")
 """How the relaxed weights become a switched schedule."""
@@ -74,6 +74,11 @@ class ScheduleSummary:
         The switches left after it (a stage may shrink to nothing).
     time_s : float
         The rounding's time (the solves of the costs not included).
+    sto_time_s : float or None
+        The switching-time optimization's time (None if not asked for).
+    resolved : ScheduleResult or None
+        The re-solve itself (its solve, metrics and solution); left out of
+        :meth:`to_dict`.
     """
 
     method: str
@@ -92,13 +97,18 @@ class ScheduleSummary:
     sto_switch_times: list[float] | None = None
     sto_switches: int | None = None
     time_s: float = 0.0
+    sto_time_s: float | None = None
+    resolved: ScheduleResult | None = field(default=None, repr=False, compare=False)
 
     def to_dict(self) -> dict:
-        """JSON-ready (NaN as None)."""
-        d = asdict(self)
-        return {
-            k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in d.items()
-        }
+        """JSON-ready (NaN as None; without :attr:`resolved`)."""
+        out = {}
+        for f in fields(self):
+            if f.name == "resolved":
+                continue
+            v = getattr(self, f.name)
+            out[f.name] = list(v) if isinstance(v, list) else _finite_or_none(v)
+        return out
 
 
 def _finite_or_none(v):
@@ -185,6 +195,7 @@ def switched_schedule(
         resolved_status=resolved.result.status,
         resolved_success=resolved.success,
         time_s=rounding_s,
+        resolved=resolved,
     )
     if switch_times:
         seq, dur, cnt = stages_from_schedule(w, sol.t, list(m.K))
@@ -204,5 +215,6 @@ def switched_schedule(
         out.sto_status = sto.status
         out.sto_switch_times = [float(x) for x in sto.switch_times]
         out.sto_switches = int(sto.switches)
+        out.sto_time_s = sto.time_s
     restore(m, keep)
     return out, w

@@ -2,7 +2,8 @@
 
 Any study's table works: the columns used are ``method``, ``N``, ``formulation``,
 ``solver``, ``scheme``, ``state_equations``, ``warm_start``, ``normalized``,
-``objective``, ``bound``, ``wall_time_s``, ``iterations`` and ``gap``.
+``objective``, ``bound``, ``wall_time_s``, ``iterations`` and ``gap``; the switch figure
+also reads ``switches``, ``J_sto`` and ``sto_switches``.
 """
 
 from __future__ import annotations
@@ -103,6 +104,109 @@ def plot_study_gaps(df: pd.DataFrame, title: str = ""):
     ax.legend(fontsize=8)
     fig.tight_layout()
     return fig, ax
+
+
+SWITCHED = ("cia", "sur", "minlp")
+"""The formulations whose rows are switched points (one mode per interval)."""
+
+
+def _embedded_optimum(g: pd.DataFrame) -> float | None:
+    """The best successful embedded objective of one grid size's rows."""
+    e = g[(g["formulation"] == "embedded") & g["normalized"].isin(_SOLVED)]
+    e = pd.to_numeric(e["objective"], errors="coerce").dropna()
+    return float(e.min()) if len(e) else None
+
+
+def plot_study_switches(df: pd.DataFrame, title: str = ""):
+    """The switched cost against the number of switches, one colour per N.
+
+    Per N: the CIA runs as one line over their switch limits (filled circles; the
+    switches are the schedule's, at most the limit), sum-up rounding as a square, each
+    MINLP solver's point as its own marker, the runs' costs after switching-time
+    optimization as a dashed line of crosses, and the embedded optimum ``J_E`` as a
+    dotted horizontal line. Left: the cost; right: the gap ``(J - J_E) / |J_E|`` in %.
+
+    Returns
+    -------
+    (fig, axes) with ``axes = {"cost": ..., "gap": ...}``.
+    """
+    plt = pyplot()
+    from matplotlib.lines import Line2D
+
+    for col in ("switches", "J_sto", "sto_switches"):
+        if col not in df:
+            df = df.assign(**{col: np.nan})
+    fig, (a_j, a_g) = plt.subplots(1, 2, figsize=(12, 4.6))
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    minlp_marks = dict(zip(dict.fromkeys(df.loc[df["formulation"] == "minlp", "method"]),
+                           "^vDPX*hp<>", strict=False))  # fmt: skip
+    kinds: dict[str, Line2D] = {}
+    gaps, ticks = [], set()
+    for n, (N, g) in enumerate(df.groupby("N")):
+        c = cycle[n % len(cycle)]
+        J_E = _embedded_optimum(g)
+        pts = g[g["formulation"].isin(SWITCHED) & g["normalized"].isin(_SOLVED)].copy()
+        pts["J"] = pd.to_numeric(pts["objective"], errors="coerce")
+        pts["sw"] = pd.to_numeric(pts["switches"], errors="coerce")
+        pts = pts[pts["J"].notna() & pts["sw"].notna()]
+        ticks |= {int(x) for x in pts["sw"]}
+        if J_E is not None:
+            a_j.axhline(J_E, color=c, ls=":", lw=1)
+        series = [("cia", "o-", "CIA (switch limits)"), ("sur", "s", "sum-up rounding")]
+        series += [(m, minlp_marks[m], m) for m in minlp_marks]
+        for key, style, label in series:
+            col = "formulation" if key in ("cia", "sur") else "method"
+            sub = pts[pts[col] == key].sort_values("sw")
+            if sub.empty:
+                continue
+            ms = 5 if key == "cia" else 8
+            a_j.plot(sub["sw"], sub["J"], style, color=c, ms=ms, mfc=c if key != "sur" else "none")
+            kinds.setdefault(
+                label,
+                Line2D(
+                    [], [], color="k", marker=style[0], ls="-" if "-" in style else "",
+                    mfc="none" if key == "sur" else "k",
+                ),
+            )  # fmt: skip
+            if J_E is not None:
+                gap = 100 * (sub["J"] - J_E) / abs(J_E)
+                a_g.plot(sub["sw"], gap, style, color=c, ms=ms, mfc=c if key != "sur" else "none")
+                gaps += gap.tolist()
+        sto = pts[pts["formulation"] == "cia"].copy()
+        sto["Js"] = pd.to_numeric(sto["J_sto"], errors="coerce")
+        sto["ss"] = pd.to_numeric(sto["sto_switches"], errors="coerce")
+        sto = sto[sto["Js"].notna() & sto["ss"].notna()].sort_values("ss")
+        if not sto.empty:
+            a_j.plot(sto["ss"], sto["Js"], "x--", color=c, alpha=0.8)
+            if J_E is not None:
+                gap = 100 * (sto["Js"] - J_E) / abs(J_E)
+                a_g.plot(sto["ss"], gap, "x--", color=c, alpha=0.8)
+                gaps += gap.tolist()
+            kinds.setdefault(
+                "CIA, switching times optimized",
+                Line2D([], [], color="k", marker="x", ls="--"),
+            )
+        kinds[f"N = {N}"] = Line2D([], [], color=c, lw=3)
+    kinds.setdefault("J_E (embedded optimum)", Line2D([], [], color="k", ls=":"))
+    ticks |= {int(x) for x in pd.to_numeric(df["sto_switches"], errors="coerce").dropna()}
+    for a in (a_j, a_g):
+        a.set_xscale("symlog", linthresh=1)
+        if 0 < len(ticks) <= 16:
+            a.set_xticks(sorted(ticks), [str(x) for x in sorted(ticks)])
+            a.minorticks_off()
+        a.set_xlabel("switches of the schedule (CIA: at most its limit K)")
+        a.grid(alpha=0.3, which="both")
+    a_j.set_ylabel("switched cost J")
+    a_j.set_title("switched cost against switches (dotted: J_E)")
+    a_g.set_ylabel("gap to J_E [%]")
+    a_g.set_title("(J - J_E) / |J_E|")
+    if gaps and min(gaps) > 0:
+        a_g.set_yscale("log")
+    a_j.legend(handles=list(kinds.values()), labels=list(kinds), fontsize=7)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig, {"cost": a_j, "gap": a_g}
 
 
 def config_label(row) -> str:
