@@ -30,6 +30,7 @@ from wmr_ocp.hilare.cli_args import (
     start_flags,
     start_printer,
     status_text,
+    switch_text,
     workers_flag,
 )
 from wmr_ocp.hilare.cli_problem import run_problem_file, solve_problem_file
@@ -252,6 +253,7 @@ def _run_into(args, sc, cfg, start, out) -> int:
         policy=args.mode,
         delay=args.delay,
         deadline=args.deadline,
+        max_switches=args.max_switches,
     )
     bar.close()
     # The data first, summary.json with them (the run finished); the figures after, so
@@ -281,6 +283,7 @@ def _run_into(args, sc, cfg, start, out) -> int:
             if args.mode != "converged"
             else ""
         )
+        + switch_text(summary)
         + f"; wrote {out}/"
     )
     # Every step fell back (no plan was ever usable): the run is not a result.

@@ -95,6 +95,27 @@ def run_flags(args: argparse.Namespace) -> None:
         raise WmrOcpError(f"--N {problem}")
     if args.deadline is not None and not (math.isfinite(args.deadline) and args.deadline > 0):
         raise WmrOcpError(f"--deadline must be a finite number of seconds > 0, got {args.deadline}")
+    if args.max_switches is not None:
+        if args.realization != "cia":
+            raise WmrOcpError(
+                f"--max-switches is the switch budget of --realization cia (got --realization "
+                f"{args.realization}, which has none)"
+            )
+        if args.max_switches < 0:
+            raise WmrOcpError(
+                f"--max-switches must be an integer >= 0 (switches in the run), got "
+                f"{args.max_switches}"
+            )
+
+
+def switch_text(summary: dict) -> str:
+    """``", 3 switches applied (at most 4)"`` for a run with the realization ``cia``."""
+    if summary.get("realization") != "cia":
+        return ""
+    limit = summary.get("max_switches")
+    return f", {summary['applied_switches']} switches applied" + (
+        "" if limit is None else f" (at most {limit})"
+    )
 
 
 def run_solver(args: argparse.Namespace):
@@ -335,9 +356,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--realization",
-        choices=("duty_cycle", "sur"),
+        choices=("duty_cycle", "sur", "cia"),
         default="duty_cycle",
-        help="how fractional mode weights reach the plant (default duty_cycle)",
+        help="how fractional mode weights reach the plant: duty_cycle (one sub-interval "
+        "per mode, the default), sur (sum-up rounding over the steps) or cia (CIA of the "
+        "whole horizon at every step, with --max-switches)",
+    )
+    run.add_argument(
+        "--max-switches",
+        type=int,
+        default=None,
+        help="cia: at most this many switches of the applied mode over the run",
     )
     add_start_arguments(run, parallel=False)
     run.add_argument("--gif", action="store_true", help="also write an animation (GIF)")

@@ -15,6 +15,7 @@ from wmr_ocp.hilare.cli_args import (
     solver_for,
     start_printer,
     status_text,
+    switch_text,
 )
 from wmr_ocp.outdir import output_folder
 from wmr_ocp.switched.files.problemfile import load_problem
@@ -105,6 +106,7 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
             policy=args.mode,
             delay=args.delay,
             deadline=args.deadline,
+            max_switches=args.max_switches,
             plot=not args.no_plot,
             on_step=progress,
             plant=plant,
@@ -116,6 +118,7 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
         f"{pf.name} ({s['mode']} steps): {err}{s['failed_steps']} failed steps, wall "
         f"{s['wall_time_s']:.1f} s (median step {s['median_step_s']:.3f} s, max after the "
         f"first {s['max_step_after_first_s'] or 0:.3f} s, {s['late_steps']} late), "
-        f"{s['rescued_steps']} rescued and {s['replanned_steps']} replanned steps; wrote {out}/"
+        f"{s['rescued_steps']} rescued and {s['replanned_steps']} replanned steps"
+        f"{switch_text(s)}; wrote {out}/"
     )
     return 1 if s["failed_steps"] == s["steps"] else 0  # no step had a usable plan

@@ -166,6 +166,7 @@ def run_mpc(
     policy: str = "converged",
     delay: str = "none",
     deadline: float | None = None,
+    max_switches: int | None = None,
 ) -> ClosedLoopRun:
     """Run the shrinking-horizon MPC of scenario ``sc`` against the exact plant.
 
@@ -187,7 +188,10 @@ def run_mpc(
         Receding window of this many intervals, shrinking at the end. None: the paper's
         shrinking horizon to ``T``.
     realization
-        ``"duty_cycle"`` (paper III-E) or ``"sur"`` (sum-up rounding over the steps).
+        ``"duty_cycle"`` (paper III-E), ``"sur"`` (sum-up rounding over the steps) or
+        ``"cia"`` (CIA over the steps, with at most ``max_switches`` switches in the run).
+    max_switches
+        The switch budget of the ``cia`` realization (None: no limit).
     pin_past
         Give the variables of past intervals equal bounds (a smaller NLP every step).
     start, seed
@@ -221,4 +225,5 @@ def run_mpc(
         pin_past=pin_past,
         delay=delay,
         deadline=deadline,
+        max_switches=max_switches,
     )

@@ -204,12 +204,14 @@ def run_problem(
     policy: str = "converged",
     delay: str = "none",
     deadline: float | None = None,
+    max_switches: int | None = None,
     plot: bool = True,
     on_step=None,
     plant: VectorFieldPlant | None = None,
 ) -> dict:
     """The closed loop of a problem file against its own vector field (``plant``, by
-    default :func:`problem_plant`), its steps solved by the step ``policy``; writes
+    default :func:`problem_plant`), its steps solved by the step ``policy``, the weights
+    realized by ``realization`` (``cia``: with at most ``max_switches`` switches); writes
     ``steps.csv``, ``trajectory.csv``, ``summary.json`` and ``closed_loop.png``."""
     ocp = pf.declaration()
     plant = problem_plant(pf) if plant is None else plant
@@ -228,6 +230,7 @@ def run_problem(
             out_dir=out,
             delay=delay,
             deadline=deadline,
+            max_switches=max_switches,
         )
     z = plant.state()
     summary = {

@@ -14,8 +14,9 @@ off by a Param). The model is built and translated once; :meth:`ClosedLoop.step`
    the later steps by the step policy (:mod:`~wmr_ocp.switched.loop.policies`: converged,
    budget or real-time iteration, with rescue and replanning);
 4. applies the first active interval to the plant, its mode weights realized by the duty
-   cycle (one sub-interval per mode, ``alpha_k h`` long) or by sum-up rounding carried
-   over the steps.
+   cycle (one sub-interval per mode, ``alpha_k h`` long), by sum-up rounding carried
+   over the steps, or by CIA carried over the steps with a budget of switches for the
+   run (:class:`~wmr_ocp.switched.solving.cia.RunningCIA`).
 
 A failed, limited or non-finite solve does not end the run: the step falls back to the
 last good plan's interval and is flagged. An interrupt ends it: the interrupted solve is
@@ -43,12 +44,22 @@ from wmr_ocp.switched.loop.plants import Plant
 from wmr_ocp.switched.loop.policies import StepPolicy, make_policy
 from wmr_ocp.switched.model import discretization, set_formulation
 from wmr_ocp.switched.model.points import clip_to_bounds
+from wmr_ocp.switched.solving.cia.running import RunningCIA
 from wmr_ocp.switched.solving.continuation import DEFAULT_PENALTY_WEIGHTS
 from wmr_ocp.switched.solving.rounding import RunningRounding, duty_cycle_pieces
 from wmr_ocp.switched.solving.starts import DEFAULT_START, StartRecord, parse_start
 
-REALIZATIONS = ("duty_cycle", "sur")
-"""How fractional mode weights reach the plant."""
+REALIZATIONS = ("duty_cycle", "sur", "cia")
+"""How fractional mode weights reach the plant:
+
+* ``duty_cycle`` (the default): one sub-interval per mode, ``alpha_k h`` long (paper
+  III-E);
+* ``sur``: one mode per interval, by sum-up rounding carried over the steps;
+* ``cia``: one mode per interval, by combinatorial integral approximation of the whole
+  horizon at each step (the applied intervals fixed, the rest from the current plan),
+  with at most ``max_switches`` switches over the run
+  (:class:`~wmr_ocp.switched.solving.cia.RunningCIA`).
+"""
 
 DELAYS = ("none", "measured", "one-step")
 """How the computation time of a step reaches the plant:
@@ -93,6 +104,15 @@ class ClosedLoopRun:
         The model's exact time grid (step ``j`` runs on ``[grid[j], grid[j + 1]]``).
     delay : str
         How the steps' compute time reached the plant (:data:`DELAYS`).
+    realization : str
+        How the weights reached the plant (:data:`REALIZATIONS`).
+    max_switches : int or None
+        The switch budget of the ``cia`` realization (None: none).
+    applied_switches : int
+        Changes of the applied mode over the run (for the duty cycle, within the
+        intervals too).
+    realization_s : float
+        The time of the ``cia`` realization's solves (not part of the step times).
     """
 
     plant: object
@@ -106,6 +126,10 @@ class ClosedLoopRun:
     policy: str = "converged"
     grid: tuple[float, ...] = ()
     delay: str = "none"
+    realization: str = "duty_cycle"
+    max_switches: int | None = None
+    applied_switches: int = 0
+    realization_s: float = 0.0
 
     def summary(self) -> dict:
         """The numbers of the run any problem has (``summary.json``): steps, failed
@@ -136,6 +160,10 @@ class ClosedLoopRun:
             "initial_plan_s": self.initial_plan_s,
             "start_strategy": self.start_strategy,
             "starts": [r.to_dict() for r in self.starts],
+            "realization": self.realization,
+            "max_switches": self.max_switches,
+            "applied_switches": self.applied_switches,
+            "realization_s": self.realization_s,
         }
 
 
@@ -171,7 +199,10 @@ class ClosedLoop:
     window
         Receding window of this many intervals (shrinking at the end); None: shrink to T.
     realization
-        ``"duty_cycle"`` or ``"sur"``.
+        One of :data:`REALIZATIONS`.
+    max_switches
+        The ``cia`` realization's budget: at most this many switches over the run
+        (None: no limit).
     before_step
         ``before_step(j, plant, m) -> [(t, event, name), ...]``, called before each solve;
         an event makes a real-time policy replan the step.
@@ -205,9 +236,16 @@ class ClosedLoop:
         pin_past: bool = True,
         delay: str = "none",
         deadline: float | None = None,
+        max_switches: int | None = None,
     ) -> None:
         if realization not in REALIZATIONS:
-            raise WmrOcpError(f"realization must be 'duty_cycle' or 'sur', got {realization!r}")
+            raise WmrOcpError(
+                f"realization must be one of {', '.join(REALIZATIONS)}, got {realization!r}"
+            )
+        if max_switches is not None and realization != "cia":
+            raise WmrOcpError(
+                f"max_switches is the budget of the realization 'cia', not of {realization!r}"
+            )
         if window is not None and (not isinstance(window, int) or window < 1):
             raise WmrOcpError(f"window must be an integer >= 1 (intervals), got {window!r}")
         if not isinstance(plant, Plant):
@@ -242,12 +280,23 @@ class ClosedLoop:
         self.times = list(disc.grid)
         self.modes = list(m.K)
         self.columns = step_columns(self.modes, list(m.KU))
-        self.run = ClosedLoopRun(plant=plant, grid=disc.grid, policy=policy.name, delay=delay)
+        self.run = ClosedLoopRun(
+            plant=plant,
+            grid=disc.grid,
+            policy=policy.name,
+            delay=delay,
+            realization=realization,
+            max_switches=max_switches,
+        )
         self.j = 0
         self._last_good: list | None = None
         self._pending = None  # one-step delay: the control sent for the next interval
         self._last_piece = None  # measured delay: what the plant runs until the new one
         self._rounder = RunningRounding(len(self.modes))
+        self._cia = None
+        if realization == "cia":  # (checks max_switches)
+            self._cia = RunningCIA(np.diff(disc.grid), len(self.modes), max_switches)
+        self._applied_mode: str | None = None
         first_u = {(k, c): clip_to_bounds(m.u[k, c, disc.first_points[0]], 0.0) for k, c in m.KU}
         self._fallback = (np.eye(len(self.modes))[-1], first_u)  # the last mode, controls 0
         set_formulation(m, formulation)
@@ -337,6 +386,9 @@ class ClosedLoop:
             self._pending = self._fallback if last else nxt[j + 1]
         if self.realization == "sur":
             alpha = self._rounder.step(alpha, t_next - t_j)
+        elif self.realization == "cia":
+            alpha = self._cia.step(alpha, self._future(ready, j))
+            self.run.realization_s = self._cia.time_s
         delay_s = 0.0
         if self.delay == "measured" and j > 0 and not late:
             delay_s = min(res.wall_time_s, t_next - t_j)
@@ -361,6 +413,10 @@ class ClosedLoop:
                 for k, a, b in duty_cycle_pieces(alpha, t_j, t_next)
             ]
         self.plant.apply(pieces)
+        for mode, *_ in pieces:
+            if self._applied_mode is not None and mode != self._applied_mode:
+                self.run.applied_switches += 1
+            self._applied_mode = mode
         self._last_piece = pieces[-1]
         row = {
             "step": j,
@@ -382,6 +438,15 @@ class ClosedLoop:
             self.log.write(self.plant, self.run.steps)
         self.j += 1
         return row
+
+    def _future(self, ready, j: int) -> list:
+        """The plan's weights after interval ``j`` (within the window), for the ``cia``
+        realization."""
+        plan = ready if ready is not None else self._last_good
+        if plan is None:
+            return []
+        end = self.disc.N if self.window is None else min(self.disc.N, j + self.window)
+        return [plan[i][0] for i in range(j + 1, end)]
 
     def check_steps(self, steps: int | None) -> int:
         """The number of steps ``run_steps(steps)`` runs.
@@ -466,7 +531,8 @@ def run_closed_loop(
         :class:`~wmr_ocp.switched.loop.policies.StepPolicy`).
     **options
         Those of :class:`ClosedLoop` (``start``, ``seed``, ``formulation``,
-        ``penalty_weights``, ``window``, ``realization``, ``before_step``, ``pin_past``).
+        ``penalty_weights``, ``window``, ``realization``, ``max_switches``,
+        ``before_step``, ``pin_past``, ``delay``, ``deadline``).
     """
     config = solver if isinstance(solver, SolverConfig) else solver.config
     if isinstance(policy, str):

@@ -31,6 +31,8 @@ Two exact solvers, with the same constraints and the same result (:class:`CIARes
 
 Both stop at a time limit (and a node limit) and report the best bound and the gap.
 :func:`evaluate_schedule` and :func:`schedule_violations` judge any schedule.
+:class:`RunningCIA` rounds a closed loop's weights one interval at a time under a switch
+budget for the run.
 
 Conventions
 -----------
@@ -64,6 +66,7 @@ from wmr_ocp.switched.solving.cia.model import (
     stages,
 )
 from wmr_ocp.switched.solving.cia.rules import schedule_violations
+from wmr_ocp.switched.solving.cia.running import RunningCIA
 
 
 def cia(
@@ -88,6 +91,7 @@ __all__ = [
     "WEIGHT_TOL",
     "CIAConstraints",
     "CIAResult",
+    "RunningCIA",
     "as_indices",
     "cia",
     "cia_bnb",
