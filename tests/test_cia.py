@@ -374,3 +374,24 @@ def test_bnb_is_exact_on_long_grids_against_dynamic_programming():
             r = cia_bnb(alpha, 0.08, CIAConstraints(max_switches=limit), time_limit=20)
             assert r.status == "optimal"
             assert r.deviation == pytest.approx(exact_two_mode_dp(alpha, 0.08, limit), abs=1e-12)
+
+
+def test_a_given_incumbent_is_used_only_if_it_keeps_the_constraints():
+    """``cia_bnb(incumbent=...)``: out of time at once, the result is the given schedule
+    when it is feasible and better than the heuristic's, never a violating one."""
+    rng = np.random.default_rng(12)
+    N, K = 40, 3
+    alpha = relaxed(rng, N, K, smooth=True)
+    c = CIAConstraints(max_switches=3)
+    best = cia_bnb(alpha, 0.1, c)
+    assert best.status == "optimal"
+    warm = cia_bnb(alpha, 0.1, c, time_limit=1e-9, incumbent=best.modes)
+    assert warm.deviation == pytest.approx(best.deviation, abs=1e-12)
+    # the optimum again, proved from it
+    again = cia_bnb(alpha, 0.1, c, incumbent=best.modes)
+    assert again.status == "optimal" and again.deviation == pytest.approx(best.deviation)
+    unlimited = cia_bnb(alpha, 0.1).modes  # more switches than allowed: ignored
+    assert count_switches(one_hot(unlimited, K)) > 3
+    for bad in (unlimited, best.modes[:-1], np.full(N, K)):
+        r = cia_bnb(alpha, 0.1, c, time_limit=1e-9, incumbent=bad)
+        assert r.has_schedule and not schedule_violations(r.w, 0.1, c)

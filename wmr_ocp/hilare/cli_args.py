@@ -98,8 +98,8 @@ def run_flags(args: argparse.Namespace) -> None:
     if args.max_switches is not None:
         if args.realization != "cia":
             raise WmrOcpError(
-                f"--max-switches is the switch budget of --realization cia (got --realization "
-                f"{args.realization}, which has none)"
+                f"--max-switches needs --realization cia (the switch budget of its rounding; "
+                f"--realization {args.realization} has none)"
             )
         if args.max_switches < 0:
             raise WmrOcpError(

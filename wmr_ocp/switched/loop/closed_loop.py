@@ -113,6 +113,9 @@ class ClosedLoopRun:
         intervals too).
     realization_s : float
         The time of the ``cia`` realization's solves (not part of the step times).
+    realization_statuses : dict of str to int
+        How many of the ``cia`` realization's solves ended in each status (at
+        ``time_limit`` the incumbent was applied, within the budget all the same).
     """
 
     plant: object
@@ -130,6 +133,7 @@ class ClosedLoopRun:
     max_switches: int | None = None
     applied_switches: int = 0
     realization_s: float = 0.0
+    realization_statuses: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
         """The numbers of the run any problem has (``summary.json``): steps, failed
@@ -164,6 +168,7 @@ class ClosedLoopRun:
             "max_switches": self.max_switches,
             "applied_switches": self.applied_switches,
             "realization_s": self.realization_s,
+            "realization_statuses": dict(self.realization_statuses),
         }
 
 
@@ -389,6 +394,7 @@ class ClosedLoop:
         elif self.realization == "cia":
             alpha = self._cia.step(alpha, self._future(ready, j))
             self.run.realization_s = self._cia.time_s
+            self.run.realization_statuses = self._cia.statuses
         delay_s = 0.0
         if self.delay == "measured" and j > 0 and not late:
             delay_s = min(res.wall_time_s, t_next - t_j)

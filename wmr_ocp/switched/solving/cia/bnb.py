@@ -15,8 +15,9 @@ from wmr_ocp.switched.solving.cia.model import (
     check_weights,
     deviation_of_indices,
     make_result,
+    one_hot,
 )
-from wmr_ocp.switched.solving.cia.rules import make_rules
+from wmr_ocp.switched.solving.cia.rules import make_rules, schedule_violations
 
 
 def cia_bnb(
@@ -26,6 +27,7 @@ def cia_bnb(
     time_limit: float = 60.0,
     node_limit: int = 10_000_000,
     tol: float = 1e-9,
+    incumbent=None,
 ) -> CIAResult:
     """Combinatorial integral approximation by branch and bound.
 
@@ -44,6 +46,11 @@ def cia_bnb(
     tol : float
         Relative optimality tolerance: a schedule counts as better than the incumbent
         only if it is so by more than ``tol * max(h)``.
+    incumbent : array_like of int, shape (N,), or None
+        Mode indices of a known schedule, such as the last step's in a closed loop
+        (:class:`~wmr_ocp.switched.solving.cia.running.RunningCIA`): the tree starts
+        with it as the incumbent if it keeps the constraints and beats the heuristic's
+        (its bound prunes from the first node on). Ignored otherwise.
 
     Returns
     -------
@@ -70,6 +77,13 @@ def cia_bnb(
     inc = heuristic_indices(alpha, h, R, t0 + 0.1 * time_limit)
     ah = alpha * h[:, None]
     best = deviation_of_indices(inc, ah, h) if inc is not None else math.inf
+    if incumbent is not None:
+        given = np.asarray(incumbent, dtype=int)
+        ok = given.shape == (N,) and given.min() >= 0 and given.max() < K
+        if ok and not schedule_violations(one_hot(given, K), h, constraints):
+            d = deviation_of_indices(given, ah, h)
+            if d < best:
+                inc, best = given, d
     best_path = None  # a linked path (mode, parent) of the best found by the tree
     eps = tol * float(h.max())
 

@@ -92,6 +92,16 @@ class RunningCIA:
         self.switches = 0
         self.time_s = 0.0
         self.statuses: dict[str, int] = {}
+        self._schedule: list[int] = []  # the last solve's schedule
+
+    def _incumbent(self, n: int) -> list[int] | None:
+        """The last schedule as a start for a horizon of ``n`` intervals: cut, or the
+        last mode held to the end (a receding window grows it), so it keeps the budget;
+        its prefix is the applied modes when the last solve's mode was applied."""
+        if not self._schedule or self._schedule[: len(self.modes)] != self.modes:
+            return None
+        s = self._schedule[:n]
+        return s + [s[-1]] * (n - len(s))
 
     def step(self, alpha, future: Sequence = ()) -> np.ndarray:
         """The 0/1 weights of the next interval.
@@ -125,12 +135,14 @@ class RunningCIA:
             self.h[: len(rows)],
             CIAConstraints(max_switches=self.max_switches, allowed=allowed),
             time_limit=self.time_limit,
+            incumbent=self._incumbent(len(rows)),
         )
         self.time_s += time.perf_counter() - t0
         self.statuses[res.status] = self.statuses.get(res.status, 0) + 1
         last = self.modes[-1] if self.modes else None
         if res.has_schedule:
             k = int(res.modes[j])
+            self._schedule = [int(x) for x in res.modes]
         else:  # no schedule in time: stay (no switch), or the leading weight at the start
             k = last if last is not None else int(np.argmax(w[j]))
         if last is not None and k != last:
