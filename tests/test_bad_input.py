@@ -906,6 +906,27 @@ STUDY_CASES = [
         "allowed",
     ),
     study(
+        "method-cia-key-on-sur",
+        'formulation = "sur"',
+        'formulation = "sur"\nmax_switches = 2',
+        "method[6].max_switches",
+        "is a key of cia methods",
+    ),
+    study(
+        "method-cia-max-switches-negative",
+        'formulation = "sur"',
+        'formulation = "cia"\nmax_switches = -1',
+        "method[6].max_switches",
+        ">= 0",
+    ),
+    study(
+        "method-cia-min-dwell-zero",
+        'formulation = "sur"',
+        'formulation = "cia"\nmin_dwell = 0.0',
+        "method[6].min_dwell",
+        "> 0",
+    ),
+    study(
         "method-minlp-with-nlp-solver",
         'solver = "../solvers_cfg/bonmin.toml"',
         'solver = "ipopt"',
@@ -1121,6 +1142,18 @@ CLI_CASES = [
     flag("run-solver-unknown", (*RUN, "--solver", "knitro"), "--solver", "registry name"),
     flag(
         "run-realization-unknown", (*RUN, "--realization", "pwm"), "--realization", "invalid choice"
+    ),
+    flag(
+        "run-max-switches-without-cia",
+        (*RUN, "--max-switches", "2"),
+        "--max-switches",
+        "needs --realization cia",
+    ),
+    flag(
+        "run-max-switches-negative",
+        (*RUN, "--realization", "cia", "--max-switches", "-1"),
+        "--max-switches",
+        "integer >= 0",
     ),
     flag("run-out-is-file", RUN, "--out", "existing file", setup=("out",)),
     scenario(

@@ -148,6 +148,43 @@ def test_study_of_a_problem_file_writes_table_ii(tmp_path):
 LV = CATALYST.parent / "lotka_volterra_fishing.py"
 
 
+def test_study_of_cia_switch_limits_reports_the_switched_cost_against_k(tmp_path):
+    """Issue 23: a study's cia methods at a few K give their rows (switches within K, the
+    schedule's deviation, its cost J >= J_E, J_sto where asked) and the report's table
+    and figure of the switched cost against K."""
+    study = tmp_path / "lv_cia.toml"
+    methods = "".join(
+        f'[[method]]\nname = "cia_{k}"\nformulation = "cia"\nsolver = "ipopt"\n'
+        f"max_switches = {k}\nswitch_times = true\n"
+        for k in (2, 4)
+    )
+    study.write_text(
+        f'study = "lv_cia"\nproblem = "{LV.as_posix()}"\nN = [30]\nstart = "linear"\n'
+        '[[method]]\nname = "embedded"\nformulation = "embedded"\nsolver = "ipopt"\n'
+        '[[method]]\nname = "cia"\nformulation = "cia"\nsolver = "ipopt"\n' + methods
+    )
+    out = tmp_path / "out"
+    assert main(["study", str(study), "--out", str(out), "--executor", "serial", "--quiet"]) == 0
+    df = pd.read_csv(out / "results.csv").set_index("method")
+    assert (df["normalized"] == "optimal").all()
+    J_E = df.loc["embedded", "objective"]
+    for name, k in (("cia_2", 2), ("cia_4", 4), ("cia", None)):
+        r = df.loc[name]
+        assert r["formulation"] == "cia" and r["cia_status"] == "optimal"
+        assert pd.isna(r["max_switches"]) if k is None else r["max_switches"] == k
+        assert k is None or r["switches"] <= k
+        assert r["objective"] >= J_E * (1 - 1e-6) and r["cia_deviation"] > 0
+        assert pd.isna(r["J_sto"]) == (k is None)  # switch_times only where asked
+    # fewer switches allowed, a schedule further from the relaxed weights
+    assert df.loc["cia_2", "cia_deviation"] >= df.loc["cia_4", "cia_deviation"]
+    assert df.loc["cia_4", "cia_deviation"] >= df.loc["cia", "cia_deviation"] - 1e-12
+    assert df.loc["cia_2", "J_sto"] <= df.loc["cia_2", "objective"] + 1e-9
+    report = (out / "report.md").read_text()
+    assert "Switch limits: combinatorial integral approximation" in report
+    assert "held in 3 of 3 switched runs" in report
+    assert (out / "switches_vs_cost.png").stat().st_size > 0
+
+
 def test_cia_with_a_switch_limit_and_switching_times_from_the_command_line(tmp_path):
     """Issue 23: the 2-switch schedule of the fishing problem, its switching times
     optimized, within 0.5 % of mintOC's 2-switch solution (1.38276) or better."""
