@@ -40,13 +40,16 @@ on the file's grid, and in parentheses integrated in continuous time:
 | multimode | 16 | 0.04287 (16), optimal | gap 0.69 | 1.828867 | 1.828557 | 1.828750 |
 | multimode | none | 0.01684 (47), optimal | optimal | 1.828552 (1.828760) | 1.828500 | 1.828705 |
 | catalyst | 2 | 0.05331 (2), optimal | optimal | -0.04292152 | -0.04494746 (1) | -0.04494261 |
+| catalyst | 4 | 0.02947 (4), optimal | gap 0.67 | -0.04638181 | -0.04744670 (3) | -0.04743847 |
+| catalyst | 8 | 0.01569 (8), optimal | gap 0.73 | -0.04737609 | -0.04793859 (7) | -0.04793004 |
 | catalyst | 16 | 0.008781 (15), optimal | optimal | -0.04803719 | -0.04803672 | -0.0480277 |
 | catalyst | none | 0.004867 (27), optimal | optimal | -0.04806076 | -0.04805537 | -0.04804692 |
 
 What the numbers say:
 
 * The branch and bound proves every case optimal in at most 7.4 s (the multimode
-  problem with 4 switches: 559,208 nodes); the B&B optima for two modes agree to 1e-15
+  problem with 4 switches: 559,208 nodes; 10.4 s in a later run on a machine shared with
+  other jobs, every value the same); the B&B optima for two modes agree to 1e-15
   with an exact dynamic program over (count of mode-0 intervals, last mode, switches)
   on the uniform grid. HiGHS proves the unlimited cases at once, and some limits, but
   stops at its 10 s with gaps of 0.7-0.9 on most switch-limited ones: the LP

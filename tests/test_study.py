@@ -189,6 +189,10 @@ def test_shipped_studies_load():
     assert len(b.runs()) == 6 * 5 * 2 * 2  # methods, schemes, state equations, starts
     hashes = [r.config_hash for r in a.runs() + b.runs()]
     assert len(set(hashes)) == len(hashes)
+    c = load_study(ROOT / "studies" / "cia_switch_limits.toml")
+    cia = [m for m in c.methods if m.formulation == "cia"]
+    assert [m.max_switches for m in cia] == [2, 4, 8, 16, None]
+    assert all(m.switch_times for m in cia) and len(c.runs()) == 2 * 7
 
 
 def test_run_hashes_do_not_depend_on_where_the_scenario_lies(tmp_path):
