@@ -138,8 +138,10 @@ class ClosedLoopRun:
     def summary(self) -> dict:
         """The numbers of the run any problem has (``summary.json``): steps, failed
         (fallen back), rescued and replanned steps, step times, translations, the first
-        plan's time, strategy and starts. The real-time figures are those of the steps
-        after the first, which may be planned before the plant starts."""
+        plan's time, strategy and starts, and how the weights were realized (the
+        realization, its switch budget, the switches applied, the ``cia`` solves' time
+        and statuses). The real-time figures are those of the steps after the first,
+        which may be planned before the plant starts."""
         rows = self.steps
         times = np.array([r["solve_time_s"] for r in rows], dtype=float)
         return {
