@@ -50,7 +50,9 @@ def cia_bnb(
         Mode indices of a known schedule, such as the last step's in a closed loop
         (:class:`~wmr_ocp.switched.solving.cia.running.RunningCIA`): the tree starts
         with it as the incumbent if it keeps the constraints and beats the heuristic's
-        (its bound prunes from the first node on). Ignored otherwise.
+        (its bound prunes from the first node on). Ignored otherwise. The heuristic runs
+        all the same: when the weights have changed since that schedule was found, its
+        schedule can be much the better start.
 
     Returns
     -------
