@@ -119,6 +119,22 @@ def test_problem_file_loop_keeps_its_switch_budget(tmp_path, budget):
     assert _changes(ran) <= budget
 
 
+@pytest.mark.parametrize(
+    "extra", [["--window", "6"], ["--delay", "one-step"], ["--delay", "measured"]]
+)
+def test_the_budget_holds_with_a_window_and_with_delays(tmp_path, extra):
+    """A receding window (the CIA sees fewer intervals), the one-step delay (the control
+    rounded is the one sent a step before) and the measured delay (the last mode held
+    into the interval): the plant never switches more than the budget allows."""
+    out = tmp_path / "o"
+    args = ["run", str(LV), "--N", "20", "--start", "linear", "--realization", "cia"]
+    args += ["--max-switches", "1", *extra, "--out", str(out), "--quiet", "--no-plot"]
+    assert main(args) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["failed_steps"] == 0 and s["applied_switches"] <= 1
+    assert _changes(pd.read_csv(out / "trajectory.csv")["mode"].dropna()) <= 1
+
+
 def test_other_realizations_record_their_switches(tmp_path):
     out = tmp_path / "sur"
     args = ["run", str(LV), "--N", "20", "--steps", "12", "--start", "linear"]
