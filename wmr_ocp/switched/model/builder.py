@@ -29,18 +29,21 @@ import pyomo.environ as pyo
 
 from wmr_ocp.errors import UserCodeError, WmrOcpError
 from wmr_ocp.switched.model.declaration import SwitchedOCP, _clip, fixed_states
+from wmr_ocp.switched.model.regimes import regime_weights
 from wmr_ocp.switched.model.usercode import (
     call_declare,
     check_finite,
     cost_value,
     keys_hint,
     quiet_pyomo,
+    switching_values,
     time_text,
     vector_field_values,
 )
 
 LATER_COMPONENTS = (
-    *("f", "rhs", "defect", "ode", "mode_sum", "init", "running", "target_error", "mayer"),
+    *("c_switch", "theta", "f", "rhs", "defect", "ode", "mode_sum", "init", "running"),
+    *("target_error", "mayer"),
     *("terminal_con", "obj", "obj_penalty", "interval_on", "dz_disc_eq", "t_plant"),
 )
 """The components the builder makes after ``declare(m)``, the discretization's and the
@@ -105,6 +108,12 @@ def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
     )
     m.w_terminal = pyo.Param(initialize=float(ocp.terminal_weight), mutable=True)
     m.penalty_weight = pyo.Param(initialize=1.0, mutable=True, doc="c4 of the penalty (26)")
+    if ocp.regimes is not None:
+        m.R = pyo.Set(initialize=list(ocp.regimes.signs), ordered=True)
+        m.C = pyo.Set(initialize=list(ocp.regimes.functions), ordered=True)
+        m.eps = pyo.Param(
+            initialize=float(ocp.regimes.eps[0]), mutable=True, doc="width of the smooth step"
+        )
     fixed = fixed_states(ocp)
 
     if ocp.declare is not None:
@@ -124,6 +133,8 @@ def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
     index = {s: i for i, s in enumerate(ocp.states)}
 
     t0 = m.t.first()
+    if ocp.regimes is not None:
+        _declare_regimes(m)
 
     def f_rule(m, k, s, t):
         if (k, t) not in fields:
@@ -187,8 +198,41 @@ def _umap(m, k, t) -> dict:
 
 def _field_at(m, k: str, point, time) -> list:
     """Mode ``k``'s vector field at the model's point ``point`` (its state and controls),
-    the declaration given ``time`` as its ``t``."""
-    return vector_field_values(m.ocp, m, k, time, _zmap(m, point), _umap(m, k, point))
+    the declaration given ``time`` as its ``t``; with regimes, their fields blended by the
+    smoothed weights ``m.theta``."""
+    z, u = _zmap(m, point), _umap(m, k, point)
+    if m.ocp.regimes is None:
+        return vector_field_values(m.ocp, m, k, time, z, u)
+    per = {r: vector_field_values(m.ocp, m, k, time, z, u, regime=r) for r in m.R}
+    return [sum(m.theta[r, point] * per[r][i] for r in m.R) for i in range(len(m.ocp.states))]
+
+
+def _declare_regimes(m) -> None:
+    """``m.c_switch[j, t]``, the switching functions at the evaluation state, and
+    ``m.theta[r, t]``, the smoothed weight of each regime (width ``m.eps``)."""
+    reg = m.ocp.regimes
+
+    def c_rule(m, t):
+        return switching_values(reg, m, _zmap(m, t), f"at {time_text(t)}")
+
+    values: dict = {}
+
+    def c_one(m, j, t):
+        if t not in values:
+            values[t] = dict(zip(reg.functions, c_rule(m, t), strict=True))
+        return values[t][j]
+
+    m.c_switch = pyo.Expression(m.C, m.t, rule=c_one)
+    t0 = m.t.first()
+    check_finite(
+        "SwitchedOCP.regimes.switching", reg.switching, f"at {time_text(t0)}",
+        {f"{j}(z)": m.c_switch[j, t0] for j in m.C},
+    )  # fmt: skip
+
+    def theta_rule(m, r, t):
+        return regime_weights(reg, {j: m.c_switch[j, t] for j in m.C}, m.eps)[r]
+
+    m.theta = pyo.Expression(m.R, m.t, rule=theta_rule)
 
 
 def _running_at(m, point, time):

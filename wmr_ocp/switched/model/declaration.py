@@ -18,6 +18,7 @@ import pyomo.environ as pyo
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.model.columns import column_collision, column_name_problem
+from wmr_ocp.switched.model.regimes import Regimes, check_regimes
 
 VectorField = Callable[[pyo.ConcreteModel, str, object, dict, dict], Sequence]
 """``f(m, mode, t, z, u) -> [dz_s/dt for s in states]``; ``z`` and ``u`` map names to
@@ -76,6 +77,10 @@ class SwitchedOCP:
         ``{state: (lb, ub)}`` bounds of a state on the whole horizon, kept on every point
         the discretization adds (bounds set by hand on ``m.z[s, t]`` before discretizing
         exist only at the points that exist then).
+    regimes : Regimes or None
+        Autonomous regimes of the state space (:mod:`~wmr_ocp.switched.model.regimes`): the
+        signs of switching functions select the regime, and ``vector_field`` then takes
+        the regime's name as a sixth argument, ``f(m, mode, t, z, u, regime)``.
 
     Raises
     ------
@@ -100,6 +105,7 @@ class SwitchedOCP:
     state_bounds: dict[str, tuple[float | None, float | None]] | None = None
     terminal_cost: Callable | None = None
     key: str | None = None
+    regimes: Regimes | None = None
 
     def __post_init__(self) -> None:
         _check_declaration(self)
@@ -190,6 +196,8 @@ def _check_declaration(ocp: SwitchedOCP) -> None:
             "terminal_weight", f"must be a finite number >= 0, got {ocp.terminal_weight!r}"
         )
     _check_state_bounds(ocp, states)
+    if ocp.regimes is not None:
+        check_regimes(ocp.regimes, ocp.vector_field)
 
 
 def _check_state_bounds(ocp: SwitchedOCP, states: tuple) -> None:

@@ -211,9 +211,9 @@ def time_text(t) -> str:
     return f"t = {t:g}" if isinstance(t, int | float) else f"t = {t}"
 
 
-def vector_field_values(ocp, m, k: str, t, z: dict, u: dict, context="") -> list:
-    """The user's vector field of mode ``k`` at ``t``, checked: a list with one number or
-    Pyomo expression per state.
+def vector_field_values(ocp, m, k: str, t, z: dict, u: dict, context="", regime=None) -> list:
+    """The user's vector field of mode ``k`` at ``t`` (in ``regime``, for a declaration
+    with regimes), checked: a list with one number or Pyomo expression per state.
 
     Raises
     ------
@@ -222,7 +222,10 @@ def vector_field_values(ocp, m, k: str, t, z: dict, u: dict, context="") -> list
     """
     where = context or f"mode {k!r} at {time_text(t)}"
     name = "SwitchedOCP.vector_field"
-    f = call(name, ocp.vector_field, m, k, t, z, u, context=where, key_hint=keys_hint(z, u))
+    args = (m, k, t, z, u) if regime is None else (m, k, t, z, u, regime)
+    if regime is not None:
+        where = f"{where} in regime {regime!r}"
+    f = call(name, ocp.vector_field, *args, context=where, key_hint=keys_hint(z, u))
     n, states = len(ocp.states), list(ocp.states)
     if isinstance(f, np.ndarray) and f.ndim == 1:
         f = f.tolist()
@@ -247,6 +250,39 @@ def vector_field_values(ocp, m, k: str, t, z: dict, u: dict, context="") -> list
                 f"returned {problem} as d{s}/dt; each entry must be a number or a Pyomo expression",
             )
     return list(f)
+
+
+def switching_values(reg, m, z: dict, context: str = "") -> list:
+    """The switching functions of a declaration's regimes at the state ``z``, checked: a
+    list with one number or Pyomo expression per name of ``reg.functions``.
+
+    Raises
+    ------
+    UserCodeError
+        If the function raises (naming the user's line) or returns anything else.
+    """
+    name = "SwitchedOCP.regimes.switching"
+    c = call(name, reg.switching, m, z, context=context, key_hint=keys_hint(z))
+    names = list(reg.functions)
+    if isinstance(c, np.ndarray) and c.ndim == 1:
+        c = c.tolist()
+    if not isinstance(c, list | tuple) or len(c) != len(names):
+        raise returned(
+            name,
+            reg.switching,
+            context,
+            f"returned {describe(c)}; it must return a list of {len(names)} entries, one per "
+            f"switching function {names}",
+        )
+    for j, e in zip(names, c, strict=True):
+        if problem := not_a_value(e):
+            raise returned(
+                name,
+                reg.switching,
+                context,
+                f"returned {problem} as {j}; each entry must be a number or a Pyomo expression",
+            )
+    return list(c)
 
 
 def check_finite(name: str, fn, context: str, values: dict) -> None:

@@ -1,12 +1,17 @@
 """One formulation of a discretized embedded problem solved: the hard state equations, or
-the quadratic penalty continuation (26)-(27)."""
+the quadratic penalty continuation (26)-(27); for a declaration with regimes, each of them
+once per smoothing width ``eps`` of the continuation that sharpens the regime selection
+(:mod:`~wmr_ocp.switched.model.regimes`)."""
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections.abc import Callable, Sequence
 
 import pyomo.environ as pyo
 
+from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.backends.protocol import Backend
 from wmr_ocp.switched.backends.result import SolveResult
 from wmr_ocp.switched.model import set_formulation
@@ -21,6 +26,7 @@ def solve_formulation(
     formulation: str = "hard",
     penalty_weights: Sequence[float] = DEFAULT_PENALTY_WEIGHTS,
     on_stage: Callable[[int, float, SolveResult], None] | None = None,
+    eps_schedule: Sequence[float] | None = None,
 ) -> tuple[SolveResult, list[SolveResult]]:
     """Solve a discretized model once from its current point, in one formulation.
 
@@ -30,6 +36,12 @@ def solve_formulation(
     translation (a rescaling, not a rebuild). The start strategies
     (:func:`~wmr_ocp.switched.solving.solve`) call this once per start.
 
+    A model with regimes has a mutable Param ``m.eps``, the width of the smooth step that
+    selects the regime: the formulation is then solved once per width of
+    ``eps_schedule`` (by default the declaration's ``Regimes.eps``), each from the
+    previous solution, sharper and sharper, on the same translation. ``m.eps`` ends at the
+    last width.
+
     Returns
     -------
     (last, stages)
@@ -37,17 +49,23 @@ def solve_formulation(
         stages) and every stage's own result.
     """
     set_formulation(m, formulation)
-    schedule = [None] if formulation == "hard" else list(penalty_weights)
+    weights = [None] if formulation == "hard" else list(penalty_weights)
+    widths = [None] if eps_schedule is None and not has_regimes(m) else eps_widths(m, eps_schedule)
     stages: list[SolveResult] = []
-    for k, weight in enumerate(schedule):
-        if weight is not None:
-            m.penalty_weight.set_value(float(weight))
-        res = backend.solve(m)
-        stages.append(res)
-        if on_stage is not None:
-            on_stage(k, weight, res)
-        if res.normalized == "error":
-            break  # nothing sensible to continue from
+    for eps in widths:
+        if eps is not None:
+            m.eps.set_value(float(eps))
+        for weight in weights:
+            if weight is not None:
+                m.penalty_weight.set_value(float(weight))
+            res = backend.solve(m)
+            stages.append(res)
+            if on_stage is not None:
+                on_stage(len(stages) - 1, weight, res)
+            if res.normalized == "error":
+                break  # nothing sensible to continue from
+        if stages[-1].normalized == "error":
+            break
     last = stages[-1]
     if len(stages) > 1:
         total = SolveResult(**{**last.__dict__})
@@ -59,3 +77,27 @@ def solve_formulation(
         total.iterations = sum(its) if its else None
         last = total
     return last, stages
+
+
+def has_regimes(m: pyo.Block) -> bool:
+    """Whether a model was built from a declaration with regimes (it has ``m.eps``)."""
+    ocp = getattr(m, "ocp", None)
+    return getattr(ocp, "regimes", None) is not None and hasattr(m, "eps")
+
+
+def eps_widths(m: pyo.Block, eps_schedule: Sequence[float] | None = None) -> list[float]:
+    """The smoothing widths a solve of ``m`` runs through: ``eps_schedule``, or the
+    declaration's ``Regimes.eps``.
+
+    Raises
+    ------
+    WmrOcpError
+        For a model without regimes, or widths that are not decreasing numbers > 0.
+    """
+    if not has_regimes(m):
+        raise WmrOcpError("an eps schedule needs a declaration with regimes (it has none)")
+    widths = list(m.ocp.regimes.eps if eps_schedule is None else eps_schedule)
+    ok = all(isinstance(e, int | float) and math.isfinite(e) and e > 0 for e in widths)
+    if not widths or not ok or any(b >= a for a, b in itertools.pairwise(widths)):
+        raise WmrOcpError(f"the eps schedule must be decreasing numbers > 0, got {widths!r}")
+    return [float(e) for e in widths]

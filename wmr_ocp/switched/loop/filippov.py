@@ -1,0 +1,396 @@
+"""The exact hybrid plant of a declaration with regimes: the piecewise field, its switches
+located, and sliding motion by Filippov's convex combination.
+
+:class:`FilippovPlant` integrates ``dz/dt = f_{k,r}(z, u_k)`` of the active mode ``k`` in
+the regime ``r`` the signs of the switching functions ``c(z)`` select
+(``scipy.integrate.solve_ivp`` with events), not the controller's smoothed field. When
+``c_j`` reaches 0 (located by the integrator's root finding, to about ``1e-12`` in ``t``
+with the default tolerances) it compares the fields on both sides of the surface, with
+``a = grad c_j . f_-`` and ``b = grad c_j . f_+``:
+
+* ``a > 0`` and ``b > 0`` (or both < 0): the trajectory crosses into the other regime;
+* ``a > 0 > b``: both fields push onto the surface, which is attractive; the plant slides
+  on it with Filippov's convex combination ``(1 - lam) f_- + lam f_+``,
+  ``lam = a / (a - b)``, which is tangent to the surface (no chattering: one event in,
+  one out). It leaves when ``a`` or ``b`` reaches 0, into the side whose field no longer
+  points onto the surface.
+
+Every change is logged (:meth:`FilippovPlant.events_frame`, written as ``events.csv``):
+its time, the switching function, the regimes before and after (``r-|r+`` while
+sliding) and its kind (``crossing``, ``slide`` or ``leave``). A sliding motion on the
+intersection of two surfaces is not followed (an error says so).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from wmr_ocp import interrupts
+from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.limits import samples_problem
+from wmr_ocp.switched.loop.plants import SAMPLES_PER_HORIZON
+from wmr_ocp.switched.loop.regimetranslate import translate_regimes
+from wmr_ocp.switched.model.declaration import SwitchedOCP
+from wmr_ocp.switched.model.regimes import regime_of
+
+EVENT_COLUMNS = ("t", "function", "from", "to", "kind")
+"""Columns of ``events.csv`` of a plant with regimes (kind ``crossing``, ``slide`` or
+``leave``)."""
+
+MAX_EVENTS = 10_000
+"""Most events in one piece: more is a Zeno motion (or a chattering the plant cannot
+resolve), which ends in an error rather than a run that does not end."""
+
+
+@dataclass(frozen=True)
+class RegimeEvent:
+    """A regime change at time ``t`` on the surface of switching function ``function``."""
+
+    t: float
+    function: str
+    from_: str
+    to: str
+    kind: str
+
+
+@dataclass(frozen=True)
+class _Sliding:
+    """Sliding on ``c_j = 0`` between the regimes ``minus`` (``c_j < 0``) and ``plus``."""
+
+    j: int
+    minus: str
+    plus: str
+
+    @property
+    def label(self) -> str:
+        return f"{self.minus}|{self.plus}"
+
+
+class FilippovPlant:
+    """Integrates a declaration's regimes exactly under a schedule of modes and controls.
+
+    Parameters
+    ----------
+    ocp
+        A declaration with regimes; it may differ from the controller's in its
+        parameters (model mismatch), with the same states, modes and regimes.
+    z0
+        Initial state (the declaration's by default).
+    rtol, atol
+        Tolerances of the integration.
+    sample_dt
+        Spacing of the recorded samples (pieces' ends and events are always recorded); by
+        default ``T / 2000``.
+
+    Attributes
+    ----------
+    t : float
+        The plant's time.
+    regime : str
+        The current regime, or ``r-|r+`` while sliding.
+    events : list of RegimeEvent
+        Every regime change so far.
+
+    Raises
+    ------
+    WmrOcpError
+        For a declaration without regimes, a bad ``z0`` or ``sample_dt``.
+    UserCodeError
+        For a field or switching function that depends on ``t``.
+    """
+
+    def __init__(
+        self,
+        ocp: SwitchedOCP,
+        z0=None,
+        rtol: float = 1e-10,
+        atol: float = 1e-12,
+        sample_dt: float | None = None,
+    ) -> None:
+        T = float(ocp.T)
+        sample_dt = T / SAMPLES_PER_HORIZON if sample_dt is None else sample_dt
+        if not (isinstance(sample_dt, int | float) and 0 < sample_dt < math.inf):
+            raise WmrOcpError(f"sample_dt must be a finite number > 0 [s], got {sample_dt!r}")
+        if problem := samples_problem(T, sample_dt):
+            raise WmrOcpError(f"FilippovPlant over the horizon T: {problem}")
+        self.fns = translate_regimes(ocp)
+        self.reg = ocp.regimes
+        self.states = tuple(ocp.states)
+        self.modes = tuple(k.name for k in ocp.modes)
+        self.rtol, self.atol, self.sample_dt = rtol, atol, sample_dt
+        self.t = 0.0
+        self.z = np.array(ocp.z0 if z0 is None else z0, dtype=float)
+        if self.z.shape != (len(self.states),):
+            raise WmrOcpError(f"z0 needs {len(self.states)} entries, got {self.z.shape}")
+        self.events: list[RegimeEvent] = []
+        c = self._c(self.z)
+        self._regime: str | None = regime_of(self.reg, c)
+        self._sliding: _Sliding | None = None
+        self._pending = self._regime is None  # starts on a surface: decided by the fields
+        self._armed: tuple[int, float] | None = None  # (surface just left, its new side)
+        self._t = [0.0]
+        self._z = [self.z.copy()]
+        self._mode: list[str | None] = [None]
+        self._label: list[str] = [self.regime]
+
+    # -- the functions ------------------------------------------------------------------
+    def _c(self, z) -> np.ndarray:
+        return np.asarray(self.fns.switching(z, self.fns.p), dtype=float).ravel()
+
+    def _grad(self, z, j: int) -> np.ndarray:
+        return np.asarray(self.fns.gradient(z, self.fns.p), dtype=float)[j]
+
+    def _f(self, mode: str, regime: str, z, u) -> np.ndarray:
+        return np.asarray(self.fns.fields[mode, regime](z, u, self.fns.p), dtype=float).ravel()
+
+    @property
+    def regime(self) -> str:
+        """The current regime, or ``r-|r+`` while sliding."""
+        if self._sliding is not None:
+            return self._sliding.label
+        return self._regime if self._regime is not None else "?"
+
+    def _sides(self, z, j: int, signs: np.ndarray) -> tuple[str, str]:
+        """The regimes on the negative and positive side of ``c_j = 0`` at the signs."""
+        lo, hi = signs.copy(), signs.copy()
+        lo[j], hi[j] = -1.0, 1.0
+        return regime_of(self.reg, lo), regime_of(self.reg, hi)
+
+    def _signs(self, z) -> np.ndarray:
+        """The signs of the current regime's region (from the values, 0 taken as +1)."""
+        return np.where(self._c(z) < 0, -1.0, 1.0)
+
+    # -- the plant interface --------------------------------------------------------------
+    def state(self) -> np.ndarray:
+        """The current state, in the declaration's order."""
+        return self.z.copy()
+
+    def apply(self, pieces) -> None:
+        """Run ``(mode, t0, t1, {control: value})`` pieces one after the other.
+
+        Raises
+        ------
+        WmrOcpError
+            For a piece that is not ``(mode, t0, t1, controls)`` with a known mode and
+            ``t0 < t1`` starting where the plant is; for more than :data:`MAX_EVENTS`
+            events in a piece, or a failed integration.
+        """
+        for piece in pieces:
+            if not (isinstance(piece, tuple | list) and len(piece) == 4):
+                raise WmrOcpError(
+                    f"a piece must be (mode, t0, t1, {{control: value}}), got {piece!r}"
+                )
+            mode, t0, t1, controls = piece
+            if mode not in self.modes or not isinstance(controls, dict):
+                raise WmrOcpError(
+                    f"a piece must be (mode, t0, t1, {{control: value}}) with a mode of "
+                    f"{', '.join(self.modes)}, got {piece!r}"
+                )
+            if not t1 > t0 or abs(t0 - self.t) > 1e-9 * (t1 - t0):
+                raise WmrOcpError(f"piece [{t0}, {t1}] does not start at the plant's t = {self.t}")
+            u = np.array([controls.get(c, 0.0) for c in self.fns.controls[mode]], dtype=float)
+            self._run(mode, float(t1), u)
+
+    def _run(self, mode: str, t1: float, u: np.ndarray) -> None:
+        guard = interrupts.solver_call().__enter__()
+        for _ in range(MAX_EVENTS):
+            if self._pending:
+                self._decide(mode, u, self.t, None)
+            if self.t >= t1:
+                return
+            guard.check()
+            self._segment(mode, t1, u)
+        raise WmrOcpError(
+            f"more than {MAX_EVENTS} regime events before t = {t1:g} in mode {mode!r} "
+            f"(last at t = {self.t:.9g}): a Zeno motion the plant cannot follow"
+        )
+
+    def _rhs(self, mode: str, u: np.ndarray):
+        if self._sliding is None:
+            regime = self._regime
+            return lambda t, z: self._f(mode, regime, z, u)
+        s = self._sliding
+
+        def sliding(t, z):
+            fm, fp = self._f(mode, s.minus, z, u), self._f(mode, s.plus, z, u)
+            g = self._grad(z, s.j)
+            a, b = g @ fm, g @ fp
+            lam = a / (a - b) if a != b else 0.5
+            return (1.0 - lam) * fm + lam * fp
+
+        return sliding
+
+    def _events(self, mode: str, u: np.ndarray, t_start: float) -> list:
+        """The event functions of the segment: each switching function, and while
+        sliding the two projections ``a`` and ``b``. A function that is 0 where the
+        segment starts (the surface just crossed) reads as its new side's sign there, so
+        that it is not found again at once."""
+        z0 = self.z.copy()
+        c0 = self._c(z0)
+        events = []
+        for j in range(len(c0)):
+            if self._sliding is not None and j == self._sliding.j:
+                continue
+            side, offset = (-1.0 if c0[j] < 0 else 1.0), 0.0
+            if self._armed is not None and self._armed[0] == j:
+                # The surface just left: its value there is 0 up to the integration's
+                # error, of either sign; what counts is its change from there.
+                side, offset = self._armed[1], c0[j]
+
+            def ev(t, z, j=j, side=side, offset=offset):
+                return side * 1e-300 if t <= t_start else self._c(z)[j] - offset
+
+            ev.terminal = True
+            events.append((("c", j), ev))
+        self._armed = None  # for the segment right after its event only
+        if self._sliding is not None:
+            s = self._sliding
+
+            def proj(t, z, which):
+                if t <= t_start:
+                    return 1e-300 if which == "a" else -1e-300
+                g = self._grad(z, s.j)
+                return g @ self._f(mode, s.minus if which == "a" else s.plus, z, u)
+
+            for which in ("a", "b"):
+                ev = lambda t, z, w=which: proj(t, z, w)  # noqa: E731
+                ev.terminal = True
+                events.append(((which, s.j), ev))
+        return events
+
+    def _segment(self, mode: str, t1: float, u: np.ndarray) -> None:
+        t0 = self.t
+        events = self._events(mode, u, t0)
+        n = max(1, int(np.ceil((t1 - t0) / self.sample_dt)))
+        grid = np.linspace(t0, t1, n + 1)
+        with np.errstate(over="ignore", invalid="ignore"):
+            sol = solve_ivp(
+                self._rhs(mode, u),
+                (t0, t1),
+                self.z,
+                t_eval=grid,
+                events=[e for _, e in events] or None,
+                rtol=self.rtol,
+                atol=self.atol,
+                dense_output=False,
+            )
+        if sol.status == -1:
+            raise WmrOcpError(f"integration of mode {mode} on [{t0}, {t1}] failed: {sol.message}")
+        hit = None
+        if sol.status == 1:
+            for (kind, j), te, ye in zip(
+                [k for k, _ in events], sol.t_events, sol.y_events, strict=True
+            ):
+                if len(te) and (hit is None or te[0] < hit[2]):
+                    hit = (kind, j, float(te[0]), ye[0].copy())
+        keep = sol.t[1:] if hit is None else sol.t[1:][sol.t[1:] < hit[2]]
+        self._record(keep, sol.y.T[1 : 1 + len(keep)], mode)
+        if hit is None:
+            self.t, self.z = float(t1), sol.y[:, -1].copy()
+            self._record([self.t], [self.z], mode)
+            return
+        kind, j, te, ye = hit
+        self.t, self.z = te, ye
+        self._decide(mode, u, te, (kind, j))
+        self._record([self.t], [self.z], mode)
+
+    def _record(self, ts, zs, mode: str) -> None:
+        for t, z in zip(ts, zs, strict=True):
+            if t <= self._t[-1] and self._mode[-1] == mode and self._label[-1] == self.regime:
+                continue
+            self._t.append(float(t))
+            self._z.append(np.array(z, dtype=float))
+            self._mode.append(mode)
+            self._label.append(self.regime)
+
+    def _decide(self, mode: str, u: np.ndarray, t: float, hit) -> None:
+        """The regime after an event (or at a start on a surface)."""
+        self._pending = False
+        z = self.z
+        before = self.regime
+        if hit is not None and hit[0] in ("a", "b"):
+            s = self._sliding
+            self._sliding = None
+            self._regime = s.minus if hit[0] == "a" else s.plus
+            self._armed = (s.j, -1.0 if hit[0] == "a" else 1.0)
+            self._log(t, hit[1], before, self._regime, "leave")
+            return
+        c = self._c(z)
+        if hit is None:  # a start on one or more surfaces
+            zero = [j for j, v in enumerate(c) if v == 0.0]
+            if not zero:
+                self._regime = regime_of(self.reg, c)
+                return
+            j = zero[0]
+        else:
+            j = hit[1]
+        signs = self._signs(z)
+        if self._sliding is not None:  # another function crossed while sliding
+            s = self._sliding
+            signs[j] = 1.0 if self._f_crosses(mode, u, z, j) > 0 else -1.0
+            self._armed = (j, signs[j])
+            minus, plus = self._sides(z, s.j, signs)
+            self._sliding = _Sliding(s.j, minus, plus)
+            self._log(t, self.reg.functions[j], before, self.regime, "crossing")
+            self._check_sliding(mode, u, z)
+            return
+        minus, plus = self._sides(z, j, signs)
+        g = self._grad(z, j)
+        a = g @ self._f(mode, minus, z, u)
+        b = g @ self._f(mode, plus, z, u)
+        if a > 0 > b:
+            self._sliding, self._regime, self._armed = _Sliding(j, minus, plus), None, None
+            self._log(t, self.reg.functions[j], before, self.regime, "slide")
+            return
+        if a >= 0 and b >= 0:
+            new = plus
+        elif a <= 0 and b <= 0:
+            new = minus
+        else:  # a repelling surface: each side's field points away; keep the old side
+            new = self._regime if self._regime is not None else plus
+        self._regime = new
+        self._armed = (j, 1.0 if new == plus else -1.0)
+        if new != before:
+            self._log(t, self.reg.functions[j], before, new, "crossing")
+
+    def _f_crosses(self, mode, u, z, j) -> float:
+        """``grad c_j`` along the sliding motion, to tell the side it goes into."""
+        g = self._grad(z, j)
+        return float(g @ self._rhs(mode, u)(self.t, z))
+
+    def _check_sliding(self, mode: str, u: np.ndarray, z) -> None:
+        s = self._sliding
+        g = self._grad(z, s.j)
+        a, b = g @ self._f(mode, s.minus, z, u), g @ self._f(mode, s.plus, z, u)
+        if not a > 0 > b:
+            raise WmrOcpError(
+                f"at t = {self.t:.9g} the plant slides on {self.reg.functions[s.j]} = 0 "
+                "and crosses another surface where the sliding does not go on: a motion "
+                "on the intersection of two surfaces, which this plant does not follow"
+            )
+
+    def _log(self, t: float, j, before: str, after: str, kind: str) -> None:
+        name = j if isinstance(j, str) else self.reg.functions[j]
+        self.events.append(RegimeEvent(float(t), name, before, after, kind))
+
+    # -- the logs ---------------------------------------------------------------------------
+    def frame(self):
+        """The samples so far: ``t``, the states, the mode of the piece and the regime."""
+        import pandas as pd
+
+        df = pd.DataFrame(np.array(self._z), columns=list(self.states))
+        df.insert(0, "t", self._t)
+        df["mode"] = self._mode
+        df["regime"] = self._label
+        return df
+
+    def events_frame(self):
+        """The regime changes as a table (columns :data:`EVENT_COLUMNS`)."""
+        import pandas as pd
+
+        rows = [(e.t, e.function, e.from_, e.to, e.kind) for e in self.events]
+        return pd.DataFrame(rows, columns=list(EVENT_COLUMNS))

@@ -1,0 +1,208 @@
+"""Autonomous regimes of the state space: a Filippov system in Stewart's form.
+
+Switching functions ``c(z) = (c_1(z), ..., c_m(z))`` cut the state space into regions;
+the signs of ``c`` select the regime, and each controlled mode has one vector field per
+regime (``vector_field(m, mode, t, z, u, regime)``). A :class:`Regimes` declares the
+functions and, for each regime, its sign vector: ``+1`` (``c_j > 0``), ``-1``
+(``c_j < 0``) or ``0`` (either sign). Every sign vector of ``{-1, +1}^m`` must belong to
+exactly one regime, so that the regions partition the state space.
+
+The NLP cannot use the sign: :func:`regime_weights` blends the regimes by a smooth step
+``sigma(c) = (1 + tanh(c / eps)) / 2`` per function, the weight of a regime being the
+product of ``sigma(c_j)`` (sign ``+1``) or ``1 - sigma(c_j)`` (sign ``-1``) over its
+nonzero signs. The weights are in [0, 1] and sum to 1 (the sign vectors partition), and
+tend to the regime's indicator as ``eps`` goes to 0. ``eps`` is a mutable Param
+(``m.eps``): the continuation sharpens it stage by stage on one translation
+(:func:`~wmr_ocp.switched.solving.continuation.solve_formulation`).
+"""
+
+from __future__ import annotations
+
+import inspect
+import itertools
+import math
+import numbers
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pyomo.environ as pyo
+
+from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.switched.model.columns import column_name_problem
+
+SwitchingFunctions = Callable[[pyo.ConcreteModel, dict], Sequence]
+"""``c(m, z) -> [c_j(z) for j in functions]``: the switching functions at the state ``z``
+(names to Pyomo expressions)."""
+
+FORMULATIONS = ("smoothing",)
+"""How the NLP treats the regime selection: ``smoothing``, a smooth step of width
+``eps`` sharpened by continuation."""
+
+DEFAULT_EPS: tuple[float, ...] = (1e-1, 1e-2, 1e-3)
+"""The default smoothing widths, one solve each, in order."""
+
+
+@dataclass(frozen=True)
+class Regimes:
+    """Regions of the state space selected by the signs of switching functions.
+
+    Attributes
+    ----------
+    functions : tuple of str
+        The names of the switching functions ``c_j`` (in ``events.csv`` and messages).
+    switching : SwitchingFunctions
+        ``c(m, z) -> [c_j]``, one value per name of ``functions``.
+    signs : dict
+        ``{regime: (s_1, ..., s_m)}`` with ``s_j`` in ``{+1, -1, 0}`` (0: either sign);
+        every sign vector of ``{-1, +1}^m`` is in exactly one regime.
+    eps : tuple of float
+        The smoothing widths of the continuation, decreasing, each > 0.
+    formulation : {"smoothing"}
+        How the NLP treats the selection (:data:`FORMULATIONS`).
+
+    Raises
+    ------
+    WmrOcpError
+        Raised by :class:`~wmr_ocp.switched.model.declaration.SwitchedOCP`'s checks for a
+        field that is not valid, naming the field and what is allowed.
+    """
+
+    functions: tuple[str, ...]
+    switching: SwitchingFunctions
+    signs: dict[str, tuple[int, ...]]
+    eps: tuple[float, ...] = DEFAULT_EPS
+    formulation: str = "smoothing"
+
+
+def _error(name: str, message: str) -> WmrOcpError:
+    return WmrOcpError(f"SwitchedOCP.regimes.{name}: {message}")
+
+
+def check_regimes(reg, vector_field) -> None:
+    """Every field of a :class:`Regimes`, with one clear error naming the field.
+
+    Parameters
+    ----------
+    reg
+        The declaration's ``regimes``.
+    vector_field
+        The declaration's ``vector_field``, which must then take the regime's name as a
+        sixth argument.
+    """
+    if not isinstance(reg, Regimes):
+        raise WmrOcpError(f"SwitchedOCP.regimes: must be a Regimes or None, got {reg!r}")
+    if not isinstance(reg.functions, list | tuple) or not reg.functions:
+        raise _error("functions", f"must be a non-empty list of names, got {reg.functions!r}")
+    for c in reg.functions:
+        if problem := column_name_problem(c):
+            raise _error("functions", f"a switching function's name {problem}")
+    if len(set(reg.functions)) != len(reg.functions):
+        raise _error("functions", f"names must be unique, got {list(reg.functions)}")
+    if not callable(reg.switching):
+        raise _error("switching", "must be a function c(m, z) -> [c_j for j in functions]")
+    n = len(reg.functions)
+    if not isinstance(reg.signs, dict) or not reg.signs:
+        raise _error("signs", f"must be a dict {{regime: sign vector}}, got {reg.signs!r}")
+    for r, s in reg.signs.items():
+        if problem := column_name_problem(r):
+            raise _error("signs", f"a regime name {problem}")
+        if not (isinstance(s, tuple | list) and len(s) == n) or any(
+            isinstance(v, bool) or v not in (-1, 0, 1) for v in s
+        ):
+            raise _error(
+                f"signs[{r!r}]",
+                f"must be {n} signs, each +1 (c > 0), -1 (c < 0) or 0 (either), got {s!r}",
+            )
+    for full in itertools.product((-1, 1), repeat=n):
+        owners = [r for r, s in reg.signs.items() if _holds(s, full)]
+        if len(owners) != 1:
+            pairs = zip(reg.functions, full, strict=True)
+            where = ", ".join(f"{c} {'>' if f > 0 else '<'} 0" for c, f in pairs)
+            said = "no regime" if not owners else f"the regimes {', '.join(owners)}"
+            raise _error(
+                "signs",
+                f"the region {where} belongs to {said}; every sign vector must belong to "
+                "exactly one regime",
+            )
+    eps = reg.eps
+    if (
+        not isinstance(eps, list | tuple)
+        or not eps
+        or not all(_positive(e) for e in eps)
+        or any(b >= a for a, b in itertools.pairwise(eps))
+    ):
+        raise _error("eps", f"must be decreasing numbers > 0, got {eps!r}")
+    if reg.formulation not in FORMULATIONS:
+        raise _error(
+            "formulation", f"must be one of {', '.join(FORMULATIONS)}, got {reg.formulation!r}"
+        )
+    if callable(vector_field) and not _takes(vector_field, 6):
+        raise WmrOcpError(
+            "SwitchedOCP.vector_field: with regimes it must take the regime as a sixth "
+            "argument, f(m, mode, t, z, u, regime) -> [...]"
+        )
+
+
+def _holds(signs, full) -> bool:
+    """Whether a regime's signs (0: either) hold for the full sign vector ``full``."""
+    return all(v in (0, f) for v, f in zip(signs, full, strict=True))
+
+
+def _positive(x) -> bool:
+    return (
+        isinstance(x, numbers.Real)
+        and not isinstance(x, bool | np.bool_)
+        and math.isfinite(x)
+        and x > 0
+    )
+
+
+def _takes(fn, n: int) -> bool:
+    try:
+        inspect.signature(fn).bind(*range(n))
+    except TypeError:
+        return False
+    except ValueError:  # no signature to read (a builtin): calling it will tell
+        pass
+    return True
+
+
+def smooth_step(c, eps):
+    """``(1 + tanh(c / eps)) / 2``: 0 for ``c << -eps``, 1 for ``c >> eps``."""
+    return 0.5 * (1.0 + pyo.tanh(c / eps))
+
+
+def regime_weights(reg: Regimes, c: dict, eps) -> dict:
+    """The smoothed weight of each regime, from the switching functions' values ``c``
+    (``{name: expression}``) and the width ``eps`` (a number or a Param)."""
+    steps = {j: smooth_step(c[j], eps) for j in reg.functions}
+    out = {}
+    for r, signs in reg.signs.items():
+        w = 1.0
+        for j, s in zip(reg.functions, signs, strict=True):
+            if s > 0:
+                w = w * steps[j]
+            elif s < 0:
+                w = w * (1.0 - steps[j])
+        out[r] = w
+    return out
+
+
+def regime_of(reg: Regimes, c: Sequence[float]) -> str | None:
+    """The regime whose region holds switching values ``c`` (None on a surface, where a
+    value is exactly 0)."""
+    if any(v == 0 for v in c):
+        return None
+    full = tuple(1 if v > 0 else -1 for v in c)
+    for r, s in reg.signs.items():
+        if _holds(s, full):
+            return r
+    return None  # unreachable: the checks make the regions a partition
+
+
+def neighbour(reg: Regimes, regime: str, j: int, full: tuple[int, ...]) -> str:
+    """The regime across the surface ``c_j = 0`` from the sign vector ``full``."""
+    flipped = tuple(-f if i == j else f for i, f in enumerate(full))
+    owner = regime_of(reg, flipped)
+    return regime if owner is None else owner
