@@ -7,6 +7,7 @@ Everything the tutorial uses comes from here::
         solver_config, solve,                                           # solve
         Solution,                                                       # read the result
         VectorFieldPlant, run_closed_loop,                              # closed loop
+        Regimes, FilippovPlant,                        # autonomous regimes, their plant
     )
 
 The package is grouped by role, and imports run one way (``tests/test_layers.py``):
@@ -36,11 +37,13 @@ from wmr_ocp.switched.loop import (
     make_policy,
     run_closed_loop,
 )
+from wmr_ocp.switched.loop.filippov import FilippovPlant
 from wmr_ocp.switched.model import (
     MODE_DOMAINS,
     SCHEMES,
     Discretization,
     Mode,
+    Regimes,
     SwitchedOCP,
     build_model,
     discretization,
@@ -81,9 +84,11 @@ __all__ = [
     "ClosedLoop",
     "ClosedLoopRun",
     "Discretization",
+    "FilippovPlant",
     "Mode",
     "Plant",
     "ProblemFile",
+    "Regimes",
     "STOResult",
     "Solution",
     "SolveResult",

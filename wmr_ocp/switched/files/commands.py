@@ -8,7 +8,13 @@ with plain values; they write the same files as for the robot's scenarios:
   the sum-up-rounded switched schedule with its switches), ``solution.csv``
   (:meth:`~wmr_ocp.switched.results.solution.Solution.to_dataframe`) and ``plan.png``;
 * run: ``steps.csv`` and ``trajectory.csv`` (as the run goes), ``summary.json`` and
-  ``closed_loop.png``, against :class:`~wmr_ocp.switched.loop.plants.VectorFieldPlant`.
+  ``closed_loop.png``, against :class:`~wmr_ocp.switched.loop.plants.VectorFieldPlant`;
+  for a declaration with regimes against their exact plant
+  (:class:`~wmr_ocp.switched.loop.filippov.FilippovPlant`), with ``events.csv``.
+
+A solve of a declaration with regimes adds ``regimes`` to ``summary.json``: the regime
+formulation, the eps schedule of its continuation and the switches of the solution
+(:func:`~wmr_ocp.switched.results.regimes.regimes_summary`).
 """
 
 from __future__ import annotations
@@ -24,14 +30,17 @@ from wmr_ocp.outdir import Figures, write_csv, write_text
 from wmr_ocp.switched.backends import BOUND_KIND, SolverConfig, SolveResult
 from wmr_ocp.switched.files.problemfile import ProblemFile, build_problem
 from wmr_ocp.switched.loop import VectorFieldPlant, run_closed_loop
+from wmr_ocp.switched.loop.filippov import FilippovPlant
 from wmr_ocp.switched.model import discretization, set_mode_domain, target_error
 from wmr_ocp.switched.results import Solution, plot_solution, save_figure
+from wmr_ocp.switched.results.regimes import regimes_summary
 from wmr_ocp.switched.solving import (
     DEFAULT_PENALTY_WEIGHTS,
     StartRecord,
     StartStrategy,
     solve,
 )
+from wmr_ocp.switched.solving.continuation import eps_widths, has_regimes
 from wmr_ocp.switched.solving.schedules import switched_schedule
 
 
@@ -143,6 +152,8 @@ def solve_problem(
     ref = pf.published["integer" if integer else "relaxed"]
     if ref is not None and res.success:
         summary["relative_error"] = abs(res.objective - ref) / abs(ref)
+    if has_regimes(m):
+        summary["regimes"] = regimes_summary(m, eps_widths(m), pf.switch_times)
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "solution.csv", sol.to_dataframe())
     if not integer and res.success:
@@ -178,8 +189,10 @@ def solve_problem(
     return summary
 
 
-def problem_plant(pf: ProblemFile) -> VectorFieldPlant:
-    """The plant of a problem file's closed loop: its own vector field, integrated.
+def problem_plant(pf: ProblemFile) -> VectorFieldPlant | FilippovPlant:
+    """The plant of a problem file's closed loop: its own vector field, integrated; for
+    a declaration with regimes the exact plant of its regimes, of the file's
+    ``plant_problem()`` if it has one (a model mismatch).
 
     Raises
     ------
@@ -187,8 +200,9 @@ def problem_plant(pf: ProblemFile) -> VectorFieldPlant:
         For a vector field the plant cannot evaluate at its own time (a UserCodeError)
         or a horizon it cannot sample, naming the file.
     """
+    ocp = pf.plant_declaration()
     with pf.in_file():
-        return VectorFieldPlant(pf.declaration())
+        return FilippovPlant(ocp) if ocp.regimes is not None else VectorFieldPlant(ocp)
 
 
 def run_problem(
@@ -237,6 +251,11 @@ def run_problem(
         "final_error": target_error(ocp, z),
         **run.summary(),
     }
+    if isinstance(plant, FilippovPlant):
+        events = plant.events_frame()
+        write_csv(out / "events.csv", events)
+        summary["regime_events"] = events.to_dict(orient="records")
+        summary["final_regime"] = plant.regime
     write_text(out / "summary.json", dumps_json(summary) + "\n")  # the run finished
     figures = Figures()  # after the data: a figure that cannot be written loses nothing
     if plot:

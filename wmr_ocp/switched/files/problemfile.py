@@ -10,7 +10,14 @@ A problem file defines a function ``problem()`` that returns a
         "published": {"relaxed": 1.34408, "integer": 1.34416},  # or None each (optional)
         "rtol": 1e-3,                                # tolerance of a check against them
         "source": "where the published values come from",
+        "switch_times": [0.88],                      # optional: of a problem with regimes
     }
+
+A problem with regimes (:class:`~wmr_ocp.switched.model.regimes.Regimes`) runs in closed
+loop against the exact plant of its regimes
+(:class:`~wmr_ocp.switched.loop.filippov.FilippovPlant`); the file may define
+``plant_problem()``, the declaration the plant integrates (other parameters than the
+controller's: a model mismatch), with the same states, modes and regimes.
 
 ``wmr-ocp solve FILE.py`` solves it (embedded, or with ``--integer`` as the mixed-integer
 problem), ``wmr-ocp run FILE.py`` runs it in closed loop against a plant that integrates
@@ -50,7 +57,7 @@ from wmr_ocp.switched.model.usercode import (
     user_frame,
 )
 
-META_KEYS = ("name", "N", "scheme", "published", "rtol", "source")
+META_KEYS = ("name", "N", "scheme", "published", "rtol", "source", "switch_times")
 
 
 @dataclass(frozen=True)
@@ -73,6 +80,8 @@ class ProblemFile:
         Relative tolerance of a check against the published values.
     source : str
         Where the published values come from.
+    switch_times : tuple of float or None
+        The published times of the regime switches of the optimum.
     """
 
     path: Path
@@ -82,6 +91,7 @@ class ProblemFile:
     published: dict = field(default_factory=lambda: {"relaxed": None, "integer": None})
     rtol: float = 1e-3
     source: str = ""
+    switch_times: tuple[float, ...] | None = None
 
     def declaration(self) -> SwitchedOCP:
         """A fresh declaration from the file's ``problem()``.
@@ -95,6 +105,51 @@ class ProblemFile:
         module = _load_module(self.path)
         with self.in_file():
             return call("problem()", module.problem)
+
+    def plant_declaration(self) -> SwitchedOCP:
+        """The declaration the closed loop's plant integrates: the file's
+        ``plant_problem()`` if it has one (checked to have the controller's states, modes
+        and regimes), else :meth:`declaration`.
+
+        Raises
+        ------
+        UserCodeError
+            If ``plant_problem()`` raises, naming the file and the line.
+        ConfigError
+            If it does not return a SwitchedOCP like the controller's.
+        """
+        module = _load_module(self.path)
+        fn = getattr(module, "plant_problem", None)
+        if fn is None:
+            return self.declaration()
+        with self.in_file():
+            plant = call("plant_problem()", fn)
+        ocp = self.declaration()
+        if not isinstance(plant, SwitchedOCP):
+            raise ConfigError(
+                self.path, "plant_problem", f"must return a SwitchedOCP, got {type(plant).__name__}"
+            )
+        same = (
+            tuple(plant.states) == tuple(ocp.states)
+            and [(k.name, tuple(k.controls)) for k in plant.modes]
+            == [(k.name, tuple(k.controls)) for k in ocp.modes]
+            and (plant.regimes is None) == (ocp.regimes is None)
+            and (
+                plant.regimes is None
+                or (
+                    tuple(plant.regimes.functions) == tuple(ocp.regimes.functions)
+                    and dict(plant.regimes.signs) == dict(ocp.regimes.signs)
+                )
+            )
+        )
+        if not same:
+            raise ConfigError(
+                self.path,
+                "plant_problem",
+                "must declare the states, modes (with their controls) and regimes of "
+                "problem(); only its parameters may differ",
+            )
+        return plant
 
     def build(self, N: int | None = None, scheme: str | None = None) -> pyo.ConcreteModel:
         """The declaration built, discretized (the file's N and scheme by default) and
@@ -228,7 +283,16 @@ def load_problem(path: str | Path) -> ProblemFile:
     source = meta.get("source", "")
     if not isinstance(source, str):
         raise ConfigError(path, "META.source", f"must be a string, got {source!r}")
-    pf = ProblemFile(path.resolve(), name, N, scheme, pub, rtol, source)
+    switch_times = meta.get("switch_times")
+    if switch_times is not None:
+        if not isinstance(switch_times, list | tuple):
+            raise ConfigError(
+                path, "META.switch_times", f"must be a list of numbers, got {switch_times!r}"
+            )
+        switch_times = tuple(
+            _number(path, "META.switch_times", v, positive=False) for v in switch_times
+        )
+    pf = ProblemFile(path.resolve(), name, N, scheme, pub, rtol, source, switch_times)
     ocp = pf.declaration()
     if not isinstance(ocp, SwitchedOCP):
         raise ConfigError(path, "problem", f"must return a SwitchedOCP, got {type(ocp).__name__}")
@@ -236,6 +300,12 @@ def load_problem(path: str | Path) -> ProblemFile:
     # an error in them is said now, before any output (a few ms; the grid comes later).
     with pf.in_file():
         build_model(ocp)
+    if getattr(module, "plant_problem", None) is not None:
+        if not callable(module.plant_problem):
+            raise ConfigError(
+                path, "plant_problem", "must be a function plant_problem() -> SwitchedOCP"
+            )
+        pf.plant_declaration()
     return pf
 
 

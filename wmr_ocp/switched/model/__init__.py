@@ -1,6 +1,8 @@
 """The declaration of a switched problem and its discretization (imports no other layer).
 
 * :mod:`~.declaration`: :class:`SwitchedOCP` and :class:`Mode`, checked field by field;
+* :mod:`~.regimes`: :class:`Regimes`, autonomous regimes selected by switching functions,
+  and their smoothing;
 * :mod:`~.builder`: :func:`build_model`, the continuous-time Pyomo DAE model;
 * :mod:`~.discretize` and :mod:`~.midpoint`: schemes, and the facts of a discretization
   in one typed :class:`Discretization`;
@@ -30,12 +32,14 @@ from wmr_ocp.switched.model.discretize import (
     set_mode_domain,
     terminal_error,
 )
+from wmr_ocp.switched.model.regimes import Regimes
 
 __all__ = [
     "MODE_DOMAINS",
     "SCHEMES",
     "Discretization",
     "Mode",
+    "Regimes",
     "SwitchedOCP",
     "build_model",
     "discretization",

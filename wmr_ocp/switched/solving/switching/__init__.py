@@ -207,6 +207,11 @@ def optimize_switching_times(
     -------
     STOResult
     """
+    if getattr(ocp, "regimes", None) is not None:
+        raise WmrOcpError(
+            "switching-time optimization optimizes the times of controlled switches; a "
+            "declaration with regimes switches on its own (drop --switch-times)"
+        )
     t0 = time.perf_counter()
     m = build_sto_model(ocp, sequence, durations, intervals, min_duration, max_step)
     initialize_sto(m, start)

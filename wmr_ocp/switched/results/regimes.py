@@ -1,0 +1,163 @@
+"""The regimes a solved model passes through: its switches read off the state on the
+grid, and the part of ``summary.json`` that records the regime formulation.
+
+At each point of the grid the switching functions are evaluated at the state. A point
+whose value of ``c_j`` is within ``SURFACE_WIDTHS * eps`` of 0, and where the fields of
+both sides point onto the surface ``c_j = 0`` (Filippov's condition), is sliding on it,
+labelled ``r-|r+`` as the exact plant labels it; any other point is in the regime its
+signs select. A change of label between two points is a switch, timed where the straight
+line through the two values of ``c_j`` crosses 0 (for a change onto a surface or across
+it) or at the last point on the surface (for a departure).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pyomo.environ as pyo
+from pyomo.core.expr.calculus.derivatives import Modes, differentiate
+
+from wmr_ocp.switched.model.regimes import regime_of
+from wmr_ocp.switched.model.usercode import switching_values, vector_field_values
+
+SURFACE_WIDTHS = 10.0
+"""A point is on a surface when ``|c_j| <= SURFACE_WIDTHS * eps``: the smooth step is then
+neither 0 nor 1 (``tanh(10)`` is 1 to 4e-9 only)."""
+
+
+def _labels(m, times, values: np.ndarray, tol: float) -> list[tuple[str, int | None]]:
+    """Each point's regime, or ``r-|r+`` on a surface where both sides' fields point onto
+    it (Filippov's condition for sliding; a point near a surface that the fields cross
+    keeps the regime of its sign)."""
+    reg = m.ocp.regimes
+    out = []
+    for i, c in enumerate(values):
+        label = (regime_of(reg, c) or reg_near_zero(reg, c), None)
+        near = [j for j, v in enumerate(c) if abs(v) <= tol]
+        if len(near) == 1:
+            j = near[0]
+            lo, hi = c.copy(), c.copy()
+            lo[j], hi[j] = -1.0, 1.0
+            minus, plus = regime_of(reg, lo), regime_of(reg, hi)
+            a, b = _projections(m, times, i, j, minus, plus)
+            if a > 0 > b:
+                label = (f"{minus}|{plus}", j)
+        out.append(label)
+    return out
+
+
+def reg_near_zero(reg, c) -> str:
+    """The regime of ``c`` with its zeros read as positive."""
+    return regime_of(reg, np.where(np.asarray(c) < 0, -1.0, 1.0)) or "?"
+
+
+def _projections(m, times, i: int, j: int, minus: str, plus: str) -> tuple[float, float]:
+    """``grad c_j . f`` of the regimes on both sides at the ``i``-th point, with the
+    modes weighted by the solution's ``alpha`` (the controls of the interval the point
+    ends; the first point takes the first interval's)."""
+    ocp, t = m.ocp, times[i]
+    tc = times[max(i, 1)]
+    z = {s: m.z[s, t] for s in m.S}
+    c = switching_values(ocp.regimes, m, z)[j]
+    try:
+        grad = differentiate(c, wrt_list=[z[s] for s in m.S], mode=Modes.reverse_numeric)
+    except (TypeError, ValueError, AttributeError):  # a constant: no surface to slide on
+        return 0.0, 0.0
+    out = []
+    for r in (minus, plus):
+        f = np.zeros(len(ocp.states))
+        for k in m.K:
+            u = {c: m.u[k, c, tc] for kk, c in m.KU if kk == k}
+            values = vector_field_values(ocp, m, k, t, z, u, regime=r)
+            f += pyo.value(m.alpha[k, tc]) * np.array([pyo.value(e) for e in values])
+        out.append(float(np.dot(np.asarray(grad, dtype=float), f)))
+    return out[0], out[1]
+
+
+def regime_switches(m: pyo.Block) -> list[dict]:
+    """The switches of a solved model's state on its grid (see the module's docstring).
+
+    Returns
+    -------
+    list of dict
+        ``{"t", "function", "from", "to", "kind"}`` per switch, ``kind`` one of
+        ``crossing``, ``slide`` and ``leave`` (as in the exact plant's ``events.csv``).
+    """
+    reg = m.ocp.regimes
+    times = sorted(m.t)
+    values = np.array([[pyo.value(e) for e in _switching(m, t)] for t in times], dtype=float)
+    labels = _labels(m, times, values, SURFACE_WIDTHS * float(pyo.value(m.eps)))
+    out = []
+    for i in range(1, len(times)):
+        (a, ja), (b, jb) = labels[i - 1], labels[i]
+        if a == b:
+            continue
+        if jb is not None:  # onto a surface
+            j, kind = jb, "slide"
+        elif ja is not None:
+            j, kind = ja, "leave"
+        else:  # across: the function whose sign changed
+            changed = [k for k in range(values.shape[1]) if values[i - 1, k] * values[i, k] <= 0]
+            j, kind = (changed or [0])[0], "crossing"
+        t = times[i - 1] if kind == "leave" else _zero(times, values[:, j], i)
+        out.append({"t": t, "function": reg.functions[j], "from": a, "to": b, "kind": kind})
+    return out
+
+
+def _switching(m, t) -> list:
+    """The switching functions at the state ``z(t)`` (not the scheme's evaluation state)."""
+    return switching_values(m.ocp.regimes, m, {s: m.z[s, t] for s in m.S})
+
+
+def _zero(times, c: np.ndarray, i: int) -> float:
+    """Where the line through ``(t_{i-1}, c_{i-1})`` and ``(t_i, c_i)`` crosses 0, in
+    ``[t_{i-1}, t_i]``."""
+    t0, t1, c0, c1 = times[i - 1], times[i], c[i - 1], c[i]
+    if c1 == c0:
+        return float(t1)
+    s = min(max(c0 / (c0 - c1), 0.0), 1.0)
+    return float(t0 + s * (t1 - t0))
+
+
+def regimes_summary(m: pyo.Block, eps_schedule, switch_times=None) -> dict:
+    """The part of ``summary.json`` of a solve with regimes.
+
+    Parameters
+    ----------
+    m
+        The solved model.
+    eps_schedule
+        The widths the continuation ran through.
+    switch_times
+        Published switch times (a problem file's ``META["switch_times"]``), or None.
+
+    Returns
+    -------
+    dict
+        ``formulation``, ``eps_schedule``, ``eps`` (the last width), ``functions``,
+        ``signs``, ``switches`` (:func:`regime_switches`) and, with ``switch_times``,
+        ``published_switch_times`` and ``switch_time_error`` (the largest distance of
+        a published time to its switch, in order; None if the counts differ).
+    """
+    reg = m.ocp.regimes
+    switches = regime_switches(m)
+    out = {
+        "formulation": reg.formulation,
+        "eps_schedule": [float(e) for e in eps_schedule],
+        "eps": float(pyo.value(m.eps)),
+        "functions": list(reg.functions),
+        "signs": {r: list(s) for r, s in reg.signs.items()},
+        "switches": switches,
+    }
+    if switch_times is not None:
+        found = [s["t"] for s in switches]
+        out["published_switch_times"] = list(switch_times)
+        out["switch_time_error"] = (
+            max((abs(a - b) for a, b in zip(found, switch_times, strict=True)), default=0.0)
+            if len(found) == len(switch_times)
+            else None
+        )
+        if out["switch_time_error"] is not None and not math.isfinite(out["switch_time_error"]):
+            out["switch_time_error"] = None
+    return out
