@@ -242,7 +242,10 @@ class FilippovPlant:
                 side, offset = self._armed[1], c0[j]
 
             def ev(t, z, j=j, side=side, offset=offset):
-                return side * 1e-300 if t <= t_start else self._c(z)[j] - offset
+                v = 0.0 if t <= t_start else self._c(z)[j] - offset
+                # an exact 0 stays on its side (a motion along the surface, f = 0): the
+                # integrator would take it for a new crossing at every step
+                return v if v != 0.0 else side * 1e-300
 
             ev.terminal = True
             events.append((("c", j), ev))

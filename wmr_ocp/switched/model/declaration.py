@@ -197,7 +197,7 @@ def _check_declaration(ocp: SwitchedOCP) -> None:
         )
     _check_state_bounds(ocp, states)
     if ocp.regimes is not None:
-        check_regimes(ocp.regimes, ocp.vector_field)
+        check_regimes(ocp.regimes, ocp.vector_field, states)
 
 
 def _check_state_bounds(ocp: SwitchedOCP, states: tuple) -> None:

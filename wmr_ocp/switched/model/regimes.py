@@ -79,7 +79,7 @@ def _error(name: str, message: str) -> WmrOcpError:
     return WmrOcpError(f"SwitchedOCP.regimes.{name}: {message}")
 
 
-def check_regimes(reg, vector_field) -> None:
+def check_regimes(reg, vector_field, states=()) -> None:
     """Every field of a :class:`Regimes`, with one clear error naming the field.
 
     Parameters
@@ -89,7 +89,15 @@ def check_regimes(reg, vector_field) -> None:
     vector_field
         The declaration's ``vector_field``, which must then take the regime's name as a
         sixth argument.
+    states
+        The declaration's states: none may be named ``regime``, the exact plant's column
+        of ``trajectory.csv``.
     """
+    if "regime" in states:
+        raise WmrOcpError(
+            "SwitchedOCP.states: with regimes no state may be named 'regime' (the column "
+            "of trajectory.csv that holds the plant's regime)"
+        )
     if not isinstance(reg, Regimes):
         raise WmrOcpError(f"SwitchedOCP.regimes: must be a Regimes or None, got {reg!r}")
     if not isinstance(reg.functions, list | tuple) or not reg.functions:

@@ -111,7 +111,8 @@ class Solution:
         """
         t = np.asarray(grid[: len(steps) + 1], dtype=float)
         ts = plant_frame["t"].to_numpy(dtype=float)
-        names = [c for c in plant_frame.columns if c not in ("t", "mode")]
+        # (the exact plant of regimes logs the regime of each sample beside its mode)
+        names = [c for c in plant_frame.columns if c not in ("t", "mode", "regime")]
         states = {s: np.interp(t, ts, plant_frame[s].to_numpy(dtype=float)) for s in names}
         modes = tuple(ocp_modes)
         alpha = np.array([[row[f"alpha_{k}"] for k in modes] for row in steps], dtype=float)

@@ -1,0 +1,301 @@
+"""Autonomous regimes (issue 22): the declaration's checks, the smoothing formulation and
+its eps continuation against known answers, and the exact plant's event location and
+sliding against independent computations."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pyomo.environ as pyo
+import pytest
+
+from wmr_ocp.errors import UserCodeError, WmrOcpError
+from wmr_ocp.switched import (
+    FilippovPlant,
+    Mode,
+    Regimes,
+    SwitchedOCP,
+    build_model,
+    discretize,
+    initialize_linear,
+    solve_formulation,
+    solver_config,
+)
+from wmr_ocp.switched.files.commands import run_problem, solve_problem
+from wmr_ocp.switched.files.problemfile import load_problem
+from wmr_ocp.switched.results.regimes import regime_switches
+
+from .conftest import ROOT
+
+SLIDING = ROOT / "examples" / "filippov_sliding.py"
+J_SLIDING = math.sqrt(2.0) - 2.0 + math.asinh(1.0)  # derived in the file's docstring
+SIGN = Regimes(("c",), lambda m, z: [z["x"]], {"right": (1,), "left": (-1,)})
+
+
+def sliding_ocp(drift: float = 1.0, **regimes) -> SwitchedOCP:
+    """dx/dt = -drift sign(x) + u, minimize int x^2 + u^2 from x(0) = 1 (J* above)."""
+    reg = Regimes(**{**SIGN.__dict__, **regimes})
+    return SwitchedOCP(
+        states=("x",),
+        modes=(Mode("drive", {"u": (-5.0, 5.0)}),),
+        vector_field=lambda m, k, t, z, u, r: [(-drift if r == "right" else drift) + u["u"]],
+        running_cost=lambda m, k, t, z, u: u["u"] ** 2,
+        path_cost=lambda m, t, z: z["x"] ** 2,
+        z0=(1.0,),
+        T=2.0,
+        target=(None,),
+        regimes=reg,
+    )
+
+
+# -- the declaration -----------------------------------------------------------------------
+def _declare(**changes):
+    fields = {
+        "functions": ("c",),
+        "switching": lambda m, z: [z["x"]],
+        "signs": {"right": (1,), "left": (-1,)},
+    }
+    vf = changes.pop("vector_field", lambda m, k, t, z, u, r: [0.0])
+    states = changes.pop("states", ("x",))
+    fields.update(changes)
+    return SwitchedOCP(
+        states=states,
+        modes=(Mode("a"),),
+        vector_field=vf,
+        running_cost=lambda m, k, t, z, u: 0.0,
+        z0=(0.0,) * len(states),
+        T=1.0,
+        regimes=Regimes(**fields),
+    )
+
+
+@pytest.mark.parametrize(
+    ("changes", "said"),
+    [
+        ({"functions": ()}, "regimes.functions: must be a non-empty list"),
+        ({"functions": ("c", "c"), "signs": {"a": (1, 0), "b": (-1, 0)}}, "must be unique"),
+        ({"switching": 3.0}, "regimes.switching: must be a function c(m, z)"),
+        ({"signs": {}}, "regimes.signs: must be a dict"),
+        ({"signs": {"right": (1, 1), "left": (-1,)}}, "signs['right']: must be 1 signs"),
+        ({"signs": {"right": (2,), "left": (-1,)}}, "each +1 (c > 0), -1 (c < 0) or 0"),
+        ({"signs": {"right": (1,)}}, "the region c < 0 belongs to no regime"),
+        ({"signs": {"all": (0,), "left": (-1,)}}, "c < 0 belongs to the regimes all, left"),
+        ({"eps": (0.01, 0.1)}, "regimes.eps: must be decreasing numbers > 0"),
+        ({"eps": (0.1, -1.0)}, "regimes.eps: must be decreasing numbers > 0"),
+        ({"eps": ()}, "regimes.eps: must be decreasing numbers > 0"),
+        ({"formulation": "fesd"}, "regimes.formulation: must be one of smoothing"),
+        ({"vector_field": lambda m, k, t, z, u: [0.0]}, "take the regime as a sixth argument"),
+        ({"states": ("regime",)}, "no state may be named 'regime'"),
+    ],
+)
+def test_declaration_checks_name_the_field_and_what_is_allowed(changes, said):
+    with pytest.raises(WmrOcpError, match=None) as info:
+        _declare(**changes)
+    text = str(info.value)
+    assert said in text and "\n" not in text
+
+
+def test_a_two_function_partition_with_dont_care_signs_is_accepted():
+    ocp = SwitchedOCP(
+        states=("x", "y"),
+        modes=(Mode("a"),),
+        vector_field=lambda m, k, t, z, u, r: [1.0, {"w": 0.0, "ne": 1.0, "se": -1.0}[r]],
+        running_cost=lambda m, k, t, z, u: 0.0,
+        z0=(0.5, 0.5),
+        T=1.0,
+        regimes=Regimes(
+            ("cx", "cy"), lambda m, z: [z["x"], z["y"]], {"w": (-1, 0), "ne": (1, 1), "se": (1, -1)}
+        ),  # fmt: skip
+    )
+    m = build_model(ocp)
+    weights = {r: pyo.value(m.theta[r, 0.0]) for r in m.R}
+    assert sum(weights.values()) == pytest.approx(1.0)
+    assert weights["ne"] > 0.99  # x = y = 0.5, eps = 0.1: deep in the north-east
+
+
+def test_a_switching_function_that_returns_the_wrong_count_is_one_line(tmp_path):
+    bad = _declare(switching=lambda m, z: [z["x"], z["x"]])
+    with pytest.raises(UserCodeError) as info:
+        build_model(bad)
+    assert "SwitchedOCP.regimes.switching" in str(info.value)
+    assert "one per switching function ['c']" in str(info.value)
+
+
+def test_a_problem_file_error_names_the_file(tmp_path):
+    path = tmp_path / "bad.py"
+    path.write_text(
+        "from wmr_ocp.switched import Mode, Regimes, SwitchedOCP\n"
+        "def problem():\n"
+        "    return SwitchedOCP(states=('x',), modes=(Mode('a'),),\n"
+        "        vector_field=lambda m, k, t, z, u, r: [0.0],\n"
+        "        running_cost=lambda m, k, t, z, u: 0.0, z0=(0.0,), T=1.0,\n"
+        "        regimes=Regimes(('c',), lambda m, z: [z['x']], {'p': (1,)}))\n"
+        "META = {'name': 'bad'}\n"
+    )
+    with pytest.raises(WmrOcpError) as info:
+        load_problem(path)
+    text = str(info.value)
+    assert text.startswith(str(path)) and "c < 0 belongs to no regime" in text
+
+
+# -- the smoothing formulation and its continuation -------------------------------------------
+@pytest.fixture(scope="module")
+def ipopt():
+    return solver_config("ipopt").backend()
+
+
+def _sliding_model(N: int = 50, **regimes):
+    m = build_model(sliding_ocp(**regimes))
+    discretize(m, N)
+    initialize_linear(m)
+    return m
+
+
+def test_smoothing_finds_the_sliding_optimum_and_its_switch(ipopt):
+    m = _sliding_model(50)
+    res, stages = solve_formulation(m, ipopt)
+    assert res.success and len(stages) == 3
+    assert res.objective == pytest.approx(J_SLIDING, rel=1e-3)
+    switches = regime_switches(m)
+    assert [s["kind"] for s in switches] == ["slide"]
+    assert switches[0]["to"] == "left|right"
+    assert abs(switches[0]["t"] - math.asinh(1.0)) < 2 * 2.0 / 50  # within two intervals
+
+
+def test_the_eps_continuation_sharpens_the_width_stage_by_stage_on_one_translation(ipopt):
+    m = _sliding_model(30, eps=(0.3, 0.03, 0.003))
+    seen = []
+    res, stages = solve_formulation(
+        m, ipopt, on_stage=lambda k, w, r: seen.append((k, pyo.value(m.eps), r.objective))
+    )
+    assert [e for _, e, _ in seen] == [0.3, 0.03, 0.003]
+    assert res.iterations == sum(s.iterations for s in stages)
+    # one translation: the later stages only set the Param
+    assert all(s.translate_s == 0.0 for s in stages[1:]) or stages[0].translate_s >= max(
+        s.translate_s for s in stages[1:]
+    )
+    # the smoothed value approaches the sharp one
+    errors = [abs(J - J_SLIDING) for _, _, J in seen]
+    assert errors[-1] < errors[0]
+    # an explicit schedule, and the penalty formulation: one solve per (eps, weight)
+    seen.clear()
+    _, stages = solve_formulation(
+        m, ipopt, "penalty", (1.0, 100.0), eps_schedule=(0.01, 0.001),
+        on_stage=lambda k, w, r: seen.append((pyo.value(m.eps), w)),
+    )  # fmt: skip
+    assert seen == [(0.01, 1.0), (0.01, 100.0), (0.001, 1.0), (0.001, 100.0)]
+    with pytest.raises(WmrOcpError, match="decreasing numbers > 0"):
+        solve_formulation(m, ipopt, eps_schedule=(0.001, 0.01))
+
+
+def test_solve_records_the_formulation_and_eps_schedule(tmp_path):
+    pf = load_problem(SLIDING)
+    s = solve_problem(pf, solver_config("ipopt"), tmp_path, N=50, strategy="linear", plot=False)
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    reg = saved["regimes"]
+    assert reg["formulation"] == "smoothing" and reg["eps_schedule"] == [0.1, 0.01, 0.001]
+    assert reg["eps"] == 0.001 and reg["switches"][0]["kind"] == "slide"
+    assert reg["switch_time_error"] < 2 * 2.0 / 50
+    assert s["relative_error"] < pf.rtol
+
+
+# -- the exact plant ------------------------------------------------------------------------
+def _plant_ocp(vf, switching, z0, T, signs=None, controls=None):
+    return SwitchedOCP(
+        states=("x", "y"),
+        modes=(Mode("a", controls or {}),),
+        vector_field=vf,
+        running_cost=lambda m, k, t, z, u: 0.0,
+        z0=z0,
+        T=T,
+        regimes=Regimes(("c",), switching, signs or {"in": (1,), "out": (-1,)}),
+    )
+
+
+def test_the_plant_locates_a_crossing_against_the_closed_form():
+    """A rotation x = cos t, y = -sin t inside c = x - 0.5 > 0, a drift outside: the
+    crossing is at t = pi/3 exactly."""
+
+    def vf(m, k, t, z, u, r):
+        return [z["y"], -z["x"]] if r == "in" else [-1.0, 0.0]
+
+    plant = FilippovPlant(_plant_ocp(vf, lambda m, z: [z["x"] - 0.5], (1.0, 0.0), 2.0))
+    plant.apply([("a", 0.0, 2.0, {})])
+    (event,) = plant.events
+    assert (event.kind, event.from_, event.to) == ("crossing", "in", "out")
+    assert abs(event.t - math.pi / 3) < 1e-6
+    x_end = 0.5 - (2.0 - math.pi / 3)  # then dx/dt = -1
+    assert plant.state() == pytest.approx([x_end, -math.sin(math.pi / 3)], abs=1e-8)
+
+
+def test_the_plant_locates_a_nonlinear_surface_against_an_independent_root():
+    """A spiral leaving the unit circle c = 1 - x^2 - y^2: its crossing time is found
+    independently with scipy's brentq on the closed-form radius."""
+    from scipy.optimize import brentq
+
+    def vf(m, k, t, z, u, r):
+        if r == "in":  # dr/dt = 0.3 r, rotating: r = 0.5 exp(0.3 t)
+            return [0.3 * z["x"] - z["y"], z["x"] + 0.3 * z["y"]]
+        return [0.1 * z["x"], 0.1 * z["y"]]
+
+    plant = FilippovPlant(
+        _plant_ocp(vf, lambda m, z: [1.0 - z["x"] ** 2 - z["y"] ** 2], (0.5, 0.0), 4.0)
+    )
+    plant.apply([("a", 0.0, 1.5, {}), ("a", 1.5, 4.0, {})])
+    t_star = brentq(lambda t: 0.5 * math.exp(0.3 * t) - 1.0, 0.0, 4.0)
+    (event,) = plant.events
+    assert abs(event.t - t_star) < 1e-6
+    assert float(np.hypot(*plant.state())) == pytest.approx(
+        math.exp(0.1 * (4.0 - t_star)), rel=1e-8
+    )
+
+
+def test_sliding_follows_filippovs_combination_without_chattering():
+    """dx/dt = -sign(x) + 0.5, dy/dt = 1: the surface x = 0 attracts (1.5 > 0 > -0.5);
+    on it Filippov's combination is (0, 1). One event in, one out when u pushes off."""
+
+    def vf(m, k, t, z, u, r):
+        return [(-1.0 if r == "right" else 1.0) + u["u"], 1.0]
+
+    ocp = _plant_ocp(
+        vf, lambda m, z: [z["x"]], (1.0, 0.0), 4.0,
+        signs={"right": (1,), "left": (-1,)}, controls={"u": (-5.0, 5.0)},
+    )  # fmt: skip
+    plant = FilippovPlant(ocp)
+    plant.apply([("a", 0.0, 3.0, {"u": 0.5}), ("a", 3.0, 4.0, {"u": -1.5})])
+    kinds = [(e.kind, e.to) for e in plant.events]
+    assert kinds == [("slide", "left|right"), ("leave", "left")]
+    assert abs(plant.events[0].t - 2.0) < 1e-9  # x = 1 - 0.5 t reaches 0 at t = 2
+    assert abs(plant.events[1].t - 3.0) < 1e-9
+    frame = plant.frame()
+    on = frame[(frame["t"] > 2.0) & (frame["t"] < 3.0)]
+    assert np.abs(on["x"]).max() < 1e-9  # stays on the surface
+    assert on["y"].to_numpy() == pytest.approx(on["t"].to_numpy(), abs=1e-8)  # dy/dt = 1
+    assert set(on["regime"]) == {"left|right"}
+    assert plant.state() == pytest.approx([-0.5, 4.0], abs=1e-8)  # dx/dt = -0.5 after 3
+
+
+def test_a_field_that_depends_on_t_is_refused_by_the_plant():
+    def vf(m, k, t, z, u, r):
+        return [t, 0.0]
+
+    with pytest.raises(UserCodeError, match="changes with t"):
+        FilippovPlant(_plant_ocp(vf, lambda m, z: [z["x"]], (1.0, 0.0), 1.0))
+
+
+def test_run_uses_the_exact_plant_with_the_files_mismatch(tmp_path):
+    pf = load_problem(SLIDING)
+    s = run_problem(
+        pf, solver_config("ipopt", warm_start=True), tmp_path, N=20, policy="budget",
+        strategy="linear", plot=False,
+    )  # fmt: skip
+    events = (tmp_path / "events.csv").read_text().splitlines()
+    assert events[0] == "t,function,from,to,kind"
+    assert len(events) == 2 and events[1].endswith(",c,right,left|right,slide")
+    # the plant's stronger drift (1.3) reaches the surface before the controller's tau
+    assert s["regime_events"][0]["t"] < math.asinh(1.0)
+    assert s["final_regime"] == "left|right" and abs(s["final_state"]["x"]) < 1e-8
+    header = (tmp_path / "trajectory.csv").read_text().splitlines()[0]
+    assert header.startswith("t,x,mode,regime,")
