@@ -106,8 +106,10 @@ def test_a_two_function_partition_with_dont_care_signs_is_accepted():
         z0=(0.5, 0.5),
         T=1.0,
         regimes=Regimes(
-            ("cx", "cy"), lambda m, z: [z["x"], z["y"]], {"w": (-1, 0), "ne": (1, 1), "se": (1, -1)}
-        ),  # fmt: skip
+            ("cx", "cy"),
+            lambda m, z: [z["x"], z["y"]],
+            {"w": (-1, 0), "ne": (1, 1), "se": (1, -1)},
+        ),
     )
     m = build_model(ocp)
     weights = {r: pyo.value(m.theta[r, 0.0]) for r in m.R}
@@ -182,9 +184,13 @@ def test_the_eps_continuation_sharpens_the_width_stage_by_stage_on_one_translati
     # an explicit schedule, and the penalty formulation: one solve per (eps, weight)
     seen.clear()
     _, stages = solve_formulation(
-        m, ipopt, "penalty", (1.0, 100.0), eps_schedule=(0.01, 0.001),
+        m,
+        ipopt,
+        "penalty",
+        (1.0, 100.0),
+        eps_schedule=(0.01, 0.001),
         on_stage=lambda k, w, r: seen.append((pyo.value(m.eps), w)),
-    )  # fmt: skip
+    )
     assert seen == [(0.01, 1.0), (0.01, 100.0), (0.001, 1.0), (0.001, 100.0)]
     with pytest.raises(WmrOcpError, match="decreasing numbers > 0"):
         solve_formulation(m, ipopt, eps_schedule=(0.001, 0.01))
@@ -260,9 +266,13 @@ def test_sliding_follows_filippovs_combination_without_chattering():
         return [(-1.0 if r == "right" else 1.0) + u["u"], 1.0]
 
     ocp = _plant_ocp(
-        vf, lambda m, z: [z["x"]], (1.0, 0.0), 4.0,
-        signs={"right": (1,), "left": (-1,)}, controls={"u": (-5.0, 5.0)},
-    )  # fmt: skip
+        vf,
+        lambda m, z: [z["x"]],
+        (1.0, 0.0),
+        4.0,
+        signs={"right": (1,), "left": (-1,)},
+        controls={"u": (-5.0, 5.0)},
+    )
     plant = FilippovPlant(ocp)
     plant.apply([("a", 0.0, 3.0, {"u": 0.5}), ("a", 3.0, 4.0, {"u": -1.5})])
     kinds = [(e.kind, e.to) for e in plant.events]
@@ -288,9 +298,14 @@ def test_a_field_that_depends_on_t_is_refused_by_the_plant():
 def test_run_uses_the_exact_plant_with_the_files_mismatch(tmp_path):
     pf = load_problem(SLIDING)
     s = run_problem(
-        pf, solver_config("ipopt", warm_start=True), tmp_path, N=20, policy="budget",
-        strategy="linear", plot=False,
-    )  # fmt: skip
+        pf,
+        solver_config("ipopt", warm_start=True),
+        tmp_path,
+        N=20,
+        policy="budget",
+        strategy="linear",
+        plot=False,
+    )
     events = (tmp_path / "events.csv").read_text().splitlines()
     assert events[0] == "t,function,from,to,kind"
     assert len(events) == 2 and events[1].endswith(",c,right,left|right,slide")
