@@ -11,6 +11,10 @@ published values (:mod:`wmr_ocp.switched.files.problemfile`). For each, :func:`r
    again for whatever is left free (continuous controls; without any, the state equations
    alone: a simulation) and counts the switches.
 
+A problem with autonomous regimes (``SwitchedOCP.regimes``) is solved by the smoothing
+formulation and its eps continuation; its row adds the regime switches of the relaxed
+solution and their distance to the published switch times (``META["switch_times"]``).
+
 The same for one file from the command line: ``wmr-ocp solve examples/<file>.py``. Run
 the whole gallery from the repository root with ``python examples/gallery.py`` (or name
 some of the files).
@@ -26,6 +30,7 @@ from wmr_ocp.switched import (
     ProblemFile,
     Solution,
     load_problem,
+    regimes_summary,
     round_and_resolve,
     solve,
     solver_config,
@@ -46,10 +51,14 @@ def run(pf: ProblemFile, backend=None) -> dict:
     m = pf.build()
     relaxed = solve(m, backend).result
     t1 = time.perf_counter()
+    # A problem with autonomous regimes: the switches its state makes on its own.
+    regimes = regimes_summary(m, m.ocp.regimes.eps, pf.switch_times) if m.ocp.regimes else None
     switched, _, switches = round_and_resolve(m, backend)
     t2 = time.perf_counter()
     published = pf.published["relaxed"]
     return {
+        "regime_switches": None if regimes is None else len(regimes["switches"]),
+        "switch_time_error": None if regimes is None else regimes.get("switch_time_error"),
         "name": pf.name,
         "N": pf.N,
         "scheme": pf.scheme,
@@ -82,6 +91,11 @@ def main(argv: list[str]) -> int:
             f" {r['rel_error']:8.1e} {r['switched']:11.7g} {r['switches']:8d}"
             f" {r['relaxed_s'] + r['switched_s']:5.2f}s"
         )
+        if r["regime_switches"] is not None:
+            print(
+                f"{'':44s} autonomous regimes: {r['regime_switches']} switches, switch-time "
+                f"error {r['switch_time_error']:.2g}"
+            )
         if r["published_integer"] is not None:
             print(f"{'':44s} published integer value: {r['published_integer']:.7g}")
     return 0

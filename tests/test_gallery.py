@@ -54,4 +54,13 @@ def test_relaxed_value_matches_the_published_one_and_rounding_is_feasible(path):
     assert r["switched_ok"], r["switched_status"]
     assert math.isfinite(r["switched"]) and r["switched_defect"] < 1e-6
     assert r["switched"] >= r["relaxed"] - 1e-6 * abs(r["relaxed"])
-    assert r["switches"] >= 1
+    if pf.switch_times is None:
+        assert r["switches"] >= 1
+    else:  # a problem whose state switches regimes on its own, at published times
+        assert r["regime_switches"] == len(pf.switch_times) >= 1
+        assert r["switch_time_error"] <= 2 * pf_step(pf)
+
+
+def pf_step(pf) -> float:
+    """One interval of a problem file's grid."""
+    return pf.declaration().T / pf.N

@@ -54,6 +54,7 @@ from wmr_ocp.switched.model import (
     set_mode_domain,
 )
 from wmr_ocp.switched.results import Solution, plot_solution
+from wmr_ocp.switched.results.regimes import regime_switches, regimes_summary
 from wmr_ocp.switched.solving import (
     DEFAULT_PENALTY_WEIGHTS,
     DEFAULT_START,
@@ -111,6 +112,8 @@ __all__ = [
     "optimize_switching_times",
     "parse_start",
     "plot_solution",
+    "regime_switches",
+    "regimes_summary",
     "round_and_resolve",
     "run_closed_loop",
     "set_formulation",
