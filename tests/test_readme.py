@@ -18,7 +18,7 @@ def _tutorial_blocks() -> list[str]:
 
 
 def test_the_tutorial_has_its_parts():
-    assert len(_tutorial_blocks()) == 5
+    assert len(_tutorial_blocks()) == 6
 
 
 def test_the_tutorial_imports_only_the_front_doors():
@@ -51,5 +51,8 @@ def test_tutorial_blocks_run(tmp_path, capsys):
     assert said[2].startswith("SUCCESS") and said[2].endswith("1.0")  # 3. MINLP: bang-bang
     assert said[3].startswith("15 steps") and said[3].endswith("budget")  # 4. closed loop
     assert said[4].startswith("converged real_time")  # 5. one step at a time, one QP each
+    # 6. regimes: the sliding optimum, and the exact plant's one event onto the surface
+    assert said[5].startswith("Solve_Succeeded 0.2955 slide 0.88")  # asinh(1) = 0.881
+    assert said[5].endswith("]") and "[('slide', 'left|right', 0.69" in said[5]
     for png in ("cart.png", "obstacle.png"):
         assert (tmp_path / png).stat().st_size > 0
