@@ -64,8 +64,20 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
         )
         if r["sto_objective"] is not None or r["sto_status"] is not None:
             said += f"; switching times optimized: {_num(r['sto_objective'])}"
+    if "regimes" in s:
+        said += "; " + _regimes_text(s["regimes"])
     print(f"{said}; wrote {out}/")
     return 0 if s["success"] else 1
+
+
+def _regimes_text(reg: dict) -> str:
+    """The regimes of a solve in a few words: formulation, widths, switches."""
+    widths = reg["eps_schedule"]
+    switches = ", ".join(f"{w['kind']} at {w['t']:.4g}" for w in reg["switches"]) or "none"
+    said = f"regimes ({reg['formulation']}, eps {widths[0]:g} to {widths[-1]:g}): {switches}"
+    if reg.get("switch_time_error") is not None:
+        said += f" (published switch times within {reg['switch_time_error']:.1e})"
+    return said
 
 
 def run_problem_file(args: argparse.Namespace, start) -> int:
@@ -116,6 +128,12 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
         f"{pf.name} ({s['mode']} steps): {err}{s['failed_steps']} failed steps, wall "
         f"{s['wall_time_s']:.1f} s (median step {s['median_step_s']:.3f} s, max after the "
         f"first {s['max_step_after_first_s'] or 0:.3f} s, {s['late_steps']} late), "
-        f"{s['rescued_steps']} rescued and {s['replanned_steps']} replanned steps; wrote {out}/"
+        f"{s['rescued_steps']} rescued and {s['replanned_steps']} replanned steps"
+        + (
+            f", {len(s['regime_events'])} regime events (final regime {s['final_regime']})"
+            if "regime_events" in s
+            else ""
+        )
+        + f"; wrote {out}/"
     )
     return 1 if s["failed_steps"] == s["steps"] else 0  # no step had a usable plan
