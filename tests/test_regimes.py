@@ -196,6 +196,23 @@ def test_the_eps_continuation_sharpens_the_width_stage_by_stage_on_one_translati
         solve_formulation(m, ipopt, eps_schedule=(0.001, 0.01))
 
 
+def test_complementarity_drives_the_relaxation_to_zero_and_slides(ipopt):
+    """Stewart-style steps as variables with relaxed complementarity: the step is free
+    on the surface (Filippov's combination), 0 or 1 off it."""
+    m = _sliding_model(50, formulation="complementarity", eps=(1e-1, 1e-3, 1e-6))
+    res, stages = solve_formulation(m, ipopt)
+    assert res.success and len(stages) == 3 and pyo.value(m.eps) == 1e-6
+    assert res.objective == pytest.approx(J_SLIDING, rel=1e-3)
+    switches = regime_switches(m)
+    assert [s["kind"] for s in switches] == ["slide"]
+    assert abs(switches[0]["t"] - math.asinh(1.0)) < 2 * 2.0 / 50
+    steps = [pyo.value(m.step["c", t]) for t in list(m.t)[1:]]
+    lam = [pyo.value(m.lam_p["c", t] * (1 - m.step["c", t])) for t in list(m.t)[1:]]
+    assert max(lam) <= 1e-6 * (1 + 1e-6)  # the complementarity holds to the relaxation
+    assert steps[0] > 1 - 1e-3  # x > 0 before the surface: the step is 1
+    assert 0.4 < steps[-1] < 0.6  # on it, u = 0: the combination (1 - s)(+1) + s(-1) = 0
+
+
 def test_solve_records_the_formulation_and_eps_schedule(tmp_path):
     pf = load_problem(SLIDING)
     s = solve_problem(pf, solver_config("ipopt"), tmp_path, N=50, strategy="linear", plot=False)

@@ -29,7 +29,7 @@ import pyomo.environ as pyo
 
 from wmr_ocp.errors import UserCodeError, WmrOcpError
 from wmr_ocp.switched.model.declaration import SwitchedOCP, _clip, fixed_states
-from wmr_ocp.switched.model.regimes import regime_weights
+from wmr_ocp.switched.model.regimes import regime_weights, step_weights
 from wmr_ocp.switched.model.usercode import (
     call_declare,
     check_finite,
@@ -42,7 +42,8 @@ from wmr_ocp.switched.model.usercode import (
 )
 
 LATER_COMPONENTS = (
-    *("c_switch", "theta", "f", "rhs", "defect", "ode", "mode_sum", "init", "running"),
+    *("c_switch", "step", "lam_p", "lam_n", "step_split", "step_comp_n", "step_comp_p"),
+    *("theta", "f", "rhs", "defect", "ode", "mode_sum", "init", "running"),
     *("target_error", "mayer"),
     *("terminal_con", "obj", "obj_penalty", "interval_on", "dz_disc_eq", "t_plant"),
 )
@@ -229,10 +230,40 @@ def _declare_regimes(m) -> None:
         {f"{j}(z)": m.c_switch[j, t0] for j in m.C},
     )  # fmt: skip
 
-    def theta_rule(m, r, t):
-        return regime_weights(reg, {j: m.c_switch[j, t] for j in m.C}, m.eps)[r]
+    if reg.formulation == "complementarity":
+        _declare_steps(m)
+
+        def theta_rule(m, r, t):
+            return step_weights(reg, {j: m.step[j, t] for j in m.C})[r]
+
+    else:
+
+        def theta_rule(m, r, t):
+            return regime_weights(reg, {j: m.c_switch[j, t] for j in m.C}, m.eps)[r]
 
     m.theta = pyo.Expression(m.R, m.t, rule=theta_rule)
+
+
+def _declare_steps(m) -> None:
+    """The set-valued step of each switching function as variables with relaxed
+    complementarity (:data:`~wmr_ocp.switched.model.regimes.FORMULATIONS`), at every
+    point but the first (where no state equation reads them)."""
+    m.step = pyo.Var(m.C, m.t, bounds=(0.0, 1.0), initialize=0.5)
+    m.lam_p = pyo.Var(m.C, m.t, bounds=(0.0, None), initialize=0.0)
+    m.lam_n = pyo.Var(m.C, m.t, bounds=(0.0, None), initialize=0.0)
+
+    def at_points(rule):
+        return lambda m, j, t: pyo.Constraint.Skip if t == m.t.first() else rule(m, j, t)
+
+    m.step_split = pyo.Constraint(
+        m.C, m.t, rule=at_points(lambda m, j, t: m.c_switch[j, t] == m.lam_p[j, t] - m.lam_n[j, t])
+    )
+    m.step_comp_n = pyo.Constraint(
+        m.C, m.t, rule=at_points(lambda m, j, t: m.lam_n[j, t] * m.step[j, t] <= m.eps)
+    )
+    m.step_comp_p = pyo.Constraint(
+        m.C, m.t, rule=at_points(lambda m, j, t: m.lam_p[j, t] * (1.0 - m.step[j, t]) <= m.eps)
+    )
 
 
 def _running_at(m, point, time):

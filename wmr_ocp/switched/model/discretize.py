@@ -204,6 +204,11 @@ def discretize(m: pyo.ConcreteModel, N: int, scheme: str = "midpoint") -> pyo.Co
             for s in m.S:
                 if (s, t) in m.ode:
                     m.ode[s, t].deactivate()
+            # the complementarity of regimes' steps, where no state equation reads them
+            for name in ("step_split", "step_comp_n", "step_comp_p"):
+                for j in getattr(m, "C", ()):
+                    if hasattr(m, name) and (j, t) in getattr(m, name):
+                        getattr(m, name)[j, t].deactivate()
 
     # Quadrature over each interval with the scheme's own points, from their exact
     # positions tau in [0, 1] (Pyomo DAE rounds the points of the set to 6 decimals).

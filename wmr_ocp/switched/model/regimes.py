@@ -7,13 +7,16 @@ functions and, for each regime, its sign vector: ``+1`` (``c_j > 0``), ``-1``
 (``c_j < 0``) or ``0`` (either sign). Every sign vector of ``{-1, +1}^m`` must belong to
 exactly one regime, so that the regions partition the state space.
 
-The NLP cannot use the sign: :func:`regime_weights` blends the regimes by a smooth step
+The NLP cannot use the sign. In the ``smoothing`` formulation :func:`regime_weights`
+blends the regimes by a smooth step
 ``sigma(c) = (1 + tanh(c / eps)) / 2`` per function, the weight of a regime being the
 product of ``sigma(c_j)`` (sign ``+1``) or ``1 - sigma(c_j)`` (sign ``-1``) over its
 nonzero signs. The weights are in [0, 1] and sum to 1 (the sign vectors partition), and
 tend to the regime's indicator as ``eps`` goes to 0. ``eps`` is a mutable Param
 (``m.eps``): the continuation sharpens it stage by stage on one translation
-(:func:`~wmr_ocp.switched.solving.continuation.solve_formulation`).
+(:func:`~wmr_ocp.switched.solving.continuation.solve_formulation`). The
+``complementarity`` formulation (:data:`FORMULATIONS`) makes each step a variable with
+relaxed complementarity conditions instead, ``eps`` the relaxation.
 """
 
 from __future__ import annotations
@@ -35,9 +38,13 @@ SwitchingFunctions = Callable[[pyo.ConcreteModel, dict], Sequence]
 """``c(m, z) -> [c_j(z) for j in functions]``: the switching functions at the state ``z``
 (names to Pyomo expressions)."""
 
-FORMULATIONS = ("smoothing",)
+FORMULATIONS = ("smoothing", "complementarity")
 """How the NLP treats the regime selection: ``smoothing``, a smooth step of width
-``eps`` sharpened by continuation."""
+``eps`` sharpened by continuation; ``complementarity``, the set-valued step as a variable
+``step_j`` in [0, 1] with ``c_j = lam_p - lam_n``, ``lam_p, lam_n >= 0`` and the relaxed
+complementarity ``lam_n step_j <= eps``, ``lam_p (1 - step_j) <= eps`` (Scholtes), ``eps``
+driven towards 0 by the same continuation: on a surface the step is free in [0, 1],
+which is Filippov's convex combination."""
 
 DEFAULT_EPS: tuple[float, ...] = (1e-1, 1e-2, 1e-3)
 """The default smoothing widths, one solve each, in order."""
@@ -58,8 +65,10 @@ class Regimes:
         every sign vector of ``{-1, +1}^m`` is in exactly one regime.
     eps : tuple of float
         The smoothing widths of the continuation, decreasing, each > 0.
-    formulation : {"smoothing"}
-        How the NLP treats the selection (:data:`FORMULATIONS`).
+    formulation : {"smoothing", "complementarity"}
+        How the NLP treats the selection (:data:`FORMULATIONS`); for
+        ``complementarity`` the widths ``eps`` are the relaxations of the complementarity
+        (down to 1e-6, say).
 
     Raises
     ------
@@ -184,7 +193,13 @@ def smooth_step(c, eps):
 def regime_weights(reg: Regimes, c: dict, eps) -> dict:
     """The smoothed weight of each regime, from the switching functions' values ``c``
     (``{name: expression}``) and the width ``eps`` (a number or a Param)."""
-    steps = {j: smooth_step(c[j], eps) for j in reg.functions}
+    return step_weights(reg, {j: smooth_step(c[j], eps) for j in reg.functions})
+
+
+def step_weights(reg: Regimes, steps: dict) -> dict:
+    """The weight of each regime from one step value in [0, 1] per switching function
+    (``{name: expression}``): the product of ``step_j`` (sign +1) or ``1 - step_j``
+    (sign -1) over the regime's nonzero signs."""
     out = {}
     for r, signs in reg.signs.items():
         w = 1.0

@@ -1,13 +1,16 @@
-"""The regimes a solved model passes through: its switches read off the state on the
-grid, and the part of ``summary.json`` that records the regime formulation.
+"""The regimes a solved model passes through: its switches read off the solution, and
+the part of ``summary.json`` that records the regime formulation.
 
-At each point of the grid the switching functions are evaluated at the state. A point
-whose value of ``c_j`` is within ``SURFACE_WIDTHS * eps`` of 0, and where the fields of
-both sides point onto the surface ``c_j = 0`` (Filippov's condition), is sliding on it,
-labelled ``r-|r+`` as the exact plant labels it; any other point is in the regime its
-signs select. A change of label between two points is a switch, timed where the straight
-line through the two values of ``c_j`` crosses 0 (for a change onto a surface or across
-it) or at the last point on the surface (for a departure).
+The switching functions are read from the model (``m.c_switch``) where the scheme
+evaluates the vector field: the initial state, then each collocation point at its time
+(the intervals' midpoints under the midpoint rule, whose grid values may oscillate about a
+surface while their averages stay on it). A point whose value of ``c_j`` is within
+``SURFACE_WIDTHS * eps`` of 0, and where the fields of both sides point onto the surface
+``c_j = 0`` (Filippov's condition), is sliding on it, labelled ``r-|r+`` as the exact
+plant labels it; any other point is in the regime its signs select. A change of label
+between two points is a switch, timed where the straight line through the two values of
+``c_j`` crosses 0 (for a change onto a surface or across it) or at the last point on the
+surface (for a departure).
 """
 
 from __future__ import annotations
@@ -18,65 +21,17 @@ import numpy as np
 import pyomo.environ as pyo
 from pyomo.core.expr.calculus.derivatives import Modes, differentiate
 
+from wmr_ocp.switched.model.discretize import discretization
 from wmr_ocp.switched.model.regimes import regime_of
-from wmr_ocp.switched.model.usercode import switching_values, vector_field_values
+from wmr_ocp.switched.model.usercode import vector_field_values
 
 SURFACE_WIDTHS = 10.0
 """A point is on a surface when ``|c_j| <= SURFACE_WIDTHS * eps``: the smooth step is then
 neither 0 nor 1 (``tanh(10)`` is 1 to 4e-9 only)."""
 
 
-def _labels(m, times, values: np.ndarray, tol: float) -> list[tuple[str, int | None]]:
-    """Each point's regime, or ``r-|r+`` on a surface where both sides' fields point onto
-    it (Filippov's condition for sliding; a point near a surface that the fields cross
-    keeps the regime of its sign)."""
-    reg = m.ocp.regimes
-    out = []
-    for i, c in enumerate(values):
-        label = (regime_of(reg, c) or reg_near_zero(reg, c), None)
-        near = [j for j, v in enumerate(c) if abs(v) <= tol]
-        if len(near) == 1:
-            j = near[0]
-            lo, hi = c.copy(), c.copy()
-            lo[j], hi[j] = -1.0, 1.0
-            minus, plus = regime_of(reg, lo), regime_of(reg, hi)
-            a, b = _projections(m, times, i, j, minus, plus)
-            if a > 0 > b:
-                label = (f"{minus}|{plus}", j)
-        out.append(label)
-    return out
-
-
-def reg_near_zero(reg, c) -> str:
-    """The regime of ``c`` with its zeros read as positive."""
-    return regime_of(reg, np.where(np.asarray(c) < 0, -1.0, 1.0)) or "?"
-
-
-def _projections(m, times, i: int, j: int, minus: str, plus: str) -> tuple[float, float]:
-    """``grad c_j . f`` of the regimes on both sides at the ``i``-th point, with the
-    modes weighted by the solution's ``alpha`` (the controls of the interval the point
-    ends; the first point takes the first interval's)."""
-    ocp, t = m.ocp, times[i]
-    tc = times[max(i, 1)]
-    z = {s: m.z[s, t] for s in m.S}
-    c = switching_values(ocp.regimes, m, z)[j]
-    try:
-        grad = differentiate(c, wrt_list=[z[s] for s in m.S], mode=Modes.reverse_numeric)
-    except (TypeError, ValueError, AttributeError):  # a constant: no surface to slide on
-        return 0.0, 0.0
-    out = []
-    for r in (minus, plus):
-        f = np.zeros(len(ocp.states))
-        for k in m.K:
-            u = {c: m.u[k, c, tc] for kk, c in m.KU if kk == k}
-            values = vector_field_values(ocp, m, k, t, z, u, regime=r)
-            f += pyo.value(m.alpha[k, tc]) * np.array([pyo.value(e) for e in values])
-        out.append(float(np.dot(np.asarray(grad, dtype=float), f)))
-    return out[0], out[1]
-
-
 def regime_switches(m: pyo.Block) -> list[dict]:
-    """The switches of a solved model's state on its grid (see the module's docstring).
+    """The switches of a solved model (see the module's docstring).
 
     Returns
     -------
@@ -85,11 +40,12 @@ def regime_switches(m: pyo.Block) -> list[dict]:
         ``crossing``, ``slide`` and ``leave`` (as in the exact plant's ``events.csv``).
     """
     reg = m.ocp.regimes
-    times = sorted(m.t)
-    values = np.array([[pyo.value(e) for e in _switching(m, t)] for t in times], dtype=float)
-    labels = _labels(m, times, values, SURFACE_WIDTHS * float(pyo.value(m.eps)))
+    points = _evaluation_points(m)
+    times = [t for t, _ in points]
+    values = np.array([[pyo.value(m.c_switch[j, p]) for j in m.C] for _, p in points])
+    labels = _labels(m, points, values, SURFACE_WIDTHS * float(pyo.value(m.eps)))
     out = []
-    for i in range(1, len(times)):
+    for i in range(1, len(points)):
         (a, ja), (b, jb) = labels[i - 1], labels[i]
         if a == b:
             continue
@@ -105,9 +61,76 @@ def regime_switches(m: pyo.Block) -> list[dict]:
     return out
 
 
-def _switching(m, t) -> list:
-    """The switching functions at the state ``z(t)`` (not the scheme's evaluation state)."""
-    return switching_values(m.ocp.regimes, m, {s: m.z[s, t] for s in m.S})
+def _evaluation_points(m) -> list[tuple[float, object]]:
+    """``(time, point)`` of every evaluation of the switching functions."""
+    d = discretization(m)
+    out = [(float(m.t.first()), m.t.first())]
+    for a, b, pts in d.elements:
+        for p in pts:
+            out.append((0.5 * (a + b) if d.field_time == "midpoint" else float(p), p))
+    return out
+
+
+def _labels(m, points, values: np.ndarray, tol: float) -> list[tuple[str, int | None]]:
+    """Each point's regime, or ``r-|r+`` on a surface where both sides' fields point onto
+    it (Filippov's condition for sliding; a point near a surface that the fields cross
+    keeps the regime of its sign)."""
+    reg = m.ocp.regimes
+    out = []
+    for i, c in enumerate(values):
+        label = (regime_of(reg, c) or _sign_regime(reg, c), None)
+        near = [j for j, v in enumerate(c) if abs(v) <= tol]
+        if len(near) == 1:
+            j = near[0]
+            lo, hi = c.copy(), c.copy()
+            lo[j], hi[j] = -1.0, 1.0
+            minus, plus = regime_of(reg, lo), regime_of(reg, hi)
+            a, b = _projections(m, points, i, j, minus, plus)
+            if a > 0 > b:
+                label = (f"{minus}|{plus}", j)
+        out.append(label)
+    return out
+
+
+def _sign_regime(reg, c) -> str:
+    """The regime of ``c`` with its zeros read as positive."""
+    return regime_of(reg, np.where(np.asarray(c) < 0, -1.0, 1.0)) or "?"
+
+
+def _projections(m, points, i: int, j: int, minus: str, plus: str) -> tuple[float, float]:
+    """``grad c_j . f`` of the regimes on both sides at the ``i``-th evaluation point,
+    with the modes weighted by the solution's ``alpha`` (the initial state takes the
+    first interval's controls)."""
+    ocp, (time, point) = m.ocp, points[i]
+    tc = points[max(i, 1)][1]
+    z = {s: m.zc[s, point] for s in m.S}
+    c = m.c_switch[list(m.C)[j], point]
+    near = _near(m, point)
+    variables = [m.z[s, t] for s in m.S for t in near]
+    try:
+        grad_z = differentiate(c, wrt_list=variables, mode=Modes.reverse_numeric)
+    except (TypeError, ValueError, AttributeError):  # a constant: no surface to slide on
+        return 0.0, 0.0
+    # d c / d zc: the evaluation state is z itself, or the average of two points (the
+    # midpoint rule), whose two derivatives are each half of it
+    grad = np.asarray(grad_z, dtype=float).reshape(len(ocp.states), len(near)).sum(axis=1)
+    out = []
+    for r in (minus, plus):
+        f = np.zeros(len(ocp.states))
+        for k in m.K:
+            u = {c: m.u[k, c, tc] for kk, c in m.KU if kk == k}
+            values = vector_field_values(ocp, m, k, time, z, u, regime=r)
+            f += pyo.value(m.alpha[k, tc]) * np.array([pyo.value(e) for e in values])
+        out.append(float(np.dot(grad, f)))
+    return out[0], out[1]
+
+
+def _near(m, point) -> list:
+    """The points whose states make the evaluation state at ``point``: itself, and the
+    point before it under the midpoint rule."""
+    if point == m.t.first() or discretization(m).field_time != "midpoint":
+        return [point]
+    return [m.t.prev(point), point]
 
 
 def _zero(times, c: np.ndarray, i: int) -> float:
