@@ -23,6 +23,7 @@ from wmr_ocp.hilare.cli_args import (
     finite_flag,
     out_dir_flag,
     positive_int_flag,
+    regime_flags,
     rounding_flags,
     run_flags,
     run_solver,
@@ -115,6 +116,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     strategy = start_flags(args, open_loop=True)
     workers_flag(args.workers)
     args.rounding = rounding_flags(args, is_problem_file(args.scenario))
+    args.regime_changes = regime_flags(args, is_problem_file(args.scenario))
     if is_problem_file(args.scenario):
         return solve_problem_file(args, strategy)
     return _solve_scenario(args, strategy)

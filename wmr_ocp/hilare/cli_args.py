@@ -7,6 +7,7 @@ ends in one line naming the flag (``main()`` prints it), never in a traceback mi
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import os
 from pathlib import Path
@@ -51,6 +52,34 @@ def start_flags(args: argparse.Namespace, *, open_loop: bool):
             "step allows linear, penalty or multistart:K"
         )
     return strategy
+
+
+def regime_flags(args: argparse.Namespace, problem_file: bool) -> dict | None:
+    """``--regimes`` and ``--eps`` checked; the changes to the declaration's
+    ``Regimes`` (None: none asked)."""
+    asked = {}
+    if args.regimes is not None:
+        asked["formulation"] = args.regimes
+    if args.eps is not None:
+        try:
+            eps = tuple(float(x) for x in args.eps.split(","))
+        except ValueError:
+            raise WmrOcpError(
+                f"--eps must be comma-separated numbers (0.1,0.01,0.001), got {args.eps!r}"
+            ) from None
+        if not all(math.isfinite(e) and e > 0 for e in eps) or any(
+            b >= a for a, b in itertools.pairwise(eps)
+        ):
+            raise WmrOcpError(f"--eps must be decreasing numbers > 0, got {args.eps!r}")
+        asked["eps"] = eps
+    if asked and not problem_file:
+        raise WmrOcpError(
+            f"--{'regimes' if 'formulation' in asked else 'eps'} is for problem files with "
+            "regimes (examples/filippov_*.py); the robot has none"
+        )
+    if asked and args.integer:
+        raise WmrOcpError("--regimes and --eps are for the relaxed problem; drop --integer")
+    return asked or None
 
 
 def rounding_flags(args: argparse.Namespace, problem_file: bool) -> str:
@@ -284,6 +313,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--switch-times",
         action="store_true",
         help="also optimize the switching times of the schedule's mode sequence",
+    )
+    sol.add_argument(
+        "--regimes",
+        choices=("smoothing", "complementarity"),
+        default=None,
+        help="a problem file with regimes: how the NLP selects the regime (default: the "
+        "declaration's Regimes.formulation)",
+    )
+    sol.add_argument(
+        "--eps",
+        default=None,
+        help="a problem file with regimes: the widths of the eps continuation, decreasing, "
+        "comma-separated (0.1,0.01,0.001; default: the declaration's Regimes.eps)",
     )
     sol.add_argument("--no-plot", action="store_true", help="skip the figure")
 

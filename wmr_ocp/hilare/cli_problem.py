@@ -28,6 +28,11 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
     from wmr_ocp.switched.files.commands import solve_problem
 
     pf = load_problem(args.scenario)
+    if args.regime_changes and pf.declaration().regimes is None:
+        raise WmrOcpError(
+            f"{args.scenario}: --regimes and --eps are for a declaration with regimes "
+            "(SwitchedOCP.regimes); this one has none"
+        )
     cfg = solver_for(args)
     out = out_dir_flag(args.out, f"out/{Path(args.scenario).stem}-solve")
     workers = args.workers or (min(2, os.cpu_count() or 1) if strategy.starts > 1 else 1)
@@ -49,6 +54,7 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
             max_switches=args.max_switches,
             min_dwell=args.min_dwell,
             switch_times=args.switch_times,
+            regimes=args.regime_changes,
         )
     pub = s["published"]["integer" if args.integer else "relaxed"]
     said = f"{status_text(s)}: objective {s['objective']}"

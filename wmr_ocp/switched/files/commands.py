@@ -111,20 +111,22 @@ def solve_problem(
     max_switches: int | None = None,
     min_dwell: float | None = None,
     switch_times: bool = False,
+    regimes: dict | None = None,
 ) -> dict:
     """Solve a problem file and write ``summary.json``, ``solution.csv`` and ``plan.png``.
 
     A relaxed solution is then rounded to a switched schedule (``rounding``: ``sur``, or
     ``cia`` with ``max_switches`` and ``min_dwell``), costed, and with ``switch_times``
     its switching times optimized (:func:`~wmr_ocp.switched.solving.schedules.switched_schedule`;
-    ``summary.json``'s ``rounding``).
+    ``summary.json``'s ``rounding``). ``regimes`` changes fields of the declaration's
+    :class:`~wmr_ocp.switched.model.regimes.Regimes` (``formulation``, ``eps``).
 
     Returns
     -------
     dict
         The summary (as written).
     """
-    m = pf.build(N, scheme)
+    m = pf.build(N, scheme, regimes=regimes)
     disc = discretization(m)
     res, stages, part = solve_model(
         m,
@@ -132,7 +134,7 @@ def solve_problem(
         integer=integer,
         formulation=formulation,
         strategy=strategy,
-        rebuild=functools.partial(build_problem, str(pf.path), scheme=disc.scheme),
+        rebuild=functools.partial(build_problem, str(pf.path), scheme=disc.scheme, regimes=regimes),
         workers=workers,
         on_start=on_start,
     )

@@ -35,6 +35,7 @@ an interrupt, which the command line ends with status 130 as for a Ctrl-C.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import importlib.util
 import inspect
 import math
@@ -151,9 +152,12 @@ class ProblemFile:
             )
         return plant
 
-    def build(self, N: int | None = None, scheme: str | None = None) -> pyo.ConcreteModel:
+    def build(
+        self, N: int | None = None, scheme: str | None = None, regimes: dict | None = None
+    ) -> pyo.ConcreteModel:
         """The declaration built, discretized (the file's N and scheme by default) and
-        started on the straight line (free targets: the initial value).
+        started on the straight line (free targets: the initial value); ``regimes``
+        changes fields of the declaration's regimes (``{"formulation": ..., "eps": ...}``).
 
         Raises
         ------
@@ -162,6 +166,11 @@ class ProblemFile:
             any point of the grid), naming the file, the function and the line.
         """
         ocp = self.declaration()
+        if regimes:
+            if ocp.regimes is None:
+                raise WmrOcpError(f"{self.path}: the declaration has no regimes to change")
+            with self.in_file():  # checked again, as declared
+                ocp = dataclasses.replace(ocp, regimes=dataclasses.replace(ocp.regimes, **regimes))
         N = self.N if N is None else N
         with self.in_file(), quiet_pyomo():
             m = build_model(ocp)
@@ -325,7 +334,9 @@ def _check_signature(path: Path, fn) -> None:
         pass
 
 
-def build_problem(path: str, N: int | None = None, scheme: str | None = None):
+def build_problem(
+    path: str, N: int | None = None, scheme: str | None = None, regimes: dict | None = None
+):
     """The model of a problem file (a module-level function: ``functools.partial`` of it
     is the ``rebuild`` of parallel starts and grid continuation)."""
-    return load_problem(path).build(N, scheme)
+    return load_problem(path).build(N, scheme, regimes)
