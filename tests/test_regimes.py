@@ -331,3 +331,28 @@ def test_run_uses_the_exact_plant_with_the_files_mismatch(tmp_path):
     assert s["final_regime"] == "left|right" and abs(s["final_state"]["x"]) < 1e-8
     header = (tmp_path / "trajectory.csv").read_text().splitlines()[0]
     assert header.startswith("t,x,mode,regime,")
+
+
+# -- the command line -----------------------------------------------------------------------
+def test_the_command_line_chooses_the_regime_formulation_and_its_widths(tmp_path, capsys):
+    from wmr_ocp.cli import main
+
+    out = tmp_path / "cc"
+    args = ["solve", str(SLIDING), "--N", "40", "--start", "linear", "--no-plot"]
+    code = main([*args, "--regimes", "complementarity", "--eps", "0.1,1e-4", "--out", str(out)])
+    assert code == 0
+    reg = json.loads((out / "summary.json").read_text())["regimes"]
+    assert reg["formulation"] == "complementarity" and reg["eps_schedule"] == [0.1, 1e-4]
+    assert "regimes (complementarity, eps 0.1 to 0.0001): slide at" in capsys.readouterr().out
+    for bad, said in [
+        (["--eps", "0.1,1"], "--eps must be decreasing numbers > 0"),
+        (["--eps", "a"], "--eps must be comma-separated numbers"),
+    ]:
+        assert main([*args, *bad, "--out", str(tmp_path / "bad")]) == 2
+        assert said in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # argparse's own choices
+        main([*args, "--regimes", "fesd"])
+    assert "invalid choice: 'fesd'" in capsys.readouterr().err
+    robot = ["solve", str(ROOT / "models" / "case1.toml"), "--regimes", "smoothing"]
+    assert main(robot) == 2
+    assert "is for problem files with regimes" in capsys.readouterr().err
