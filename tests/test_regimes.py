@@ -356,3 +356,41 @@ def test_the_command_line_chooses_the_regime_formulation_and_its_widths(tmp_path
     robot = ["solve", str(ROOT / "models" / "case1.toml"), "--regimes", "smoothing"]
     assert main(robot) == 2
     assert "is for problem files with regimes" in capsys.readouterr().err
+
+
+def test_sliding_on_one_surface_across_another_and_a_start_on_a_surface():
+    """Two switching functions, cx = x (attractive: dx/dt = -sign(x), plus 0.5 above
+    y = 1, still attractive) and cy = y - 1 (crossed at dy/dt = 1): the plant slides on
+    x = 0 from t = 1 and crosses y = 1 at t = 1.5 while sliding, without leaving."""
+
+    def vf(m, k, t, z, u, r):
+        return [(-1.0 if r[0] == "r" else 1.0) + (0.5 if r[1] == "a" else 0.0), 1.0]
+
+    reg = Regimes(
+        ("cx", "cy"),
+        lambda m, z: [z["x"], z["y"] - 1.0],
+        {"rb": (1, -1), "ra": (1, 1), "lb": (-1, -1), "la": (-1, 1)},
+    )
+
+    def ocp(z0):
+        return SwitchedOCP(
+            states=("x", "y"),
+            modes=(Mode("a"),),
+            vector_field=vf,
+            running_cost=lambda m, k, t, z, u: 0.0,
+            z0=z0,
+            T=3.0,
+            regimes=reg,
+        )
+
+    plant = FilippovPlant(ocp((1.0, -0.5)))
+    plant.apply([("a", 0.0, 3.0, {})])
+    rows = [(e.function, e.from_, e.to, e.kind) for e in plant.events]
+    assert rows == [("cx", "rb", "lb|rb", "slide"), ("cy", "lb|rb", "la|ra", "crossing")]
+    assert [e.t for e in plant.events] == pytest.approx([1.0, 1.5], abs=1e-9)
+    assert plant.state() == pytest.approx([0.0, 2.5], abs=1e-8)
+    plant = FilippovPlant(ocp((0.0, 0.0)))  # on the surface x = 0 at the start
+    assert plant.regime == "cx=0"
+    plant.apply([("a", 0.0, 3.0, {})])
+    assert (plant.events[0].t, plant.events[0].kind) == (0.0, "slide")
+    assert plant.state() == pytest.approx([0.0, 3.0], abs=1e-8)

@@ -152,7 +152,10 @@ class FilippovPlant:
         """The current regime, or ``r-|r+`` while sliding."""
         if self._sliding is not None:
             return self._sliding.label
-        return self._regime if self._regime is not None else "?"
+        if self._regime is None:  # at a start on a surface, before the fields decide
+            zero = [j for j, v in zip(self.reg.functions, self._c(self.z), strict=True) if v == 0]
+            return "|".join(f"{j}=0" for j in zero)
+        return self._regime
 
     def _sides(self, z, j: int, signs: np.ndarray) -> tuple[str, str]:
         """The regimes on the negative and positive side of ``c_j = 0`` at the signs."""
