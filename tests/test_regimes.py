@@ -394,3 +394,37 @@ def test_sliding_on_one_surface_across_another_and_a_start_on_a_surface():
     plant.apply([("a", 0.0, 3.0, {})])
     assert (plant.events[0].t, plant.events[0].kind) == (0.0, "slide")
     assert plant.state() == pytest.approx([0.0, 3.0], abs=1e-8)
+
+
+def _problem_file(tmp_path, body: str, name: str = "p"):
+    path = tmp_path / f"{name}.py"  # (a loaded file's module is kept by its path)
+    path.write_text(
+        "from wmr_ocp.switched import Mode, Regimes, SwitchedOCP\n"
+        "def decl(a=1.0, states=('x',), switching=lambda m, z: [z['x']]):\n"
+        "    return SwitchedOCP(states=states, modes=(Mode('a'),),\n"
+        "        vector_field=lambda m, k, t, z, u, r: [-a] * len(states),\n"
+        "        running_cost=lambda m, k, t, z, u: 0.0, z0=(1.0,) * len(states), T=1.0,\n"
+        "        regimes=Regimes(('c',), switching, {'p': (1,), 'n': (-1,)}))\n"
+        "def problem():\n"
+        "    return decl()\n"
+        "META = {'name': 'p', 'N': 4}\n" + body
+    )
+    return path
+
+
+def test_a_switching_function_that_raises_names_the_file_function_and_line(tmp_path):
+    path = _problem_file(tmp_path, "def bad(m, z):\n    return [1 / 0]\ndef problem():\n"
+                         "    return decl(switching=bad)\n")  # fmt: skip
+    with pytest.raises(WmrOcpError) as info:
+        load_problem(path)
+    text = str(info.value)
+    assert text.startswith(f"{path}: SwitchedOCP.regimes.switching")
+    assert "ZeroDivisionError" in text and f"{path}:11" in text and "\n" not in text
+
+
+def test_plant_problem_must_match_the_controllers_declaration(tmp_path):
+    pf = load_problem(_problem_file(tmp_path, "def plant_problem():\n    return decl(a=2.0)\n"))
+    assert pf.plant_declaration().regimes is not None  # only a parameter differs
+    bad = _problem_file(tmp_path, "def plant_problem():\n    return decl(states=('y',))\n", "q")
+    with pytest.raises(WmrOcpError, match="key 'plant_problem': must declare the states, modes"):
+        load_problem(bad)
