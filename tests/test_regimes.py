@@ -248,7 +248,7 @@ def test_the_plant_locates_a_crossing_against_the_closed_form():
     plant.apply([("a", 0.0, 2.0, {})])
     (event,) = plant.events
     assert (event.kind, event.from_, event.to) == ("crossing", "in", "out")
-    assert abs(event.t - math.pi / 3) < 1e-6
+    assert abs(event.t - math.pi / 3) < 1e-9
     x_end = 0.5 - (2.0 - math.pi / 3)  # then dx/dt = -1
     assert plant.state() == pytest.approx([x_end, -math.sin(math.pi / 3)], abs=1e-8)
 
@@ -269,7 +269,7 @@ def test_the_plant_locates_a_nonlinear_surface_against_an_independent_root():
     plant.apply([("a", 0.0, 1.5, {}), ("a", 1.5, 4.0, {})])
     t_star = brentq(lambda t: 0.5 * math.exp(0.3 * t) - 1.0, 0.0, 4.0)
     (event,) = plant.events
-    assert abs(event.t - t_star) < 1e-6
+    assert abs(event.t - t_star) < 1e-9
     assert float(np.hypot(*plant.state())) == pytest.approx(
         math.exp(0.1 * (4.0 - t_star)), rel=1e-8
     )

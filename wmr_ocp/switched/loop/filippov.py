@@ -4,8 +4,9 @@ located, and sliding motion by Filippov's convex combination.
 :class:`FilippovPlant` integrates ``dz/dt = f_{k,r}(z, u_k)`` of the active mode ``k`` in
 the regime ``r`` the signs of the switching functions ``c(z)`` select
 (``scipy.integrate.solve_ivp`` with events), not the controller's smoothed field. When
-``c_j`` reaches 0 (located by the integrator's root finding, to about ``1e-12`` in ``t``
-with the default tolerances) it compares the fields on both sides of the surface, with
+``c_j`` reaches 0 (located by the integrator's root finding on its dense output: the
+time is as accurate as the integration, about ``1e-10`` with the default ``rtol = 1e-10``,
+inside the ``1e-9`` the tests ask) it compares the fields on both sides of the surface, with
 ``a = grad c_j . f_-`` and ``b = grad c_j . f_+``:
 
 * ``a > 0`` and ``b > 0`` (or both < 0): the trajectory crosses into the other regime;

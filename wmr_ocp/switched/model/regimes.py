@@ -222,10 +222,3 @@ def regime_of(reg: Regimes, c: Sequence[float]) -> str | None:
         if _holds(s, full):
             return r
     return None  # unreachable: the checks make the regions a partition
-
-
-def neighbour(reg: Regimes, regime: str, j: int, full: tuple[int, ...]) -> str:
-    """The regime across the surface ``c_j = 0`` from the sign vector ``full``."""
-    flipped = tuple(-f if i == j else f for i, f in enumerate(full))
-    owner = regime_of(reg, flipped)
-    return regime if owner is None else owner
