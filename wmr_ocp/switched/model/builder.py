@@ -14,7 +14,14 @@ continuous-time Pyomo DAE model of the embedded problem (paper III-C).
   distance of ``z(T)`` to the fixed entries of the target (weighted by ``m.w_terminal``
   in the cost when the target is soft); ``m.mayer``, the declaration's own
   ``terminal_cost``; ``m.defect[s, t]``, the state-equation residual of the penalty (26);
-* mutable Params ``m.z_target``, ``m.w_terminal`` and ``m.penalty_weight`` (``c4`` of (26)).
+* mutable Params ``m.z_target``, ``m.w_terminal`` and ``m.penalty_weight`` (``c4`` of (26));
+* for a declaration with regimes (:mod:`~wmr_ocp.switched.model.regimes`): the sets
+  ``m.R`` (regimes) and ``m.C`` (switching functions), the mutable Param ``m.eps``,
+  ``m.c_switch[j, t]``, the switching functions at the evaluation state, and
+  ``m.theta[r, t]``, the weight of each regime, by which ``m.f`` blends the regimes'
+  fields; under the complementarity formulation also the variables ``m.step``,
+  ``m.lam_p``, ``m.lam_n`` and the constraints ``m.step_split``, ``m.step_comp_n``,
+  ``m.step_comp_p``.
 
 The user may add constraints, change Params or fix variables before
 :func:`~wmr_ocp.switched.model.discretize.discretize` turns it into an NLP.
@@ -42,13 +49,18 @@ from wmr_ocp.switched.model.usercode import (
 )
 
 LATER_COMPONENTS = (
-    *("c_switch", "step", "lam_p", "lam_n", "step_split", "step_comp_n", "step_comp_p"),
-    *("theta", "f", "rhs", "defect", "ode", "mode_sum", "init", "running"),
-    *("target_error", "mayer"),
+    *("f", "rhs", "defect", "ode", "mode_sum", "init", "running", "target_error", "mayer"),
     *("terminal_con", "obj", "obj_penalty", "interval_on", "dz_disc_eq", "t_plant"),
 )
 """The components the builder makes after ``declare(m)``, the discretization's and the
 closed-loop plant's: names ``declare`` may not take."""
+
+REGIME_COMPONENTS = (
+    *("c_switch", "theta", "step", "lam_p", "lam_n", "step_split", "step_comp_n"),
+    "step_comp_p",
+)
+"""The components the builder makes after ``declare(m)`` for a declaration with regimes
+(:func:`_declare_regimes`): names its ``declare`` may not take either."""
 
 
 def build_model(ocp: SwitchedOCP) -> pyo.ConcreteModel:
@@ -118,7 +130,8 @@ def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
     fixed = fixed_states(ocp)
 
     if ocp.declare is not None:
-        call_declare(ocp.declare, m, LATER_COMPONENTS)
+        later = LATER_COMPONENTS + (REGIME_COMPONENTS if ocp.regimes is not None else ())
+        call_declare(ocp.declare, m, later)
         for name in ("z0", "z_target", "w_terminal"):  # the builder's Params it may set
             for key, p in getattr(m, name).items():
                 if not math.isfinite(float(pyo.value(p))):
