@@ -175,9 +175,7 @@ def test_the_eps_continuation_sharpens_the_width_stage_by_stage_on_one_translati
     assert [e for _, e, _ in seen] == [0.3, 0.03, 0.003]
     assert res.iterations == sum(s.iterations for s in stages)
     # one translation: the later stages only set the Param
-    assert all(s.translate_s == 0.0 for s in stages[1:]) or stages[0].translate_s >= max(
-        s.translate_s for s in stages[1:]
-    )
+    assert stages[0].translate_s > 0 and all(s.translate_s == 0.0 for s in stages[1:])
     # the smoothed value approaches the sharp one
     errors = [abs(J - J_SLIDING) for _, _, J in seen]
     assert errors[-1] < errors[0]
