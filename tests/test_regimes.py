@@ -327,6 +327,7 @@ def test_run_uses_the_exact_plant_with_the_files_mismatch(tmp_path):
     # the plant's stronger drift (1.3) reaches the surface before the controller's tau
     assert s["regime_events"][0]["t"] < math.asinh(1.0)
     assert s["final_regime"] == "left|right" and abs(s["final_state"]["x"]) < 1e-8
+    assert s["regimes"] == {"formulation": "smoothing", "eps_schedule": [0.1, 0.01, 0.001]}
     header = (tmp_path / "trajectory.csv").read_text().splitlines()[0]
     assert header.startswith("t,x,mode,regime,")
 

@@ -253,6 +253,11 @@ def run_problem(
         "final_error": target_error(ocp, z),
         **run.summary(),
     }
+    if ocp.regimes is not None:  # the controller's regime formulation
+        summary["regimes"] = {
+            "formulation": ocp.regimes.formulation,
+            "eps_schedule": [float(e) for e in ocp.regimes.eps],
+        }
     if isinstance(plant, FilippovPlant):
         events = plant.events_frame()
         write_csv(out / "events.csv", events)
