@@ -33,6 +33,7 @@ from wmr_ocp.switched.loop import VectorFieldPlant, run_closed_loop
 from wmr_ocp.switched.loop.filippov import FilippovPlant
 from wmr_ocp.switched.model import discretization, set_mode_domain, target_error
 from wmr_ocp.switched.results import Solution, plot_solution, save_figure
+from wmr_ocp.switched.results.plots import mark_events
 from wmr_ocp.switched.results.regimes import regimes_summary
 from wmr_ocp.switched.solving import (
     DEFAULT_PENALTY_WEIGHTS,
@@ -273,7 +274,15 @@ def run_problem(
         title = f"{pf.name}: closed loop, the applied schedule and the plant (dotted)"
         figures.write(
             out / "closed_loop.png",
-            lambda p: save_figure(plot_solution(applied, title=title, closed_loop=frame)[0], p),
+            lambda p: save_figure(_closed_loop_figure(applied, title, frame, plant), p),
         )
     figures.check(f"the run's data and summary.json are in {out}/")
     return summary
+
+
+def _closed_loop_figure(applied: Solution, title: str, frame, plant):
+    """The closed loop's figure, with the exact plant's regime events marked."""
+    fig, axes = plot_solution(applied, title=title, closed_loop=frame)
+    if isinstance(plant, FilippovPlant):
+        mark_events(axes, plant.events_frame().to_dict(orient="records"))
+    return fig

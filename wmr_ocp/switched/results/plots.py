@@ -99,3 +99,24 @@ def plot_solution(sol, title: str | None = None, closed_loop=None):
         fig.suptitle(title)
     fig.tight_layout()
     return fig, axes
+
+
+def mark_events(axes, events) -> None:
+    """Vertical lines at a plant's regime events on every axis of a figure, the first
+    of each kind labelled (``events``: rows with ``t`` and ``kind``, as in
+    ``events.csv``)."""
+    styles = {"crossing": ":", "slide": "--", "leave": "-."}
+    seen = set()
+    for row in events:
+        kind = row["kind"]
+        for ax in np.ravel(axes):
+            ax.axvline(
+                row["t"],
+                color="0.4",
+                lw=0.8,
+                ls=styles.get(kind, ":"),
+                label=None if kind in seen or ax is not np.ravel(axes)[0] else f"regime {kind}",
+            )
+        seen.add(kind)
+    if seen:
+        np.ravel(axes)[0].legend(loc="best", fontsize="small")
