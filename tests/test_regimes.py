@@ -319,7 +319,7 @@ def test_run_uses_the_exact_plant_with_the_files_mismatch(tmp_path):
         N=20,
         policy="budget",
         strategy="linear",
-        plot=False,
+        plot=True,
     )
     events = (tmp_path / "events.csv").read_text().splitlines()
     assert events[0] == "t,function,from,to,kind"
@@ -328,6 +328,7 @@ def test_run_uses_the_exact_plant_with_the_files_mismatch(tmp_path):
     assert s["regime_events"][0]["t"] < math.asinh(1.0)
     assert s["final_regime"] == "left|right" and abs(s["final_state"]["x"]) < 1e-8
     assert s["regimes"] == {"formulation": "smoothing", "eps_schedule": [0.1, 0.01, 0.001]}
+    assert (tmp_path / "closed_loop.png").stat().st_size > 0  # with the event marked
     header = (tmp_path / "trajectory.csv").read_text().splitlines()[0]
     assert header.startswith("t,x,mode,regime,")
 
