@@ -52,7 +52,8 @@ def test_tutorial_blocks_run(tmp_path, capsys):
     assert said[3].startswith("15 steps") and said[3].endswith("budget")  # 4. closed loop
     assert said[4].startswith("converged real_time")  # 5. one step at a time, one QP each
     # 6. regimes: the sliding optimum, and the exact plant's one event onto the surface
-    assert said[5].startswith("Solve_Succeeded 0.2955 slide 0.88")  # asinh(1) = 0.881
+    assert said[5].startswith("Solve_Succeeded 0.2955 slide ")
+    assert abs(float(said[5].split()[3]) - 0.8814) < 2 * 2.0 / 50  # asinh(1), two intervals
     assert said[5].endswith("]") and "[('slide', 'left|right', 0.69" in said[5]
     for png in ("cart.png", "obstacle.png"):
         assert (tmp_path / png).stat().st_size > 0
