@@ -428,3 +428,16 @@ def test_plant_problem_must_match_the_controllers_declaration(tmp_path):
     bad = _problem_file(tmp_path, "def plant_problem():\n    return decl(states=('y',))\n", "q")
     with pytest.raises(WmrOcpError, match="key 'plant_problem': must declare the states, modes"):
         load_problem(bad)
+
+
+def test_the_mixed_integer_problem_with_regimes_is_solved_at_the_sharpest_width(tmp_path):
+    pf = load_problem(ROOT / "examples" / "filippov_hold.py")
+    s = solve_problem(
+        pf, solver_config("bonmin", {"time_limit": 30.0}), tmp_path, N=10, integer=True,
+        plot=False,
+    )  # fmt: skip
+    assert s["success"] and s["mode_domain"] == "minlp"
+    assert s["regimes"]["eps_schedule"] == [0.001] and s["regimes"]["eps"] == 0.001
+    # one mode per interval: no better than the relaxed optimum of continuous time
+    assert s["objective"] >= pf.published["relaxed"] - 1e-2
+    assert s["regimes"]["switches"]  # (on this coarse grid it may touch the surface)

@@ -47,8 +47,11 @@ from wmr_ocp.switched.solving.schedules import switched_schedule
 
 def solve_minlp(m, cfg: SolverConfig) -> dict:
     """Solve a model as the mixed-integer problem (alpha in {0, 1}); the summary's part
-    that says so: the mode domain and what the solver's bound is worth."""
+    that says so: the mode domain and what the solver's bound is worth. A model with
+    regimes is solved once, at the last width of its eps schedule."""
     set_mode_domain(m, "minlp")
+    if has_regimes(m):  # one solve: at the sharpest width, with no continuation
+        m.eps.set_value(eps_widths(m)[-1])
     res = cfg.backend().solve(m)
     return {
         "result": res,
@@ -156,7 +159,8 @@ def solve_problem(
     if ref is not None and res.success:
         summary["relative_error"] = abs(res.objective - ref) / abs(ref)
     if has_regimes(m):
-        summary["regimes"] = regimes_summary(m, eps_widths(m), pf.switch_times)
+        widths = eps_widths(m)[-1:] if integer else eps_widths(m)
+        summary["regimes"] = regimes_summary(m, widths, pf.switch_times)
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "solution.csv", sol.to_dataframe())
     if not integer and res.success:
