@@ -31,13 +31,13 @@ from wmr_ocp.switched.loop import (
     POLICIES,
     ClosedLoop,
     ClosedLoopRun,
+    FilippovPlant,
     Plant,
     StepPolicy,
     VectorFieldPlant,
     make_policy,
     run_closed_loop,
 )
-from wmr_ocp.switched.loop.filippov import FilippovPlant
 from wmr_ocp.switched.model import (
     MODE_DOMAINS,
     SCHEMES,

@@ -29,8 +29,7 @@ from wmr_ocp.jsonout import dumps_json
 from wmr_ocp.outdir import Figures, write_csv, write_text
 from wmr_ocp.switched.backends import BOUND_KIND, SolverConfig, SolveResult
 from wmr_ocp.switched.files.problemfile import ProblemFile, build_problem
-from wmr_ocp.switched.loop import VectorFieldPlant, run_closed_loop
-from wmr_ocp.switched.loop.filippov import FilippovPlant
+from wmr_ocp.switched.loop import FilippovPlant, VectorFieldPlant, run_closed_loop
 from wmr_ocp.switched.model import discretization, set_mode_domain, target_error
 from wmr_ocp.switched.results import Solution, plot_solution, save_figure
 from wmr_ocp.switched.results.plots import mark_events

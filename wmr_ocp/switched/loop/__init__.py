@@ -5,6 +5,7 @@
 * step policies (:mod:`~.policies`): ``converged``, ``budget``, ``rti``, made by
   :func:`make_policy`, each with its backends, multiplier hand-over and rescue;
 * plants (:mod:`~.plants`): the :class:`Plant` interface and :class:`VectorFieldPlant`;
+  the exact plant of a declaration's regimes, :class:`FilippovPlant` (:mod:`~.filippov`);
 * the run's files as it goes (:mod:`~.logs`).
 """
 
@@ -16,6 +17,7 @@ from wmr_ocp.switched.loop.closed_loop import (
     interval_plan,
     run_closed_loop,
 )
+from wmr_ocp.switched.loop.filippov import FilippovPlant
 from wmr_ocp.switched.loop.logs import BASE_COLUMNS, RunLog, step_columns, step_frame
 from wmr_ocp.switched.loop.plants import Plant, VectorFieldPlant
 from wmr_ocp.switched.loop.policies import (
@@ -42,6 +44,7 @@ __all__ = [
     "WARM_STEP_OPTIONS",
     "ClosedLoop",
     "ClosedLoopRun",
+    "FilippovPlant",
     "Plant",
     "RunLog",
     "StepPolicy",
