@@ -302,6 +302,28 @@ def test_sliding_follows_filippovs_combination_without_chattering():
     assert plant.state() == pytest.approx([-0.5, 4.0], abs=1e-8)  # dx/dt = -0.5 after 3
 
 
+@pytest.mark.parametrize("max_step", [None, math.inf])
+def test_the_plant_does_not_step_over_a_surface_of_a_low_order_field(max_step):
+    """dx/dt = -sign(x) + y, dy/dt = 1 from (0.5, -0.5): x reaches 0 at (3 - sqrt 5)/2
+    and slides until y = 1 (t = 1.5), then x = (t - 1.5)^2 / 2. The field is linear, so
+    the integrator's steps grow over the dip below x = 0: the plant bounds them
+    (``max_step``), and without that bound (``inf``) the samples on the wrong side make
+    it integrate the segment again with shorter steps."""
+
+    def vf(m, k, t, z, u, r):
+        return [(-1.0 if r == "right" else 1.0) + z["y"], 1.0]
+
+    signs = {"right": (1,), "left": (-1,)}
+    plant = FilippovPlant(_plant_ocp(vf, lambda m, z: [z["x"]], (0.5, -0.5), 3.0, signs))
+    if max_step is not None:
+        plant.max_step = max_step
+    plant.apply([("a", 0.0, 3.0, {})])
+    assert [e.kind for e in plant.events] == ["slide", "leave"]
+    assert abs(plant.events[0].t - (3.0 - math.sqrt(5.0)) / 2.0) < 1e-9
+    assert abs(plant.events[1].t - 1.5) < 1e-9
+    assert plant.state() == pytest.approx([1.125, 2.5], abs=1e-8)
+
+
 def test_a_field_that_depends_on_t_is_refused_by_the_plant():
     def vf(m, k, t, z, u, r):
         return [t, 0.0]

@@ -42,6 +42,17 @@ EVENT_COLUMNS = ("t", "function", "from", "to", "kind")
 """Columns of ``events.csv`` of a plant with regimes (kind ``crossing``, ``slide`` or
 ``leave``)."""
 
+RETRIES = 2
+"""Re-integrations of a segment whose samples leave its regime (each with steps
+:data:`RETRY_FACTOR` times shorter)."""
+
+RETRY_FACTOR = 16.0
+
+SIGN_TOL = 1e-7
+"""How far (relative) a sample's switching value may be on the wrong side of its regime,
+or a sliding projection on the wrong sign, before the segment counts as having stepped
+over an event: the integration's error, not a crossing."""
+
 MAX_EVENTS = 10_000
 """Most events in one piece: more is a Zeno motion (or a chattering the plant cannot
 resolve), which ends in an error rather than a run that does not end."""
@@ -123,6 +134,10 @@ class FilippovPlant:
         self.states = tuple(ocp.states)
         self.modes = tuple(k.name for k in ocp.modes)
         self.rtol, self.atol, self.sample_dt = rtol, atol, sample_dt
+        # The events are found by sign changes between accepted steps: a step longer than
+        # this could step over a surface c crosses and crosses back (or over a leave of
+        # the sliding) with low-order fields, whose steps grow without bound.
+        self.max_step = min(sample_dt, T / SAMPLES_PER_HORIZON)
         self.t = 0.0
         self.z = np.array(ocp.z0 if z0 is None else z0, dtype=float)
         if self.z.shape != (len(self.states),):
@@ -271,31 +286,44 @@ class FilippovPlant:
 
     def _segment(self, mode: str, t1: float, u: np.ndarray) -> None:
         t0 = self.t
-        events = self._events(mode, u, t0)
+        armed = self._armed
         n = max(1, int(np.ceil((t1 - t0) / self.sample_dt)))
         grid = np.linspace(t0, t1, n + 1)
-        with np.errstate(over="ignore", invalid="ignore"):
-            sol = solve_ivp(
-                self._rhs(mode, u),
-                (t0, t1),
-                self.z,
-                t_eval=grid,
-                events=[e for _, e in events] or None,
-                rtol=self.rtol,
-                atol=self.atol,
-                dense_output=False,
-            )
-        if sol.status == -1:
-            raise WmrOcpError(f"integration of mode {mode} on [{t0}, {t1}] failed: {sol.message}")
-        hit = None
-        if sol.status == 1:
-            for (kind, j), te, ye in zip(
-                [k for k, _ in events], sol.t_events, sol.y_events, strict=True
-            ):
-                if len(te) and (hit is None or te[0] < hit[2]):
-                    hit = (kind, j, float(te[0]), ye[0].copy())
-        keep = sol.t[1:] if hit is None else sol.t[1:][sol.t[1:] < hit[2]]
-        self._record(keep, sol.y.T[1 : 1 + len(keep)], mode)
+        max_step = self.max_step
+        for _ in range(RETRIES + 1):
+            self._armed = armed
+            events = self._events(mode, u, t0)
+            with np.errstate(over="ignore", invalid="ignore"):
+                sol = solve_ivp(
+                    self._rhs(mode, u),
+                    (t0, t1),
+                    self.z,
+                    t_eval=grid,
+                    events=[e for _, e in events] or None,
+                    rtol=self.rtol,
+                    atol=self.atol,
+                    max_step=max_step,
+                    dense_output=False,
+                )
+            if sol.status == -1:
+                raise WmrOcpError(
+                    f"integration of mode {mode} on [{t0}, {t1}] failed: {sol.message}"
+                )
+            hit = None
+            if sol.status == 1:
+                for (kind, j), te, ye in zip(
+                    [k for k, _ in events], sol.t_events, sol.y_events, strict=True
+                ):
+                    if len(te) and (hit is None or te[0] < hit[2]):
+                        hit = (kind, j, float(te[0]), ye[0].copy())
+            keep = sol.t[1:] if hit is None else sol.t[1:][sol.t[1:] < hit[2]]
+            zs = sol.y.T[1 : 1 + len(keep)]
+            if self._consistent(mode, u, zs, armed):
+                break
+            # A sample outside the regime (or the sliding) the segment ran in: an event
+            # fell between two steps; the same segment again, with shorter steps.
+            max_step = min(max_step, t1 - t0) / RETRY_FACTOR
+        self._record(keep, zs, mode)
         if hit is None:
             self.t, self.z = float(t1), sol.y[:, -1].copy()
             self._record([self.t], [self.z], mode)
@@ -304,6 +332,31 @@ class FilippovPlant:
         self.t, self.z = te, ye
         self._decide(mode, u, te, (kind, j))
         self._record([self.t], [self.z], mode)
+
+    def _consistent(self, mode: str, u: np.ndarray, zs, armed) -> bool:
+        """Whether the samples ``zs`` of a segment stay in its regime, or while sliding
+        keep ``a >= 0 >= b`` (``lam`` in [0, 1]), up to the integration's tolerance;
+        the surface just left (``armed``) and the sliding surface are not judged."""
+        tol = SIGN_TOL
+        skip = {armed[0]} if armed is not None else set()
+        if self._sliding is not None:
+            skip.add(self._sliding.j)
+            signs = dict(zip(self.reg.functions, self.reg.signs[self._sliding.minus], strict=True))
+        else:
+            signs = dict(zip(self.reg.functions, self.reg.signs[self._regime], strict=True))
+        for z in zs:
+            c = self._c(z)
+            for j, name in enumerate(self.reg.functions):
+                if j not in skip and signs[name] * c[j] < -tol * (1.0 + abs(c[j])):
+                    return False
+            if self._sliding is not None:
+                s = self._sliding
+                g = self._grad(z, s.j)
+                a = g @ self._f(mode, s.minus, z, u)
+                b = g @ self._f(mode, s.plus, z, u)
+                if a < -tol * (1.0 + abs(a - b)) or b > tol * (1.0 + abs(a - b)):
+                    return False
+        return True
 
     def _record(self, ts, zs, mode: str) -> None:
         for t, z in zip(ts, zs, strict=True):
