@@ -324,6 +324,53 @@ def test_the_plant_does_not_step_over_a_surface_of_a_low_order_field(max_step):
     assert plant.state() == pytest.approx([1.125, 2.5], abs=1e-8)
 
 
+def _two_surfaces_ocp(vf):
+    signs = {"rb": (1, -1), "ra": (1, 1), "lb": (-1, -1), "la": (-1, 1)}
+    return SwitchedOCP(
+        states=("x", "y"),
+        modes=(Mode("a"),),
+        vector_field=vf,
+        running_cost=lambda m, k, t, z, u: 0.0,
+        z0=(0.5, 0.0),
+        T=3.0,
+        regimes=Regimes(("cx", "cy"), lambda m, z: [z["x"], z["y"] - 1.0], signs),
+    )
+
+
+def test_sliding_leaves_its_surface_where_a_second_surface_ends_the_attraction():
+    """dx/dt = -sign(x) below y = 1, dx/dt = 1 above it, dy/dt = 1: the plant slides on
+    x = 0 from t = 0.5, and at y = 1 (t = 1) both fields push off x = 0: it crosses y = 1
+    and leaves x = 0 into the regime above on the right, x = t - 1."""
+
+    def vf(m, k, t, z, u, r):
+        if r[1] == "a":
+            return [1.0, 1.0]
+        return [-1.0 if r[0] == "r" else 1.0, 1.0]
+
+    plant = FilippovPlant(_two_surfaces_ocp(vf))
+    plant.apply([("a", 0.0, 3.0, {})])
+    got = [(e.kind, e.function, e.from_, e.to) for e in plant.events]
+    assert got == [
+        ("slide", "cx", "rb", "lb|rb"),
+        ("crossing", "cy", "lb|rb", "la|ra"),
+        ("leave", "cx", "la|ra", "ra"),
+    ]
+    assert [e.t for e in plant.events] == pytest.approx([0.5, 1.0, 1.0], abs=1e-9)
+    assert plant.state() == pytest.approx([2.0, 3.0], abs=1e-8)
+
+
+def test_sliding_onto_the_intersection_of_two_surfaces_is_refused():
+    """dx/dt = -sign(x), dy/dt = -sign(y - 1) from (0.5, 0): sliding on x = 0 reaches
+    y = 1, where both sides push back onto it: a codimension-2 sliding."""
+
+    def vf(m, k, t, z, u, r):
+        return [-1.0 if r[0] == "r" else 1.0, -1.0 if r[1] == "a" else 1.0]
+
+    plant = FilippovPlant(_two_surfaces_ocp(vf))
+    with pytest.raises(WmrOcpError, match="intersection of two surfaces"):
+        plant.apply([("a", 0.0, 3.0, {})])
+
+
 def test_a_field_that_depends_on_t_is_refused_by_the_plant():
     def vf(m, k, t, z, u, r):
         return [t, 0.0]

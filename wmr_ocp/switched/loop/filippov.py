@@ -18,8 +18,11 @@ inside the ``1e-9`` the tests ask) it compares the fields on both sides of the s
 
 Every change is logged (:meth:`FilippovPlant.events_frame`, written as ``events.csv``):
 its time, the switching function, the regimes before and after (``r-|r+`` while
-sliding) and its kind (``crossing``, ``slide`` or ``leave``). A sliding motion on the
-intersection of two surfaces is not followed (an error says so).
+sliding) and its kind (``crossing``, ``slide`` or ``leave``). A sliding motion that
+reaches a second surface goes on sliding on its far side if the fields there still push
+onto the first one, else leaves it by the crossing rule; a sliding motion on the
+intersection of two surfaces (both sides of the second push back onto it) is not
+followed (an error says so).
 """
 
 from __future__ import annotations
@@ -147,7 +150,7 @@ class FilippovPlant:
         self._regime: str | None = regime_of(self.reg, c)
         self._sliding: _Sliding | None = None
         self._pending = self._regime is None  # starts on a surface: decided by the fields
-        self._armed: tuple[int, float] | None = None  # (surface just left, its new side)
+        self._armed: dict[int, float] = {}  # {surface just left: its new side}
         self._t = [0.0]
         self._z = [self.z.copy()]
         self._mode: list[str | None] = [None]
@@ -255,10 +258,10 @@ class FilippovPlant:
             if self._sliding is not None and j == self._sliding.j:
                 continue
             side, offset = (-1.0 if c0[j] < 0 else 1.0), 0.0
-            if self._armed is not None and self._armed[0] == j:
+            if j in self._armed:
                 # The surface just left: its value there is 0 up to the integration's
                 # error, of either sign; what counts is its change from there.
-                side, offset = self._armed[1], c0[j]
+                side, offset = self._armed[j], c0[j]
 
             def ev(t, z, j=j, side=side, offset=offset):
                 v = 0.0 if t <= t_start else self._c(z)[j] - offset
@@ -268,7 +271,7 @@ class FilippovPlant:
 
             ev.terminal = True
             events.append((("c", j), ev))
-        self._armed = None  # for the segment right after its event only
+        self._armed = {}  # for the segment right after its event only
         if self._sliding is not None:
             s = self._sliding
 
@@ -338,7 +341,7 @@ class FilippovPlant:
         keep ``a >= 0 >= b`` (``lam`` in [0, 1]), up to the integration's tolerance;
         the surface just left (``armed``) and the sliding surface are not judged."""
         tol = SIGN_TOL
-        skip = {armed[0]} if armed is not None else set()
+        skip = set(armed)
         if self._sliding is not None:
             skip.add(self._sliding.j)
             signs = dict(zip(self.reg.functions, self.reg.signs[self._sliding.minus], strict=True))
@@ -376,7 +379,7 @@ class FilippovPlant:
             s = self._sliding
             self._sliding = None
             self._regime = s.minus if hit[0] == "a" else s.plus
-            self._armed = (s.j, -1.0 if hit[0] == "a" else 1.0)
+            self._armed = {s.j: -1.0 if hit[0] == "a" else 1.0}
             self._log(t, hit[1], before, self._regime, "leave")
             return
         c = self._c(z)
@@ -390,20 +393,14 @@ class FilippovPlant:
             j = hit[1]
         signs = self._signs(z)
         if self._sliding is not None:  # another function crossed while sliding
-            s = self._sliding
-            signs[j] = 1.0 if self._f_crosses(mode, u, z, j) > 0 else -1.0
-            self._armed = (j, signs[j])
-            minus, plus = self._sides(z, s.j, signs)
-            self._sliding = _Sliding(s.j, minus, plus)
-            self._log(t, self.reg.functions[j], before, self.regime, "crossing")
-            self._check_sliding(mode, u, z)
+            self._cross_while_sliding(mode, u, t, z, j, signs, before)
             return
         minus, plus = self._sides(z, j, signs)
         g = self._grad(z, j)
         a = g @ self._f(mode, minus, z, u)
         b = g @ self._f(mode, plus, z, u)
         if a > 0 > b:
-            self._sliding, self._regime, self._armed = _Sliding(j, minus, plus), None, None
+            self._sliding, self._regime, self._armed = _Sliding(j, minus, plus), None, {}
             self._log(t, self.reg.functions[j], before, self.regime, "slide")
             return
         if a >= 0 and b >= 0:
@@ -413,7 +410,7 @@ class FilippovPlant:
         else:  # a repelling surface: each side's field points away; keep the old side
             new = self._regime if self._regime is not None else plus
         self._regime = new
-        self._armed = (j, 1.0 if new == plus else -1.0)
+        self._armed = {j: 1.0 if new == plus else -1.0}
         if new != before:
             self._log(t, self.reg.functions[j], before, new, "crossing")
 
@@ -422,15 +419,40 @@ class FilippovPlant:
         g = self._grad(z, j)
         return float(g @ self._rhs(mode, u)(self.t, z))
 
-    def _check_sliding(self, mode: str, u: np.ndarray, z) -> None:
+    def _cross_while_sliding(self, mode, u, t, z, k: int, signs, before: str) -> None:
+        """Sliding on ``c_j = 0``, the motion reaches ``c_k = 0``: it goes on sliding
+        on the far side if both fields there still push onto ``c_j = 0``; otherwise it
+        leaves ``c_j = 0`` by the crossing rule (both projections >= 0: the side
+        ``c_j > 0``; both <= 0: ``c_j < 0``). A motion that the far side sends back
+        onto ``c_k = 0`` would slide on the intersection of the two surfaces, which
+        this plant does not follow (an error says so)."""
         s = self._sliding
+        signs[k] = 1.0 if self._f_crosses(mode, u, z, k) > 0 else -1.0
+        minus, plus = self._sides(z, s.j, signs)
         g = self._grad(z, s.j)
-        a, b = g @ self._f(mode, s.minus, z, u), g @ self._f(mode, s.plus, z, u)
-        if not a > 0 > b:
+        a, b = g @ self._f(mode, minus, z, u), g @ self._f(mode, plus, z, u)
+        if a > 0 > b:
+            self._sliding = _Sliding(s.j, minus, plus)
+            self._armed = {k: signs[k]}
+            self._log(t, k, before, self.regime, "crossing")
+            into = self._f_crosses(mode, u, z, k)
+        else:
+            # Not attracted on the far side: a repelling surface there (a < 0 < b)
+            # goes on in the side c_j > 0, as at a start on a surface.
+            side = -1.0 if (a <= 0 and b <= 0 and not (a == 0 and b == 0)) else 1.0
+            self._sliding = None
+            self._regime = minus if side < 0 else plus
+            self._armed = {s.j: side, k: signs[k]}
+            # Two events at one time: the crossing of c_k, then the leave of c_j.
+            self._log(t, k, before, f"{minus}|{plus}", "crossing")
+            self._log(t, s.j, f"{minus}|{plus}", self._regime, "leave")
+            into = float(self._grad(z, k) @ self._f(mode, self._regime, z, u))
+        if into * signs[k] < 0:
             raise WmrOcpError(
                 f"at t = {self.t:.9g} the plant slides on {self.reg.functions[s.j]} = 0 "
-                "and crosses another surface where the sliding does not go on: a motion "
-                "on the intersection of two surfaces, which this plant does not follow"
+                f"and reaches {self.reg.functions[k]} = 0, where the fields on both sides "
+                "push back onto it: a motion on the intersection of two surfaces, which "
+                "this plant does not follow"
             )
 
     def _log(self, t: float, j, before: str, after: str, kind: str) -> None:
