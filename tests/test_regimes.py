@@ -371,12 +371,33 @@ def test_sliding_onto_the_intersection_of_two_surfaces_is_refused():
         plant.apply([("a", 0.0, 3.0, {})])
 
 
-def test_a_field_that_depends_on_t_is_refused_by_the_plant():
-    def vf(m, k, t, z, u, r):
-        return [t, 0.0]
+def test_the_plant_evaluates_a_field_that_reads_t_at_its_own_time():
+    """dx/dt = -(1 + 0.5 sin(pi t)) sign(x) from x = 1 over T = 2: the same factor at
+    t = 0 and t = T, so only the interior of the horizon tells it from an autonomous
+    field. x reaches 0 where t + (1 - cos(pi t)) / (2 pi) = 1 (brentq)."""
+    from scipy.optimize import brentq
 
-    with pytest.raises(UserCodeError, match="changes with t"):
-        FilippovPlant(_plant_ocp(vf, lambda m, z: [z["x"]], (1.0, 0.0), 1.0))
+    def vf(m, k, t, z, u, r):
+        return [(-1.0 if r == "right" else 1.0) * (1.0 + 0.5 * pyo.sin(math.pi * t)), 0.0]
+
+    signs = {"right": (1,), "left": (-1,)}
+    plant = FilippovPlant(_plant_ocp(vf, lambda m, z: [z["x"]], (1.0, 0.0), 2.0, signs))
+    plant.apply([("a", 0.0, 2.0, {})])
+    t_star = brentq(lambda t: t + (1.0 - math.cos(math.pi * t)) / (2.0 * math.pi) - 1.0, 0, 2)
+    (event,) = plant.events
+    assert event.kind == "slide" and abs(event.t - t_star) < 1e-9
+
+
+def test_a_field_that_reads_t_in_python_is_refused_by_the_plant():
+    """math.sin(pi t) is 0 at t = 0 and t = T = 2: the interior of the check grid sees
+    that it changes, and a Param cannot stand for it."""
+
+    def vf(m, k, t, z, u, r):
+        return [(-1.0 if r == "right" else 1.0) * (1.0 + 0.5 * math.sin(math.pi * t)), 0.0]
+
+    signs = {"right": (1,), "left": (-1,)}
+    with pytest.raises(UserCodeError, match="mode 'a' in regime 'right' changes with t"):
+        FilippovPlant(_plant_ocp(vf, lambda m, z: [z["x"]], (1.0, 0.0), 2.0, signs))
 
 
 def test_run_uses_the_exact_plant_with_the_files_mismatch(tmp_path):

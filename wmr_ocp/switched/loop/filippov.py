@@ -1,7 +1,7 @@
 """The exact hybrid plant of a declaration with regimes: the piecewise field, its switches
 located, and sliding motion by Filippov's convex combination.
 
-:class:`FilippovPlant` integrates ``dz/dt = f_{k,r}(z, u_k)`` of the active mode ``k`` in
+:class:`FilippovPlant` integrates ``dz/dt = f_{k,r}(t, z, u_k)`` of the active mode ``k`` in
 the regime ``r`` the signs of the switching functions ``c(z)`` select
 (``scipy.integrate.solve_ivp`` with events), not the controller's smoothed field. When
 ``c_j`` reaches 0 (located by the integrator's root finding on its dense output: the
@@ -115,7 +115,8 @@ class FilippovPlant:
     WmrOcpError
         For a declaration without regimes, a bad ``z0`` or ``sample_dt``.
     UserCodeError
-        For a field or switching function that depends on ``t``.
+        For a field that depends on ``t`` in a way the plant cannot evaluate at its own
+        time (:mod:`~wmr_ocp.switched.loop.regimetranslate`).
     """
 
     def __init__(
@@ -163,8 +164,9 @@ class FilippovPlant:
     def _grad(self, z, j: int) -> np.ndarray:
         return np.asarray(self.fns.gradient(z, self.fns.p), dtype=float)[j]
 
-    def _f(self, mode: str, regime: str, z, u) -> np.ndarray:
-        return np.asarray(self.fns.fields[mode, regime](z, u, self.fns.p), dtype=float).ravel()
+    def _f(self, mode: str, regime: str, z, u, t: float) -> np.ndarray:
+        p = self.fns.params(t)
+        return np.asarray(self.fns.fields[mode, regime](z, u, p), dtype=float).ravel()
 
     @property
     def regime(self) -> str:
@@ -234,11 +236,11 @@ class FilippovPlant:
     def _rhs(self, mode: str, u: np.ndarray):
         if self._sliding is None:
             regime = self._regime
-            return lambda t, z: self._f(mode, regime, z, u)
+            return lambda t, z: self._f(mode, regime, z, u, t)
         s = self._sliding
 
         def sliding(t, z):
-            fm, fp = self._f(mode, s.minus, z, u), self._f(mode, s.plus, z, u)
+            fm, fp = self._f(mode, s.minus, z, u, t), self._f(mode, s.plus, z, u, t)
             g = self._grad(z, s.j)
             a, b = g @ fm, g @ fp
             lam = a / (a - b) if a != b else 0.5
@@ -279,7 +281,7 @@ class FilippovPlant:
                 if t <= t_start:
                     return 1e-300 if which == "a" else -1e-300
                 g = self._grad(z, s.j)
-                return g @ self._f(mode, s.minus if which == "a" else s.plus, z, u)
+                return g @ self._f(mode, s.minus if which == "a" else s.plus, z, u, t)
 
             for which in ("a", "b"):
                 ev = lambda t, z, w=which: proj(t, z, w)  # noqa: E731
@@ -321,7 +323,7 @@ class FilippovPlant:
                         hit = (kind, j, float(te[0]), ye[0].copy())
             keep = sol.t[1:] if hit is None else sol.t[1:][sol.t[1:] < hit[2]]
             zs = sol.y.T[1 : 1 + len(keep)]
-            if self._consistent(mode, u, zs, armed):
+            if self._consistent(mode, u, keep, zs, armed):
                 break
             # A sample outside the regime (or the sliding) the segment ran in: an event
             # fell between two steps; the same segment again, with shorter steps.
@@ -336,7 +338,7 @@ class FilippovPlant:
         self._decide(mode, u, te, (kind, j))
         self._record([self.t], [self.z], mode)
 
-    def _consistent(self, mode: str, u: np.ndarray, zs, armed) -> bool:
+    def _consistent(self, mode: str, u: np.ndarray, ts, zs, armed) -> bool:
         """Whether the samples ``zs`` of a segment stay in its regime, or while sliding
         keep ``a >= 0 >= b`` (``lam`` in [0, 1]), up to the integration's tolerance;
         the surface just left (``armed``) and the sliding surface are not judged."""
@@ -347,7 +349,7 @@ class FilippovPlant:
             signs = dict(zip(self.reg.functions, self.reg.signs[self._sliding.minus], strict=True))
         else:
             signs = dict(zip(self.reg.functions, self.reg.signs[self._regime], strict=True))
-        for z in zs:
+        for t, z in zip(ts, zs, strict=True):
             c = self._c(z)
             for j, name in enumerate(self.reg.functions):
                 if j not in skip and signs[name] * c[j] < -tol * (1.0 + abs(c[j])):
@@ -355,8 +357,8 @@ class FilippovPlant:
             if self._sliding is not None:
                 s = self._sliding
                 g = self._grad(z, s.j)
-                a = g @ self._f(mode, s.minus, z, u)
-                b = g @ self._f(mode, s.plus, z, u)
+                a = g @ self._f(mode, s.minus, z, u, t)
+                b = g @ self._f(mode, s.plus, z, u, t)
                 if a < -tol * (1.0 + abs(a - b)) or b > tol * (1.0 + abs(a - b)):
                     return False
         return True
@@ -397,8 +399,8 @@ class FilippovPlant:
             return
         minus, plus = self._sides(z, j, signs)
         g = self._grad(z, j)
-        a = g @ self._f(mode, minus, z, u)
-        b = g @ self._f(mode, plus, z, u)
+        a = g @ self._f(mode, minus, z, u, t)
+        b = g @ self._f(mode, plus, z, u, t)
         if a > 0 > b:
             self._sliding, self._regime, self._armed = _Sliding(j, minus, plus), None, {}
             self._log(t, self.reg.functions[j], before, self.regime, "slide")
@@ -430,7 +432,7 @@ class FilippovPlant:
         signs[k] = 1.0 if self._f_crosses(mode, u, z, k) > 0 else -1.0
         minus, plus = self._sides(z, s.j, signs)
         g = self._grad(z, s.j)
-        a, b = g @ self._f(mode, minus, z, u), g @ self._f(mode, plus, z, u)
+        a, b = g @ self._f(mode, minus, z, u, t), g @ self._f(mode, plus, z, u, t)
         if a > 0 > b:
             self._sliding = _Sliding(s.j, minus, plus)
             self._armed = {k: signs[k]}
@@ -446,7 +448,7 @@ class FilippovPlant:
             # Two events at one time: the crossing of c_k, then the leave of c_j.
             self._log(t, k, before, f"{minus}|{plus}", "crossing")
             self._log(t, s.j, f"{minus}|{plus}", self._regime, "leave")
-            into = float(self._grad(z, k) @ self._f(mode, self._regime, z, u))
+            into = float(self._grad(z, k) @ self._f(mode, self._regime, z, u, t))
         if into * signs[k] < 0:
             raise WmrOcpError(
                 f"at t = {self.t:.9g} the plant slides on {self.reg.functions[s.j]} = 0 "

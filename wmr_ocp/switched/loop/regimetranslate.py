@@ -4,10 +4,12 @@ switching functions with their gradient, for the exact plant
 
 The builder blends the regimes' fields by a smooth step; the plant needs each one alone.
 The user's ``vector_field`` is called once more per mode and regime, and
-``regimes.switching`` once, on the continuous-time model's last point, and translated
-with the same expression graph as the solvers' translation. The plant integrates
-autonomous fields: a field or a switching function that gives other values at ``t = 0``
-than at ``t = T`` is refused in one line.
+``regimes.switching`` once, on the check grid's last point, and translated
+with the same expression graph as the solvers' translation. A field that reads ``t`` is
+evaluated at the plant's own time, as :mod:`~wmr_ocp.switched.loop.vftranslate` does for
+a plant without regimes (and by its functions): called with ``t`` a mutable Param,
+checked against the values at the points of a small grid; one that depends on ``t`` in a
+way a Param cannot stand for is refused in one line.
 """
 
 from __future__ import annotations
@@ -16,15 +18,11 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import pyomo.environ as pyo
 
-from wmr_ocp.errors import UserCodeError, WmrOcpError
-from wmr_ocp.switched.backends.exprdag import ExprGraph
-from wmr_ocp.switched.model import SwitchedOCP, build_model
-from wmr_ocp.switched.model.usercode import quiet_pyomo, switching_values, vector_field_values
-
-CHECK_SAMPLES = 4
-"""Random states and controls at which ``t = 0`` and ``t = T`` are compared."""
+from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.switched.loop.vftranslate import check_model, timed_functions
+from wmr_ocp.switched.model import SwitchedOCP
+from wmr_ocp.switched.model.usercode import switching_values, vector_field_values
 
 
 @dataclass
@@ -43,6 +41,8 @@ class RegimeFunctions:
         ``gradient(z, p) -> dc/dz``, one row per switching function.
     p : numpy.ndarray
         The Params' values.
+    t_at : int or None
+        The entry of ``p`` that is the time, for fields that read it (None: none does).
     """
 
     fields: dict
@@ -50,6 +50,13 @@ class RegimeFunctions:
     switching: ca.Function
     gradient: ca.Function
     p: np.ndarray
+    t_at: int | None = None
+
+    def params(self, t: float) -> np.ndarray:
+        """The Params' values with the time at ``t``."""
+        if self.t_at is not None:
+            self.p[self.t_at] = t
+        return self.p
 
 
 def translate_regimes(ocp: SwitchedOCP) -> RegimeFunctions:
@@ -60,73 +67,34 @@ def translate_regimes(ocp: SwitchedOCP) -> RegimeFunctions:
     WmrOcpError
         For a declaration without regimes.
     UserCodeError
-        For a field or a switching function that changes with ``t`` (the plant
-        integrates autonomous regimes), or the errors of the user's functions.
+        For a field that changes with ``t`` in a way the plant cannot evaluate at its own
+        time, or the errors of the user's functions.
     """
     reg = ocp.regimes
     if reg is None:
         raise WmrOcpError("the exact plant of regimes needs a declaration with regimes")
-    with quiet_pyomo():
-        m = build_model(ocp)
-    times = (m.t.first(), m.t.last())
-    controls = {k: [c for kk, c in m.KU if kk == k] for k in m.K}
-    graph = ExprGraph()
-    parts = []  # (label, time, ids of z, ids of u, ids of the values)
-    for t in times:
-        z = {s: m.z[s, t] for s in m.S}
-        z_ids = [graph.add(m.z[s, t]) for s in m.S]
-        with quiet_pyomo():
-            c = switching_values(reg, m, z, "on the exact plant")
-        parts.append((("c", None), t, z_ids, [], [graph.add(e) for e in c]))
-        for k in m.K:
-            u = {c: m.u[k, c, t] for c in controls[k]}
-            u_ids = [graph.add(m.u[k, c, t]) for c in controls[k]]
-            for r in m.R:
-                with quiet_pyomo():
-                    f = vector_field_values(ocp, m, k, t, z, u, "on the exact plant", regime=r)
-                parts.append(((k, r), t, z_ids, u_ids, [graph.add(e) for e in f]))
-    x = ca.SX.sym("x", len(graph.variables))
-    p = ca.SX.sym("p", len(graph.parameters))
-    values = graph.build(x, p, [i for part in parts for ids in part[2:] for i in ids])
-    fns, at = {}, 0
-    for n, (label, t, z_ids, u_ids, v_ids) in enumerate(parts):
-        z = values[at : at + len(z_ids)]
-        u = values[at + len(z_ids) : at + len(z_ids) + len(u_ids)] if u_ids else ca.SX(0, 1)
-        at += len(z_ids) + len(u_ids)
-        out = values[at : at + len(v_ids)]
-        at += len(v_ids)
-        # Named by number: CasADi takes only identifiers, and the names are the user's.
-        args = [z, p] if label[0] == "c" and label[1] is None else [z, u, p]
-        fns[label, t] = ca.Function(f"g_{n}", args, [out])
-    p_values = np.array([pyo.value(q) for q in graph.parameters], dtype=float)
-    _check_autonomous(ocp, fns, controls, times, p_values, m)
-    t1 = times[1]
+    m = check_model(ocp)
+
+    def entry(k, r):
+        def at_time(t, z, u):
+            return vector_field_values(ocp, m, k, t, z, u, "on the exact plant", regime=r)
+
+        def at_param(z, u):
+            return vector_field_values(
+                ocp, m, k, m.t_plant, z, u, f"mode {k!r} with t a Pyomo Param", regime=r
+            )
+
+        return k, f"mode {k!r} in regime {r!r}", at_time, at_param
+
+    def switching(z):
+        # The switching functions do not take t: one translation serves every time.
+        return {"c": switching_values(reg, m, z, "on the exact plant")}
+
+    fields, controls, p, t_at, extra = timed_functions(
+        ocp, m, {(k, r): entry(k, r) for k in m.K for r in m.R}, switching
+    )
+    c_fn = extra["c"]
     zs = ca.SX.sym("z", len(ocp.states))
-    ps = ca.SX.sym("p", p.numel())
-    c_fn = fns[("c", None), t1]
+    ps = ca.SX.sym("p", p.size)
     gradient = ca.Function("dc", [zs, ps], [ca.jacobian(c_fn(zs, ps), zs)])
-    fields = {(k, r): fns[(k, r), t1] for k in m.K for r in m.R}
-    return RegimeFunctions(fields, controls, c_fn, gradient, p_values)
-
-
-def _check_autonomous(ocp, fns, controls, times, p, m) -> None:
-    """Refuse a field or switching function whose values at t = 0 and t = T differ."""
-    rng = np.random.default_rng(22)
-    z0 = np.asarray(ocp.z0, dtype=float)
-    t0, t1 = times
-    for _ in range(CHECK_SAMPLES):
-        z = z0 + (1.0 + np.abs(z0)) * rng.uniform(-0.5, 0.5, z0.size)
-        for label in {lab for lab, _ in fns}:
-            if label == ("c", None):
-                a, b = fns[label, t0](z, p), fns[label, t1](z, p)
-                what = "SwitchedOCP.regimes.switching"
-            else:
-                u = rng.uniform(-1.0, 1.0, len(controls[label[0]]))
-                a, b = fns[label, t0](z, u, p), fns[label, t1](z, u, p)
-                what = f"SwitchedOCP.vector_field: mode {label[0]!r} in regime {label[1]!r}"
-            a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-            if not np.allclose(a, b, rtol=1e-9, atol=1e-12, equal_nan=True):
-                raise UserCodeError(
-                    f"{what} changes with t; the exact plant of a declaration with regimes "
-                    "integrates autonomous fields (make the time a state: dtau/dt = 1)"
-                )
+    return RegimeFunctions(fields, controls, c_fn, gradient, p, t_at)

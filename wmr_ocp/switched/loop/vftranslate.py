@@ -39,6 +39,16 @@ CHECK_SAMPLES = 4
 """Random states and controls it is compared at."""
 
 
+def check_model(ocp: SwitchedOCP):
+    """The declaration's model on the check grid (:data:`CHECK_INTERVALS` intervals), with
+    the mutable Param ``m.t_plant`` that stands for the plant's time."""
+    with quiet_pyomo():
+        m = build_model(ocp)
+        discretize(m, CHECK_INTERVALS, "backward_euler")  # z itself is the evaluation state
+        m.t_plant = pyo.Param(initialize=float(m.t.last()), mutable=True)
+    return m
+
+
 def translate_fields(ocp: SwitchedOCP) -> tuple[dict, dict, np.ndarray, int | None]:
     """The vector field of each mode as a CasADi function ``f(z, u, p)``.
 
@@ -54,63 +64,113 @@ def translate_fields(ocp: SwitchedOCP) -> tuple[dict, dict, np.ndarray, int | No
     UserCodeError
         For a field that changes with ``t`` but cannot be evaluated at any time.
     """
+    m = check_model(ocp)
+
+    def entry(k):
+        def at_param(z, u):
+            return vector_field_values(
+                ocp, m, k, m.t_plant, z, u, context=f"mode {k!r} with t a Pyomo Param"
+            )
+
+        # On the grid, the builder's own expressions are the reference.
+        return k, f"mode {k!r}", (lambda t, z, u: [m.f[k, s, t] for s in m.S]), at_param
+
+    functions, controls, p, t_at, _ = timed_functions(ocp, m, {k: entry(k) for k in m.K})
+    return functions, controls, p, t_at
+
+
+def timed_functions(ocp: SwitchedOCP, m, entries: dict, extra=None):
+    """CasADi functions ``f(z, u, p)`` of expressions that may read the time ``t``.
+
+    Parameters
+    ----------
+    ocp, m
+        The declaration and its :func:`check_model`.
+    entries
+        ``{label: (mode, what, at_time, at_param)}``: ``at_time(t, z, u)`` gives the
+        expressions at the grid's time ``t`` (a number), ``at_param(z, u)`` with ``t``
+        the Param ``m.t_plant``; ``z`` and ``u`` are dicts of the model's variables at
+        the grid's last time (``u``: the controls of ``mode``); ``what`` names the entry
+        in errors (``"mode 'a'"``).
+    extra
+        ``extra(z) -> {label: expressions}`` of the state alone (no time, no controls),
+        translated with the same Params (functions ``f(z, p)``).
+
+    Returns
+    -------
+    (functions, controls, p, t_at, extra_functions)
+        The Param's functions if they agree with the grid's at every point of it (the
+        time then in ``p[t_at]``, None if none reads it), else the last grid time's if
+        every entry is the same along the grid; ``controls[mode]`` the names of ``u``.
+
+    Raises
+    ------
+    UserCodeError
+        For an entry that changes along the grid and that the Param cannot stand for.
+    """
+    times = list(m.t)
+    t1 = times[-1]
+    controls = {k: [c for kk, c in m.KU if kk == k] for k in m.K}
+
+    def zu(k, t):
+        return {s: m.z[s, t] for s in m.S}, {c: m.u[k, c, t] for c in controls[k]}
+
+    by_param, param_error = {}, None
     with quiet_pyomo():
-        m = build_model(ocp)
-        discretize(m, CHECK_INTERVALS, "backward_euler")  # z itself is the evaluation state
-        times = list(m.t)
-        t1 = times[-1]
-        m.t_plant = pyo.Param(initialize=float(t1), mutable=True)
-        by_param, param_error = {}, None
-        for k in m.K:
+        for label, (k, _, _, at_param) in entries.items():
             try:
-                by_param[k] = vector_field_values(
-                    ocp,
-                    m,
-                    k,
-                    m.t_plant,
-                    {s: m.z[s, t1] for s in m.S},
-                    {c: m.u[k, c, t1] for kk, c in m.KU if kk == k},
-                    context=f"mode {k!r} with t a Pyomo Param",
-                )
+                by_param[label] = at_param(*zu(k, t1))
             except UserCodeError as exc:
                 param_error, by_param = exc, {}
                 break
-    controls = {k: [c for kk, c in m.KU if kk == k] for k in m.K}
+        at_times = {
+            (label, t): e[2](t, *zu(e[0], t)) for label, e in entries.items() for t in times
+        }
+        extras = extra({s: m.z[s, t1] for s in m.S}) if extra is not None else {}
     graph = ExprGraph()
-    parts = []  # (mode, time or None for the Param's, z ids, u ids, f ids)
-    for k in m.K:
-        for t in times:
-            z_ids = [graph.add(m.z[s, t]) for s in m.S]
-            u_ids = [graph.add(m.u[k, c, t]) for c in controls[k]]
-            parts.append((k, t, z_ids, u_ids, [graph.add(m.f[k, s, t]) for s in m.S]))
-        if k in by_param:
-            z_ids = [graph.add(m.z[s, t1]) for s in m.S]
-            u_ids = [graph.add(m.u[k, c, t1]) for c in controls[k]]
-            parts.append((k, None, z_ids, u_ids, [graph.add(e) for e in by_param[k]]))
+    parts = []  # (label, time or None for the Param's, z ids, u ids, value ids)
+    for label, (k, *_) in entries.items():
+        for t in [*times, None] if label in by_param else times:
+            z, u = zu(k, t1 if t is None else t)
+            values = by_param[label] if t is None else at_times[label, t]
+            parts.append(
+                (
+                    (label, t),
+                    [graph.add(v) for v in z.values()],
+                    [graph.add(v) for v in u.values()],
+                    [graph.add(e) for e in values],
+                )
+            )
+    for label, values in extras.items():
+        z = [graph.add(m.z[s, t1]) for s in m.S]
+        parts.append(((label, "extra"), z, [], [graph.add(e) for e in values]))
     x = ca.SX.sym("x", len(graph.variables))
     p = ca.SX.sym("p", len(graph.parameters))
-    values = graph.build(x, p, [i for part in parts for ids in part[2:] for i in ids])
+    values = graph.build(x, p, [i for part in parts for ids in part[1:] for i in ids])
     fns, at = {}, 0
-    for n, (k, t, z_ids, u_ids, f_ids) in enumerate(parts):
+    for n, (key, z_ids, u_ids, f_ids) in enumerate(parts):
         z = values[at : at + len(z_ids)]
         u = values[at + len(z_ids) : at + len(z_ids) + len(u_ids)] if u_ids else ca.SX(0, 1)
         at += len(z_ids) + len(u_ids)
-        # Named by number: CasADi takes only identifiers, and a mode's name is the user's.
-        fns[(k, t)] = ca.Function(f"f_{n}", [z, u, p], [values[at : at + len(f_ids)]])
+        out = values[at : at + len(f_ids)]
         at += len(f_ids)
+        # Named by number: CasADi takes only identifiers, and the labels are the user's.
+        args = [z, p] if key[1] == "extra" else [z, u, p]
+        fns[key] = ca.Function(f"f_{n}", args, [out])
     p_values = np.array([pyo.value(q) for q in graph.parameters], dtype=float)
     t_at = next((i for i, q in enumerate(graph.parameters) if q is m.t_plant), None)
+    extra_fns = {label: fns[label, "extra"] for label in extras}
     samples = _samples(ocp, m, controls)
     if by_param and all(
-        _agree(fns[(k, None)], fns[(k, t)], samples[k], p_values, t_at, t)
-        for k in m.K
+        _agree(fns[(label, None)], fns[(label, t)], samples[e[0]], p_values, t_at, t)
+        for label, e in entries.items()
         for t in times
     ):
-        return {k: fns[(k, None)] for k in m.K}, controls, p_values, t_at
-    for k in m.K:
-        if not all(_agree(fns[(k, t)], fns[(k, t1)], samples[k], p_values) for t in times):
-            raise _time_error(ocp, k, param_error)
-    return {k: fns[(k, t1)] for k in m.K}, controls, p_values, None
+        return {lab: fns[(lab, None)] for lab in entries}, controls, p_values, t_at, extra_fns
+    for label, (k, what, *_) in entries.items():
+        if not all(_agree(fns[(label, t)], fns[(label, t1)], samples[k], p_values) for t in times):
+            raise _time_error(what, param_error)
+    return {lab: fns[(lab, t1)] for lab in entries}, controls, p_values, None, extra_fns
 
 
 def _samples(ocp: SwitchedOCP, m, controls: dict) -> dict:
@@ -150,7 +210,7 @@ def _agree(f, g, samples, p, t_at=None, t=None) -> bool:
     return True
 
 
-def _time_error(ocp: SwitchedOCP, k: str, param_error: UserCodeError | None) -> UserCodeError:
+def _time_error(what: str, param_error: UserCodeError | None) -> UserCodeError:
     """The line that refuses a field that changes with t in a way a Param cannot take."""
     cause = param_error.__cause__ if param_error is not None else None
     if cause is not None:
@@ -164,7 +224,7 @@ def _time_error(ocp: SwitchedOCP, k: str, param_error: UserCodeError | None) -> 
             "Python, as pyo.value(t) and float(t) do)"
         )
     return UserCodeError(
-        f"SwitchedOCP.vector_field: mode {k!r} changes with t, and the closed-loop plant "
+        f"SwitchedOCP.vector_field: {what} changes with t, and the closed-loop plant "
         "cannot evaluate it at its own time: called with t a Pyomo Param (a parameter the "
         f"plant sets), {why}; write the dependence on t with Pyomo's functions (pyo.sin(t), "
         "pyo.Expr_if(t <= 1, a, b)), or make the time a state (dtau/dt = 1)"
