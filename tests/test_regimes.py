@@ -512,6 +512,28 @@ def test_a_switching_function_that_raises_names_the_file_function_and_line(tmp_p
     assert "ZeroDivisionError" in text and f"{path}:11" in text and "\n" not in text
 
 
+def test_a_studys_minlp_method_with_regimes_solves_at_the_sharpest_width(tmp_path):
+    """The study's ``minlp`` method and ``solve --integer`` share the setup: the same
+    Bonmin solve at the last width (at the first, eps = 0.1, J is 1.1305874)."""
+    from wmr_ocp.hilare.study.problem_jobs import minlp
+    from wmr_ocp.hilare.study.spec import RunSpec
+
+    path = ROOT / "examples" / "filippov_hold.py"
+    opts = {"time_limit": 30.0}
+    run = RunSpec(
+        "s", "hold", str(path), "bonmin_bb", "minlp", "bonmin", opts, 20, "midpoint", "hard",
+        False, 0,
+    )  # fmt: skip
+    res, _ = minlp(run)
+    cli = solve_problem(
+        load_problem(path), solver_config("bonmin", opts), tmp_path, N=20, integer=True,
+        plot=False,
+    )  # fmt: skip
+    assert res.success and cli["success"]
+    assert res.objective == pytest.approx(cli["objective"], abs=1e-7)
+    assert res.objective == pytest.approx(1.1306250, abs=1e-6)
+
+
 def test_plant_problem_must_match_the_controllers_declaration(tmp_path):
     pf = load_problem(_problem_file(tmp_path, "def plant_problem():\n    return decl(a=2.0)\n"))
     assert pf.plant_declaration().regimes is not None  # only a parameter differs

@@ -20,7 +20,7 @@ from wmr_ocp.switched.files.problemfile import build_problem, load_problem
 from wmr_ocp.switched.model.discretize import set_mode_domain
 from wmr_ocp.switched.results.solution import Solution
 from wmr_ocp.switched.solving import parse_start, solve
-from wmr_ocp.switched.solving.continuation import solve_formulation
+from wmr_ocp.switched.solving.continuation import set_minlp_domain, solve_formulation
 from wmr_ocp.switched.solving.resolve import round_and_resolve, unfix_modes
 
 
@@ -83,7 +83,7 @@ def minlp(run) -> tuple:
             "reference_time_s": time.perf_counter() - t0,
             **out.columns(),
         }
-    set_mode_domain(m, "minlp")
+    set_minlp_domain(m)  # with regimes: at the sharpest width, as the command line
     cfg = solver_config(run.solver, run.options, warm_start=warm, local_files=False)
     res = cfg.backend().solve(m)
     if math.isfinite(res.objective):

@@ -30,7 +30,7 @@ from wmr_ocp.outdir import Figures, write_csv, write_text
 from wmr_ocp.switched.backends import BOUND_KIND, SolverConfig, SolveResult
 from wmr_ocp.switched.files.problemfile import ProblemFile, build_problem
 from wmr_ocp.switched.loop import FilippovPlant, VectorFieldPlant, run_closed_loop
-from wmr_ocp.switched.model import discretization, set_mode_domain, target_error
+from wmr_ocp.switched.model import discretization, target_error
 from wmr_ocp.switched.results import Solution, plot_solution, save_figure
 from wmr_ocp.switched.results.plots import mark_events
 from wmr_ocp.switched.results.regimes import regimes_summary
@@ -40,7 +40,7 @@ from wmr_ocp.switched.solving import (
     StartStrategy,
     solve,
 )
-from wmr_ocp.switched.solving.continuation import eps_widths, has_regimes
+from wmr_ocp.switched.solving.continuation import eps_widths, has_regimes, set_minlp_domain
 from wmr_ocp.switched.solving.schedules import switched_schedule
 
 
@@ -48,9 +48,7 @@ def solve_minlp(m, cfg: SolverConfig) -> dict:
     """Solve a model as the mixed-integer problem (alpha in {0, 1}); the summary's part
     that says so: the mode domain and what the solver's bound is worth. A model with
     regimes is solved once, at the last width of its eps schedule."""
-    set_mode_domain(m, "minlp")
-    if has_regimes(m):  # one solve: at the sharpest width, with no continuation
-        m.eps.set_value(eps_widths(m)[-1])
+    set_minlp_domain(m)
     res = cfg.backend().solve(m)
     return {
         "result": res,

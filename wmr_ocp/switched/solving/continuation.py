@@ -14,7 +14,7 @@ import pyomo.environ as pyo
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.backends.protocol import Backend
 from wmr_ocp.switched.backends.result import SolveResult
-from wmr_ocp.switched.model import set_formulation
+from wmr_ocp.switched.model import set_formulation, set_mode_domain
 
 DEFAULT_PENALTY_WEIGHTS: tuple[float, ...] = (1.0, 10.0, 100.0, 1000.0, 10000.0)
 """The penalty weights ``c4`` of the continuation (26)-(27), one solve each, in order."""
@@ -101,3 +101,12 @@ def eps_widths(m: pyo.Block, eps_schedule: Sequence[float] | None = None) -> lis
     if not widths or not ok or any(b >= a for a, b in itertools.pairwise(widths)):
         raise WmrOcpError(f"the eps schedule must be decreasing numbers > 0, got {widths!r}")
     return [float(e) for e in widths]
+
+
+def set_minlp_domain(m: pyo.Block) -> None:
+    """Make the mode weights binary for one mixed-integer solve; a model with regimes is
+    then set at the last (sharpest) width of its eps schedule, since a branch and bound
+    runs no continuation (the command line and a study's ``minlp`` method both)."""
+    set_mode_domain(m, "minlp")
+    if has_regimes(m):
+        m.eps.set_value(eps_widths(m)[-1])
