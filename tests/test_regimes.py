@@ -423,6 +423,32 @@ def test_run_uses_the_exact_plant_with_the_files_mismatch(tmp_path):
     assert header.startswith("t,x,mode,regime,")
 
 
+def test_switching_to_complementarity_takes_its_own_default_relaxations():
+    """filippov_crossing's eps (down to 3e-3) is a smoothing schedule: as complementarity
+    relaxations it would leave J 3.7 % below J*. Without eps, the other formulation's
+    default; with eps, the one given; and loose complementarity schedules are warned."""
+    from wmr_ocp.switched.model.regimes import (
+        DEFAULT_COMPLEMENTARITY_EPS,
+        DEFAULT_EPS,
+        changed_regimes,
+        loose_schedule_warning,
+    )
+
+    reg = load_problem(ROOT / "examples" / "filippov_crossing.py").declaration().regimes
+    assert reg.eps[-1] == 3e-3
+    cc = changed_regimes(reg, {"formulation": "complementarity"})
+    assert cc.formulation == "complementarity" and cc.eps == DEFAULT_COMPLEMENTARITY_EPS
+    assert changed_regimes(cc, {"formulation": "smoothing"}).eps == DEFAULT_EPS
+    given = changed_regimes(reg, {"formulation": "complementarity", "eps": (0.1, 1e-6)})
+    assert given.eps == (0.1, 1e-6)
+    assert changed_regimes(reg, {"formulation": "smoothing"}).eps == reg.eps  # its own
+    assert loose_schedule_warning("complementarity", DEFAULT_COMPLEMENTARITY_EPS) is None
+    assert loose_schedule_warning("smoothing", reg.eps) is None
+    assert "stops at eps = 0.003" in loose_schedule_warning("complementarity", reg.eps)
+    declared = Regimes(reg.functions, reg.switching, reg.signs, formulation="complementarity")
+    assert declared.eps == DEFAULT_COMPLEMENTARITY_EPS  # a declaration's default too
+
+
 # -- the command line -----------------------------------------------------------------------
 def test_the_command_line_chooses_the_regime_formulation_and_its_widths(tmp_path, capsys):
     from wmr_ocp.cli import main
@@ -433,7 +459,11 @@ def test_the_command_line_chooses_the_regime_formulation_and_its_widths(tmp_path
     assert code == 0
     reg = json.loads((out / "summary.json").read_text())["regimes"]
     assert reg["formulation"] == "complementarity" and reg["eps_schedule"] == [0.1, 1e-4]
-    assert "regimes (complementarity, eps 0.1 to 0.0001): slide at" in capsys.readouterr().out
+    said = capsys.readouterr()
+    assert "regimes (complementarity, eps 0.1 to 0.0001): slide at" in said.out
+    # a relaxation left at 1e-4 is loose: said in the summary and on stderr
+    assert "stops at eps = 0.0001" in reg["warning"]
+    assert "warning: the complementarity relaxation stops at eps = 0.0001" in said.err
     for bad, said in [
         (["--eps", "0.1,1"], "--eps must be decreasing numbers > 0"),
         (["--eps", "a"], "--eps must be comma-separated numbers"),

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 from wmr_ocp.errors import WmrOcpError
@@ -73,6 +74,8 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
             said += f"; switching times optimized: {_num(r['sto_objective'])}"
     if "regimes" in s:
         said += "; " + _regimes_text(s["regimes"])
+        if "warning" in s["regimes"]:
+            print(f"wmr-ocp: warning: {s['regimes']['warning']}", file=sys.stderr, flush=True)
     print(f"{said}; wrote {out}/")
     return 0 if s["success"] else 1
 

@@ -50,6 +50,7 @@ from wmr_ocp.errors import ConfigError, UserCodeError, WmrOcpError
 from wmr_ocp.limits import intervals_problem
 from wmr_ocp.switched.model import SwitchedOCP, build_model
 from wmr_ocp.switched.model.discretize import SCHEMES, discretize, initialize_linear
+from wmr_ocp.switched.model.regimes import changed_regimes
 from wmr_ocp.switched.model.usercode import (
     call,
     defined_at,
@@ -170,7 +171,7 @@ class ProblemFile:
             if ocp.regimes is None:
                 raise WmrOcpError(f"{self.path}: the declaration has no regimes to change")
             with self.in_file():  # checked again, as declared
-                ocp = dataclasses.replace(ocp, regimes=dataclasses.replace(ocp.regimes, **regimes))
+                ocp = dataclasses.replace(ocp, regimes=changed_regimes(ocp.regimes, regimes))
         N = self.N if N is None else N
         with self.in_file(), quiet_pyomo():
             m = build_model(ocp)

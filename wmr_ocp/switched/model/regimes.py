@@ -21,6 +21,7 @@ relaxed complementarity conditions instead, ``eps`` the relaxation.
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import itertools
 import math
@@ -49,6 +50,15 @@ which is Filippov's convex combination."""
 DEFAULT_EPS: tuple[float, ...] = (1e-1, 1e-2, 1e-3)
 """The default smoothing widths, one solve each, in order."""
 
+DEFAULT_COMPLEMENTARITY_EPS: tuple[float, ...] = (1e-1, 1e-2, 1e-3, 1e-4, 1e-6)
+"""The default relaxations of the complementarity formulation: driven much further
+than a smoothing width, since a relaxation left at ``eps`` lets the step sit anywhere in
+[0, 1] a little off the surface, a blended field that lowers the cost."""
+
+COMPLEMENTARITY_LOOSE = 1e-5
+"""A complementarity schedule that stops above this relaxation is warned about: its
+solution may still use the blended field off the surface (``J`` below the optimum)."""
+
 
 @dataclass(frozen=True)
 class Regimes:
@@ -64,7 +74,9 @@ class Regimes:
         ``{regime: (s_1, ..., s_m)}`` with ``s_j`` in ``{+1, -1, 0}`` (0: either sign);
         every sign vector of ``{-1, +1}^m`` is in exactly one regime.
     eps : tuple of float
-        The smoothing widths of the continuation, decreasing, each > 0.
+        The smoothing widths of the continuation, decreasing, each > 0; by default
+        :data:`DEFAULT_EPS` for ``smoothing`` and :data:`DEFAULT_COMPLEMENTARITY_EPS`
+        for ``complementarity``.
     formulation : {"smoothing", "complementarity"}
         How the NLP treats the selection (:data:`FORMULATIONS`); for
         ``complementarity`` the widths ``eps`` are the relaxations of the complementarity
@@ -80,8 +92,13 @@ class Regimes:
     functions: tuple[str, ...]
     switching: SwitchingFunctions
     signs: dict[str, tuple[int, ...]]
-    eps: tuple[float, ...] = DEFAULT_EPS
+    eps: tuple[float, ...] | None = None
     formulation: str = "smoothing"
+
+    def __post_init__(self) -> None:
+        if self.eps is None:  # the formulation's own default schedule
+            default = DEFAULT_COMPLEMENTARITY_EPS if self.formulation == "complementarity" else None
+            object.__setattr__(self, "eps", default or DEFAULT_EPS)
 
 
 def _error(name: str, message: str) -> WmrOcpError:
@@ -159,6 +176,34 @@ def check_regimes(reg, vector_field, states=()) -> None:
             "SwitchedOCP.vector_field: with regimes it must take the regime as a sixth "
             "argument, f(m, mode, t, z, u, regime) -> [...]"
         )
+
+
+def changed_regimes(reg: Regimes, changes: dict) -> Regimes:
+    """The declaration's regimes with some fields changed (``formulation``, ``eps``).
+
+    A declaration's ``eps`` is meant for its own formulation: changing the formulation
+    without giving ``eps`` runs the other formulation's default schedule
+    (:data:`DEFAULT_EPS`, :data:`DEFAULT_COMPLEMENTARITY_EPS`), not widths tuned for the
+    other (a smoothing width of 3e-3 left as a complementarity relaxation lowers J below
+    the optimum).
+    """
+    changes = dict(changes)
+    new = changes.get("formulation", reg.formulation)
+    if "eps" not in changes and new != reg.formulation:
+        changes["eps"] = DEFAULT_COMPLEMENTARITY_EPS if new == "complementarity" else DEFAULT_EPS
+    return dataclasses.replace(reg, **changes)
+
+
+def loose_schedule_warning(formulation: str, widths) -> str | None:
+    """The warning for a complementarity schedule that stops above
+    :data:`COMPLEMENTARITY_LOOSE` (None: nothing to say)."""
+    if formulation != "complementarity" or not widths or widths[-1] <= COMPLEMENTARITY_LOOSE:
+        return None
+    return (
+        f"the complementarity relaxation stops at eps = {widths[-1]:g}: the steps may "
+        "still blend the regimes off the surface, so J can be below the optimum; drive "
+        f"eps to {COMPLEMENTARITY_LOOSE:g} or below (--eps ...,1e-6)"
+    )
 
 
 def _holds(signs, full) -> bool:

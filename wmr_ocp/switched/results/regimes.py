@@ -22,7 +22,7 @@ import pyomo.environ as pyo
 from pyomo.core.expr.calculus.derivatives import Modes, differentiate
 
 from wmr_ocp.switched.model.discretize import discretization
-from wmr_ocp.switched.model.regimes import regime_of
+from wmr_ocp.switched.model.regimes import loose_schedule_warning, regime_of
 from wmr_ocp.switched.model.usercode import vector_field_values
 
 SURFACE_WIDTHS = 10.0
@@ -161,7 +161,9 @@ def regimes_summary(m: pyo.Block, eps_schedule, switch_times=None) -> dict:
         ``formulation``, ``eps_schedule``, ``eps`` (the last width), ``functions``,
         ``signs``, ``switches`` (:func:`regime_switches`) and, with ``switch_times``,
         ``published_switch_times`` and ``switch_time_error`` (the largest distance of
-        a published time to its switch, in order; None if the counts differ).
+        a published time to its switch, in order; None if the counts differ), and
+        ``warning`` for a complementarity schedule that stops loose
+        (:func:`~wmr_ocp.switched.model.regimes.loose_schedule_warning`).
     """
     reg = m.ocp.regimes
     switches = regime_switches(m)
@@ -173,6 +175,8 @@ def regimes_summary(m: pyo.Block, eps_schedule, switch_times=None) -> dict:
         "signs": {r: list(s) for r, s in reg.signs.items()},
         "switches": switches,
     }
+    if warning := loose_schedule_warning(reg.formulation, out["eps_schedule"]):
+        out["warning"] = warning
     if switch_times is not None:
         found = [s["t"] for s in switches]
         out["published_switch_times"] = list(switch_times)
