@@ -78,6 +78,16 @@ def run(pf: ProblemFile, backend=None) -> dict:
     }
 
 
+def regimes_line(r: dict) -> str:
+    """The line of a problem with regimes: its switches and their distance to the
+    published times ("n/a" when the counts differ: no distance to give)."""
+    err = r["switch_time_error"]
+    return (
+        f"{'':44s} autonomous regimes: {r['regime_switches']} switches, switch-time "
+        f"error {'n/a' if err is None else f'{err:.2g}'}"
+    )
+
+
 def main(argv: list[str]) -> int:
     paths = [p for p in example_paths() if not argv or p.stem in argv]
     print(
@@ -92,10 +102,7 @@ def main(argv: list[str]) -> int:
             f" {r['relaxed_s'] + r['switched_s']:5.2f}s"
         )
         if r["regime_switches"] is not None:
-            print(
-                f"{'':44s} autonomous regimes: {r['regime_switches']} switches, switch-time "
-                f"error {r['switch_time_error']:.2g}"
-            )
+            print(regimes_line(r))
         if r["published_integer"] is not None:
             print(f"{'':44s} published integer value: {r['published_integer']:.7g}")
     return 0

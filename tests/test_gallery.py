@@ -64,3 +64,12 @@ def test_relaxed_value_matches_the_published_one_and_rounding_is_feasible(path):
 def pf_step(pf) -> float:
     """One interval of a problem file's grid."""
     return pf.declaration().T / pf.N
+
+
+def test_the_gallerys_regimes_line_says_n_a_without_a_switch_time_error():
+    """switch_time_error is None when the switch counts differ from the published ones."""
+    line = gallery.regimes_line({"regime_switches": 3, "switch_time_error": None})
+    assert line.endswith("3 switches, switch-time error n/a")
+    assert gallery.regimes_line({"regime_switches": 1, "switch_time_error": 2.5e-3}).endswith(
+        "error 0.0025"
+    )

@@ -371,6 +371,38 @@ def test_sliding_onto_the_intersection_of_two_surfaces_is_refused():
         plant.apply([("a", 0.0, 3.0, {})])
 
 
+def test_a_zeno_motion_ends_in_an_error_that_counts_what_it_counts(monkeypatch):
+    """dx/dt = v, dv/dt = -2 sign(x) - sign(v): a twisting motion whose crossings
+    accumulate in finite time. The limit counts the events (segments) of a piece, and
+    the message says how many of them changed the regime."""
+    import wmr_ocp.switched.loop.filippov as filippov
+
+    monkeypatch.setattr(filippov, "MAX_EVENTS", 40)
+    signs = {"pp": (1, 1), "pn": (1, -1), "np": (-1, 1), "nn": (-1, -1)}
+
+    def vf(m, k, t, z, u, r):
+        return [z["y"], -2.0 * (1 if r[0] == "p" else -1) - (1 if r[1] == "p" else -1)]
+
+    ocp = SwitchedOCP(
+        states=("x", "y"),
+        modes=(Mode("a"),),
+        vector_field=vf,
+        running_cost=lambda m, k, t, z, u: 0.0,
+        z0=(1.0, 0.5),
+        T=10.0,
+        regimes=Regimes(("cx", "cv"), lambda m, z: [z["x"], z["y"]], signs),
+    )
+    plant = FilippovPlant(ocp)
+    with pytest.raises(WmrOcpError) as info:
+        plant.apply([("a", 0.0, 10.0, {})])
+    n = len(plant.events)
+    assert 0 < n <= 40
+    assert f"more than 40 events ({n} of them regime changes) in the piece of mode 'a'" in str(
+        info.value
+    )
+    assert "Zeno" in str(info.value)
+
+
 def test_the_plant_evaluates_a_field_that_reads_t_at_its_own_time():
     """dx/dt = -(1 + 0.5 sin(pi t)) sign(x) from x = 1 over T = 2: the same factor at
     t = 0 and t = T, so only the interior of the horizon tells it from an autonomous

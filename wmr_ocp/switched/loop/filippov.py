@@ -57,8 +57,9 @@ or a sliding projection on the wrong sign, before the segment counts as having s
 over an event: the integration's error, not a crossing."""
 
 MAX_EVENTS = 10_000
-"""Most events in one piece: more is a Zeno motion (or a chattering the plant cannot
-resolve), which ends in an error rather than a run that does not end."""
+"""Most integration segments in one piece (each ends at an event, whether it changes the
+regime or not): more is a Zeno motion (or a chattering the plant cannot resolve), which
+ends in an error rather than a run that does not end."""
 
 
 @dataclass(frozen=True)
@@ -201,7 +202,7 @@ class FilippovPlant:
         WmrOcpError
             For a piece that is not ``(mode, t0, t1, controls)`` with a known mode and
             ``t0 < t1`` starting where the plant is; for more than :data:`MAX_EVENTS`
-            events in a piece, or a failed integration.
+            events (integration segments) in a piece, or a failed integration.
         """
         for piece in pieces:
             if not (isinstance(piece, tuple | list) and len(piece) == 4):
@@ -221,6 +222,7 @@ class FilippovPlant:
 
     def _run(self, mode: str, t1: float, u: np.ndarray) -> None:
         guard = interrupts.solver_call().__enter__()
+        logged = len(self.events)
         for _ in range(MAX_EVENTS):
             if self._pending:
                 self._decide(mode, u, self.t, None)
@@ -229,8 +231,9 @@ class FilippovPlant:
             guard.check()
             self._segment(mode, t1, u)
         raise WmrOcpError(
-            f"more than {MAX_EVENTS} regime events before t = {t1:g} in mode {mode!r} "
-            f"(last at t = {self.t:.9g}): a Zeno motion the plant cannot follow"
+            f"more than {MAX_EVENTS} events ({len(self.events) - logged} of them regime "
+            f"changes) in the piece of mode {mode!r} before t = {t1:g}, the last at "
+            f"t = {self.t:.9g}: a Zeno motion the plant cannot follow"
         )
 
     def _rhs(self, mode: str, u: np.ndarray):
