@@ -455,6 +455,19 @@ def test_run_uses_the_exact_plant_with_the_files_mismatch(tmp_path):
     assert header.startswith("t,x,mode,regime,")
 
 
+def test_switch_times_with_regimes_is_refused_before_any_solve(tmp_path, capsys):
+    from wmr_ocp.cli import main
+
+    out = tmp_path / "st"
+    code = main(["solve", str(SLIDING), "--switch-times", "--no-plot", "--out", str(out)])
+    assert code == 2
+    assert "a declaration with regimes switches on its own" in capsys.readouterr().err
+    assert not out.exists()  # no relaxed solve, no stray solution.csv
+    with pytest.raises(WmrOcpError, match="drop --switch-times"):  # the API too
+        solve_problem(load_problem(SLIDING), solver_config("ipopt"), out, switch_times=True)
+    assert not out.exists()
+
+
 def test_switching_to_complementarity_takes_its_own_default_relaxations():
     """filippov_crossing's eps (down to 3e-3) is a smoothing schedule: as complementarity
     relaxations it would leave J 3.7 % below J*. Without eps, the other formulation's

@@ -20,6 +20,7 @@ from wmr_ocp.hilare.cli_args import (
 )
 from wmr_ocp.outdir import output_folder
 from wmr_ocp.switched.files.problemfile import load_problem
+from wmr_ocp.switched.solving.switching import check_switch_times
 
 
 def _num(x) -> str:
@@ -35,6 +36,8 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
             f"{args.scenario}: --regimes and --eps are for a declaration with regimes "
             "(SwitchedOCP.regimes); this one has none"
         )
+    if args.switch_times:  # before any output: it would fail after the relaxed solve
+        check_switch_times(pf.declaration())
     cfg = solver_for(args)
     out = out_dir_flag(args.out, f"out/{Path(args.scenario).stem}-solve")
     workers = args.workers or (min(2, os.cpu_count() or 1) if strategy.starts > 1 else 1)

@@ -42,6 +42,7 @@ from wmr_ocp.switched.solving import (
 )
 from wmr_ocp.switched.solving.continuation import eps_widths, has_regimes, set_minlp_domain
 from wmr_ocp.switched.solving.schedules import switched_schedule
+from wmr_ocp.switched.solving.switching import check_switch_times
 
 
 def solve_minlp(m, cfg: SolverConfig) -> dict:
@@ -127,6 +128,8 @@ def solve_problem(
     dict
         The summary (as written).
     """
+    if switch_times:
+        check_switch_times(pf.declaration())
     m = pf.build(N, scheme, regimes=regimes)
     disc = discretization(m)
     res, stages, part = solve_model(

@@ -165,6 +165,22 @@ class STOResult:
         return max(0, len(self.active_stages()[0]) - 1)
 
 
+def check_switch_times(ocp) -> None:
+    """Refuse switching-time optimization of a declaration with regimes (checked before
+    any solve: ``solve --switch-times`` would otherwise fail after the relaxed one).
+
+    Raises
+    ------
+    WmrOcpError
+        For a declaration with regimes.
+    """
+    if getattr(ocp, "regimes", None) is not None:
+        raise WmrOcpError(
+            "switching-time optimization optimizes the times of controlled switches; a "
+            "declaration with regimes switches on its own (drop --switch-times)"
+        )
+
+
 def optimize_switching_times(
     ocp: SwitchedOCP,
     sequence: Sequence,
@@ -207,11 +223,7 @@ def optimize_switching_times(
     -------
     STOResult
     """
-    if getattr(ocp, "regimes", None) is not None:
-        raise WmrOcpError(
-            "switching-time optimization optimizes the times of controlled switches; a "
-            "declaration with regimes switches on its own (drop --switch-times)"
-        )
+    check_switch_times(ocp)
     t0 = time.perf_counter()
     m = build_sto_model(ocp, sequence, durations, intervals, min_duration, max_step)
     initialize_sto(m, start)
