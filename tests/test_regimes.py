@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pyomo.environ as pyo
@@ -401,6 +402,25 @@ def test_a_zeno_motion_ends_in_an_error_that_counts_what_it_counts(monkeypatch):
         info.value
     )
     assert "Zeno" in str(info.value)
+
+
+def test_the_plants_pieces_and_integration_are_checked_as_without_regimes():
+    """The exact plant shares the plant's checks of a piece (numbers t0 and t1, a known
+    mode, the samples it would log) and its guard of the integration (a blow-up ends in
+    a line that says so)."""
+
+    def vf(m, k, t, z, u, r):
+        return [z["x"] ** 2, 0.0]  # x = 1 / (1 - t): a blow-up at t = 1
+
+    ocp = _plant_ocp(vf, lambda m, z: [z["x"] + 10.0], (1.0, 0.0), 2.0)
+    for piece, said in [
+        (("a", "0", 1.0, {}), "with numbers t0 and t1"),
+        (("b", 0.0, 1.0, {}), "unknown mode 'b'; modes: a"),
+        (("a", 0.0, 1e12, {}), "samples, above the limit"),
+        (("a", 0.0, 2.0, {}), "grows without bound there (a blow-up in finite time)"),
+    ]:
+        with pytest.raises(WmrOcpError, match=re.escape(said)):
+            FilippovPlant(ocp).apply([piece])
 
 
 def test_the_plant_evaluates_a_field_that_reads_t_at_its_own_time():

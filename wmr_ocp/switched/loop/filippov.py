@@ -33,10 +33,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from wmr_ocp import interrupts
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.limits import samples_problem
-from wmr_ocp.switched.loop.plants import SAMPLES_PER_HORIZON
+from wmr_ocp.switched.loop.plants import SAMPLES_PER_HORIZON, PieceGuard, check_piece
 from wmr_ocp.switched.loop.regimetranslate import translate_regimes
 from wmr_ocp.switched.model.declaration import SwitchedOCP
 from wmr_ocp.switched.model.regimes import regime_of
@@ -200,36 +199,28 @@ class FilippovPlant:
         Raises
         ------
         WmrOcpError
-            For a piece that is not ``(mode, t0, t1, controls)`` with a known mode and
-            ``t0 < t1`` starting where the plant is; for more than :data:`MAX_EVENTS`
+            For a piece that is not ``(mode, t0, t1, controls)`` with a known mode,
+            numbers ``t0 < t1`` starting where the plant is, and a dict of controls
+            (:func:`~wmr_ocp.switched.loop.plants.check_piece`); for more than :data:`MAX_EVENTS`
             events (integration segments) in a piece, or a failed integration.
         """
         for piece in pieces:
-            if not (isinstance(piece, tuple | list) and len(piece) == 4):
-                raise WmrOcpError(
-                    f"a piece must be (mode, t0, t1, {{control: value}}), got {piece!r}"
-                )
-            mode, t0, t1, controls = piece
-            if mode not in self.modes or not isinstance(controls, dict):
-                raise WmrOcpError(
-                    f"a piece must be (mode, t0, t1, {{control: value}}) with a mode of "
-                    f"{', '.join(self.modes)}, got {piece!r}"
-                )
-            if not t1 > t0 or abs(t0 - self.t) > 1e-9 * (t1 - t0):
-                raise WmrOcpError(f"piece [{t0}, {t1}] does not start at the plant's t = {self.t}")
+            mode, _, t1, controls = check_piece(piece, self.modes, self.t, self.sample_dt)
             u = np.array([controls.get(c, 0.0) for c in self.fns.controls[mode]], dtype=float)
-            self._run(mode, float(t1), u)
+            self._run(mode, t1, u)
 
     def _run(self, mode: str, t1: float, u: np.ndarray) -> None:
-        guard = interrupts.solver_call().__enter__()
+        # One budget of evaluations for the piece's segments, a clear line where the
+        # state overflows, and the interrupt read (as the plant without regimes).
+        guard = PieceGuard(None, mode, self.t, t1)
         logged = len(self.events)
         for _ in range(MAX_EVENTS):
             if self._pending:
                 self._decide(mode, u, self.t, None)
             if self.t >= t1:
                 return
-            guard.check()
-            self._segment(mode, t1, u)
+            guard.interrupt.check()
+            self._segment(mode, t1, u, guard)
         raise WmrOcpError(
             f"more than {MAX_EVENTS} events ({len(self.events) - logged} of them regime "
             f"changes) in the piece of mode {mode!r} before t = {t1:g}, the last at "
@@ -292,7 +283,7 @@ class FilippovPlant:
                 events.append(((which, s.j), ev))
         return events
 
-    def _segment(self, mode: str, t1: float, u: np.ndarray) -> None:
+    def _segment(self, mode: str, t1: float, u: np.ndarray, guard: PieceGuard) -> None:
         t0 = self.t
         armed = self._armed
         n = max(1, int(np.ceil((t1 - t0) / self.sample_dt)))
@@ -301,9 +292,10 @@ class FilippovPlant:
         for _ in range(RETRIES + 1):
             self._armed = armed
             events = self._events(mode, u, t0)
+            guard.rhs = self._rhs(mode, u)
             with np.errstate(over="ignore", invalid="ignore"):
                 sol = solve_ivp(
-                    self._rhs(mode, u),
+                    guard,
                     (t0, t1),
                     self.z,
                     t_eval=grid,
@@ -314,9 +306,7 @@ class FilippovPlant:
                     dense_output=False,
                 )
             if sol.status == -1:
-                raise WmrOcpError(
-                    f"integration of mode {mode} on [{t0}, {t1}] failed: {sol.message}"
-                )
+                raise guard.failure(sol.message)
             hit = None
             if sol.status == 1:
                 for (kind, j), te, ye in zip(

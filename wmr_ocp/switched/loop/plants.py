@@ -144,31 +144,13 @@ class VectorFieldPlant:
             numbers ``t0 < t1`` starting where the plant is, and a dict of controls.
         """
         for piece in pieces:
-            if not (isinstance(piece, tuple | list) and len(piece) == 4):
-                raise WmrOcpError(
-                    f"a piece must be (mode, t0, t1, {{control: value}}), got {piece!r}"
-                )
-            mode, t0, t1, controls = piece
-            if not isinstance(controls, dict) or not all(
-                isinstance(x, int | float) for x in (t0, t1)
-            ):
-                raise WmrOcpError(
-                    f"a piece must be (mode, t0, t1, {{control: value}}) with numbers t0 "
-                    f"and t1, got {piece!r}"
-                )
-            if mode not in self._f:
-                raise WmrOcpError(f"unknown mode {mode!r}; modes: {', '.join(self.modes)}")
-            # The loop's pieces end on the exact grid, so a piece starts where the last
-            # ended; the tolerance is relative to the piece (horizons of any scale).
-            if not t1 > t0 or abs(t0 - self.t) > 1e-9 * (t1 - t0):
-                raise WmrOcpError(f"piece [{t0}, {t1}] does not start at the plant's t = {self.t}")
+            mode, t0, t1, controls = check_piece(piece, self.modes, self.t, self.sample_dt)
             u = np.array([controls.get(c, 0.0) for c in self._controls[mode]], dtype=float)
-            if problem := samples_problem(t1 - t0, self.sample_dt):
-                raise WmrOcpError(f"piece [{t0}, {t1}] of mode {mode}: {problem}")
             n = max(1, int(np.ceil((t1 - t0) / self.sample_dt)))
             grid = np.linspace(t0, t1, n + 1)
-            # An overflow ends in a clear line (_Guard), not in numpy's warnings.
-            rhs = _Guard(self, mode, u, t0, t1)
+            f = self._f[mode]
+            # An overflow ends in a clear line (PieceGuard), not in numpy's warnings.
+            rhs = PieceGuard(lambda t, y, f=f, u=u: f(y, u, self._params(t)), mode, t0, t1)
             with np.errstate(over="ignore", invalid="ignore"):
                 sol = solve_ivp(
                     rhs,
@@ -179,14 +161,7 @@ class VectorFieldPlant:
                     atol=self.atol,
                 )
             if not sol.success:
-                why = sol.message
-                if rhs.nonfinite is not None:
-                    why = (
-                        f"the state or the vector field is no longer finite from t = "
-                        f"{rhs.nonfinite:g} (an overflow, or a field that is not defined "
-                        f"there, such as the sqrt of a negative number); {why}"
-                    )
-                raise WmrOcpError(f"integration of mode {mode} on [{t0}, {t1}] failed: {why}")
+                raise rhs.failure(sol.message)
             self._t += sol.t[1:].tolist()
             self._z += [y for y in sol.y.T[1:]]
             self._mode += [mode] * (len(sol.t) - 1)
@@ -208,17 +183,63 @@ that needs more is one whose state overflows slowly, or a horizon far longer tha
 dynamics' time scale (T = 1e9 of an oscillator of period 1)."""
 
 
-class _Guard:
-    """The right-hand side of one piece. It stops an integration that would not end
-    (adaptive steps can creep for hours), notes where the state or the field stopped
-    being finite (the integration then fails: a step is never accepted with them; a
-    trial step may still recover), and reads an interrupt."""
+def check_piece(piece, modes, t: float, sample_dt: float) -> tuple:
+    """A piece ``(mode, t0, t1, {control: value})`` of a plant's schedule, checked.
 
-    def __init__(self, plant: VectorFieldPlant, mode: str, u: np.ndarray, t0, t1) -> None:
-        self.plant, self.mode, self.u, self.t0, self.t1 = plant, mode, u, t0, t1
-        self.f = plant._f[mode]
+    Parameters
+    ----------
+    piece
+        The piece as given.
+    modes
+        The plant's modes.
+    t
+        The plant's time, where the piece must start.
+    sample_dt
+        The plant's spacing of samples (the piece must not log too many).
+
+    Returns
+    -------
+    (mode, t0, t1, controls)
+        With ``t0`` and ``t1`` as floats.
+
+    Raises
+    ------
+    WmrOcpError
+        For a piece that is not ``(mode, t0, t1, controls)`` with a known mode, numbers
+        ``t0 < t1`` starting where the plant is, and a dict of controls.
+    """
+    if not (isinstance(piece, tuple | list) and len(piece) == 4):
+        raise WmrOcpError(f"a piece must be (mode, t0, t1, {{control: value}}), got {piece!r}")
+    mode, t0, t1, controls = piece
+    if not isinstance(controls, dict) or not all(isinstance(x, int | float) for x in (t0, t1)):
+        raise WmrOcpError(
+            f"a piece must be (mode, t0, t1, {{control: value}}) with numbers t0 "
+            f"and t1, got {piece!r}"
+        )
+    if mode not in modes:
+        raise WmrOcpError(f"unknown mode {mode!r}; modes: {', '.join(modes)}")
+    # The loop's pieces end on the exact grid, so a piece starts where the last
+    # ended; the tolerance is relative to the piece (horizons of any scale).
+    if not t1 > t0 or abs(t0 - t) > 1e-9 * (t1 - t0):
+        raise WmrOcpError(f"piece [{t0}, {t1}] does not start at the plant's t = {t}")
+    if problem := samples_problem(t1 - t0, sample_dt):
+        raise WmrOcpError(f"piece [{t0}, {t1}] of mode {mode}: {problem}")
+    return mode, float(t0), float(t1), controls
+
+
+class PieceGuard:
+    """The right-hand side ``rhs(t, y)`` of one piece of mode ``mode`` on [t0, t1]. It
+    stops an integration that would not end (adaptive steps can creep for hours), notes
+    where the state or the field stopped being finite (the integration then fails: a
+    step is never accepted with them; a trial step may still recover), and reads an
+    interrupt. ``rhs`` may be replaced between the segments of a piece (the exact plant
+    of regimes), which share the budget of :data:`MAX_EVALUATIONS`."""
+
+    def __init__(self, rhs, mode: str, t0, t1) -> None:
+        self.rhs, self.mode, self.t0, self.t1 = rhs, mode, t0, t1
         self.left = MAX_EVALUATIONS
         self.nonfinite: float | None = None
+        self.last: tuple[float, float] | None = None  # (t, largest |z|) of the last call
         # CasADi runs Python's signal handlers inside its calls and drops the
         # KeyboardInterrupt they raise: the interrupt is read from the record instead.
         self.interrupt = interrupts.solver_call().__enter__()
@@ -232,8 +253,32 @@ class _Guard:
                 "piece is far longer than the dynamics' time scale, or its state overflows "
                 "slowly; rescale time"
             )
-        dz = np.asarray(self.f(y, self.u, self.plant._params(t)), dtype=float).ravel()
+        self.last = (t, float(np.max(np.abs(y), initial=0.0)))
+        dz = np.asarray(self.rhs(t, y), dtype=float).ravel()
         if self.nonfinite is None and not (np.isfinite(y).all() and np.isfinite(dz).all()):
             self.nonfinite = t
         self.interrupt.check()
         return dz
+
+    def failure(self, message: str) -> WmrOcpError:
+        """The error of a failed integration of the piece, with the integrator's
+        ``message`` (and where the state stopped being finite, if it did)."""
+        why = message
+        if self.nonfinite is not None:
+            why = (
+                f"the state or the vector field is no longer finite from t = "
+                f"{self.nonfinite:g} (an overflow, or a field that is not defined "
+                f"there, such as the sqrt of a negative number); {why}"
+            )
+        elif self.last is not None and "step size" in message:
+            # scipy's steps shrank to nothing: mostly a state that blows up in finite
+            # time (dz/dt = z^2), which stays finite up to there
+            t, size = self.last
+            why = (
+                f"the steps shrank to nothing at t = {t:g} with |z| up to {size:.3g}: a "
+                f"state that grows without bound there (a blow-up in finite time), or a "
+                f"field that is not smooth; {why}"
+            )
+        return WmrOcpError(
+            f"integration of mode {self.mode} on [{self.t0}, {self.t1}] failed: {why}"
+        )
