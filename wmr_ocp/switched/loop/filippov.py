@@ -199,10 +199,9 @@ class FilippovPlant:
         Raises
         ------
         WmrOcpError
-            For a piece that is not ``(mode, t0, t1, controls)`` with a known mode,
-            numbers ``t0 < t1`` starting where the plant is, and a dict of controls
-            (:func:`~wmr_ocp.switched.loop.plants.check_piece`); for more than :data:`MAX_EVENTS`
-            events (integration segments) in a piece, or a failed integration.
+            For a piece :func:`~wmr_ocp.switched.loop.plants.check_piece` refuses; for
+            more than :data:`MAX_EVENTS` events (integration segments) in a piece, or a
+            failed integration.
         """
         for piece in pieces:
             mode, _, t1, controls = check_piece(piece, self.modes, self.t, self.sample_dt)
