@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pyomo.environ as pyo
@@ -302,12 +303,153 @@ def test_sliding_follows_filippovs_combination_without_chattering():
     assert plant.state() == pytest.approx([-0.5, 4.0], abs=1e-8)  # dx/dt = -0.5 after 3
 
 
-def test_a_field_that_depends_on_t_is_refused_by_the_plant():
-    def vf(m, k, t, z, u, r):
-        return [t, 0.0]
+@pytest.mark.parametrize("max_step", [None, math.inf])
+def test_the_plant_does_not_step_over_a_surface_of_a_low_order_field(max_step):
+    """dx/dt = -sign(x) + y, dy/dt = 1 from (0.5, -0.5): x reaches 0 at (3 - sqrt 5)/2
+    and slides until y = 1 (t = 1.5), then x = (t - 1.5)^2 / 2. The field is linear, so
+    the integrator's steps grow over the dip below x = 0: the plant bounds them
+    (``max_step``), and without that bound (``inf``) the samples on the wrong side make
+    it integrate the segment again with shorter steps."""
 
-    with pytest.raises(UserCodeError, match="changes with t"):
-        FilippovPlant(_plant_ocp(vf, lambda m, z: [z["x"]], (1.0, 0.0), 1.0))
+    def vf(m, k, t, z, u, r):
+        return [(-1.0 if r == "right" else 1.0) + z["y"], 1.0]
+
+    signs = {"right": (1,), "left": (-1,)}
+    plant = FilippovPlant(_plant_ocp(vf, lambda m, z: [z["x"]], (0.5, -0.5), 3.0, signs))
+    if max_step is not None:
+        plant.max_step = max_step
+    plant.apply([("a", 0.0, 3.0, {})])
+    assert [e.kind for e in plant.events] == ["slide", "leave"]
+    assert abs(plant.events[0].t - (3.0 - math.sqrt(5.0)) / 2.0) < 1e-9
+    assert abs(plant.events[1].t - 1.5) < 1e-9
+    assert plant.state() == pytest.approx([1.125, 2.5], abs=1e-8)
+
+
+def _two_surfaces_ocp(vf):
+    signs = {"rb": (1, -1), "ra": (1, 1), "lb": (-1, -1), "la": (-1, 1)}
+    return SwitchedOCP(
+        states=("x", "y"),
+        modes=(Mode("a"),),
+        vector_field=vf,
+        running_cost=lambda m, k, t, z, u: 0.0,
+        z0=(0.5, 0.0),
+        T=3.0,
+        regimes=Regimes(("cx", "cy"), lambda m, z: [z["x"], z["y"] - 1.0], signs),
+    )
+
+
+def test_sliding_leaves_its_surface_where_a_second_surface_ends_the_attraction():
+    """dx/dt = -sign(x) below y = 1, dx/dt = 1 above it, dy/dt = 1: the plant slides on
+    x = 0 from t = 0.5, and at y = 1 (t = 1) both fields push off x = 0: it crosses y = 1
+    and leaves x = 0 into the regime above on the right, x = t - 1."""
+
+    def vf(m, k, t, z, u, r):
+        if r[1] == "a":
+            return [1.0, 1.0]
+        return [-1.0 if r[0] == "r" else 1.0, 1.0]
+
+    plant = FilippovPlant(_two_surfaces_ocp(vf))
+    plant.apply([("a", 0.0, 3.0, {})])
+    got = [(e.kind, e.function, e.from_, e.to) for e in plant.events]
+    assert got == [
+        ("slide", "cx", "rb", "lb|rb"),
+        ("crossing", "cy", "lb|rb", "la|ra"),
+        ("leave", "cx", "la|ra", "ra"),
+    ]
+    assert [e.t for e in plant.events] == pytest.approx([0.5, 1.0, 1.0], abs=1e-9)
+    assert plant.state() == pytest.approx([2.0, 3.0], abs=1e-8)
+
+
+def test_sliding_onto_the_intersection_of_two_surfaces_is_refused():
+    """dx/dt = -sign(x), dy/dt = -sign(y - 1) from (0.5, 0): sliding on x = 0 reaches
+    y = 1, where both sides push back onto it: a codimension-2 sliding."""
+
+    def vf(m, k, t, z, u, r):
+        return [-1.0 if r[0] == "r" else 1.0, -1.0 if r[1] == "a" else 1.0]
+
+    plant = FilippovPlant(_two_surfaces_ocp(vf))
+    with pytest.raises(WmrOcpError, match="intersection of two surfaces"):
+        plant.apply([("a", 0.0, 3.0, {})])
+
+
+def test_a_zeno_motion_ends_in_an_error_that_counts_what_it_counts(monkeypatch):
+    """dx/dt = v, dv/dt = -2 sign(x) - sign(v): a twisting motion whose crossings
+    accumulate in finite time. The limit counts the events (segments) of a piece, and
+    the message says how many of them changed the regime."""
+    import wmr_ocp.switched.loop.filippov as filippov
+
+    monkeypatch.setattr(filippov, "MAX_EVENTS", 40)
+    signs = {"pp": (1, 1), "pn": (1, -1), "np": (-1, 1), "nn": (-1, -1)}
+
+    def vf(m, k, t, z, u, r):
+        return [z["y"], -2.0 * (1 if r[0] == "p" else -1) - (1 if r[1] == "p" else -1)]
+
+    ocp = SwitchedOCP(
+        states=("x", "y"),
+        modes=(Mode("a"),),
+        vector_field=vf,
+        running_cost=lambda m, k, t, z, u: 0.0,
+        z0=(1.0, 0.5),
+        T=10.0,
+        regimes=Regimes(("cx", "cv"), lambda m, z: [z["x"], z["y"]], signs),
+    )
+    plant = FilippovPlant(ocp)
+    with pytest.raises(WmrOcpError) as info:
+        plant.apply([("a", 0.0, 10.0, {})])
+    n = len(plant.events)
+    assert 0 < n <= 40
+    assert f"more than 40 events ({n} of them regime changes) in the piece of mode 'a'" in str(
+        info.value
+    )
+    assert "Zeno" in str(info.value)
+
+
+def test_the_plants_pieces_and_integration_are_checked_as_without_regimes():
+    """The exact plant shares the plant's checks of a piece (numbers t0 and t1, a known
+    mode, the samples it would log) and its guard of the integration (a blow-up ends in
+    a line that says so)."""
+
+    def vf(m, k, t, z, u, r):
+        return [z["x"] ** 2, 0.0]  # x = 1 / (1 - t): a blow-up at t = 1
+
+    ocp = _plant_ocp(vf, lambda m, z: [z["x"] + 10.0], (1.0, 0.0), 2.0)
+    for piece, said in [
+        (("a", "0", 1.0, {}), "with numbers t0 and t1"),
+        (("b", 0.0, 1.0, {}), "unknown mode 'b'; modes: a"),
+        (("a", 0.0, 1e12, {}), "samples, above the limit"),
+        (("a", 0.0, 2.0, {}), "grows without bound there (a blow-up in finite time)"),
+    ]:
+        with pytest.raises(WmrOcpError, match=re.escape(said)):
+            FilippovPlant(ocp).apply([piece])
+
+
+def test_the_plant_evaluates_a_field_that_reads_t_at_its_own_time():
+    """dx/dt = -(1 + 0.5 sin(pi t)) sign(x) from x = 1 over T = 2: the same factor at
+    t = 0 and t = T, so only the interior of the horizon tells it from an autonomous
+    field. x reaches 0 where t + (1 - cos(pi t)) / (2 pi) = 1 (brentq)."""
+    from scipy.optimize import brentq
+
+    def vf(m, k, t, z, u, r):
+        return [(-1.0 if r == "right" else 1.0) * (1.0 + 0.5 * pyo.sin(math.pi * t)), 0.0]
+
+    signs = {"right": (1,), "left": (-1,)}
+    plant = FilippovPlant(_plant_ocp(vf, lambda m, z: [z["x"]], (1.0, 0.0), 2.0, signs))
+    plant.apply([("a", 0.0, 2.0, {})])
+    t_star = brentq(lambda t: t + (1.0 - math.cos(math.pi * t)) / (2.0 * math.pi) - 1.0, 0, 2)
+    (event,) = plant.events
+    assert event.kind == "slide" and abs(event.t - t_star) < 1e-9
+
+
+def test_a_field_that_reads_t_in_python_is_refused_by_the_plant():
+    """math.sin(pi t) is 0 at t = 0 and t = T = 2: the interior of the check grid sees
+    that it changes, and a Param cannot stand for it."""
+
+    def vf(m, k, t, z, u, r):
+        return [(-1.0 if r == "right" else 1.0) * (1.0 + 0.5 * math.sin(math.pi * t)), 0.0]
+
+    signs = {"right": (1,), "left": (-1,)}
+    with pytest.raises(UserCodeError, match="mode 'a' in regime 'right' changes with t"):
+        FilippovPlant(_plant_ocp(vf, lambda m, z: [z["x"]], (1.0, 0.0), 2.0, signs))
 
 
 def test_run_uses_the_exact_plant_with_the_files_mismatch(tmp_path):
@@ -333,6 +475,45 @@ def test_run_uses_the_exact_plant_with_the_files_mismatch(tmp_path):
     assert header.startswith("t,x,mode,regime,")
 
 
+def test_switch_times_with_regimes_is_refused_before_any_solve(tmp_path, capsys):
+    from wmr_ocp.cli import main
+
+    out = tmp_path / "st"
+    code = main(["solve", str(SLIDING), "--switch-times", "--no-plot", "--out", str(out)])
+    assert code == 2
+    assert "a declaration with regimes switches on its own" in capsys.readouterr().err
+    assert not out.exists()  # no relaxed solve, no stray solution.csv
+    with pytest.raises(WmrOcpError, match="drop --switch-times"):  # the API too
+        solve_problem(load_problem(SLIDING), solver_config("ipopt"), out, switch_times=True)
+    assert not out.exists()
+
+
+def test_switching_to_complementarity_takes_its_own_default_relaxations():
+    """filippov_crossing's eps (down to 3e-3) is a smoothing schedule: as complementarity
+    relaxations it would leave J 3.7 % below J*. Without eps, the other formulation's
+    default; with eps, the one given; and loose complementarity schedules are warned."""
+    from wmr_ocp.switched.model.regimes import (
+        DEFAULT_COMPLEMENTARITY_EPS,
+        DEFAULT_EPS,
+        changed_regimes,
+        loose_schedule_warning,
+    )
+
+    reg = load_problem(ROOT / "examples" / "filippov_crossing.py").declaration().regimes
+    assert reg.eps[-1] == 3e-3
+    cc = changed_regimes(reg, {"formulation": "complementarity"})
+    assert cc.formulation == "complementarity" and cc.eps == DEFAULT_COMPLEMENTARITY_EPS
+    assert changed_regimes(cc, {"formulation": "smoothing"}).eps == DEFAULT_EPS
+    given = changed_regimes(reg, {"formulation": "complementarity", "eps": (0.1, 1e-6)})
+    assert given.eps == (0.1, 1e-6)
+    assert changed_regimes(reg, {"formulation": "smoothing"}).eps == reg.eps  # its own
+    assert loose_schedule_warning("complementarity", DEFAULT_COMPLEMENTARITY_EPS) is None
+    assert loose_schedule_warning("smoothing", reg.eps) is None
+    assert "stops at eps = 0.003" in loose_schedule_warning("complementarity", reg.eps)
+    declared = Regimes(reg.functions, reg.switching, reg.signs, formulation="complementarity")
+    assert declared.eps == DEFAULT_COMPLEMENTARITY_EPS  # a declaration's default too
+
+
 # -- the command line -----------------------------------------------------------------------
 def test_the_command_line_chooses_the_regime_formulation_and_its_widths(tmp_path, capsys):
     from wmr_ocp.cli import main
@@ -343,7 +524,11 @@ def test_the_command_line_chooses_the_regime_formulation_and_its_widths(tmp_path
     assert code == 0
     reg = json.loads((out / "summary.json").read_text())["regimes"]
     assert reg["formulation"] == "complementarity" and reg["eps_schedule"] == [0.1, 1e-4]
-    assert "regimes (complementarity, eps 0.1 to 0.0001): slide at" in capsys.readouterr().out
+    said = capsys.readouterr()
+    assert "regimes (complementarity, eps 0.1 to 0.0001): slide at" in said.out
+    # a relaxation left at 1e-4 is loose: said in the summary and on stderr
+    assert "stops at eps = 0.0001" in reg["warning"]
+    assert "warning: the complementarity relaxation stops at eps = 0.0001" in said.err
     for bad, said in [
         (["--eps", "0.1,1"], "--eps must be decreasing numbers > 0"),
         (["--eps", "a"], "--eps must be comma-separated numbers"),
@@ -420,6 +605,28 @@ def test_a_switching_function_that_raises_names_the_file_function_and_line(tmp_p
     text = str(info.value)
     assert text.startswith(f"{path}: SwitchedOCP.regimes.switching")
     assert "ZeroDivisionError" in text and f"{path}:11" in text and "\n" not in text
+
+
+def test_a_studys_minlp_method_with_regimes_solves_at_the_sharpest_width(tmp_path):
+    """The study's ``minlp`` method and ``solve --integer`` share the setup: the same
+    Bonmin solve at the last width (at the first, eps = 0.1, J is 1.1305874)."""
+    from wmr_ocp.hilare.study.problem_jobs import minlp
+    from wmr_ocp.hilare.study.spec import RunSpec
+
+    path = ROOT / "examples" / "filippov_hold.py"
+    opts = {"time_limit": 30.0}
+    run = RunSpec(
+        "s", "hold", str(path), "bonmin_bb", "minlp", "bonmin", opts, 20, "midpoint", "hard",
+        False, 0,
+    )  # fmt: skip
+    res, _ = minlp(run)
+    cli = solve_problem(
+        load_problem(path), solver_config("bonmin", opts), tmp_path, N=20, integer=True,
+        plot=False,
+    )  # fmt: skip
+    assert res.success and cli["success"]
+    assert res.objective == pytest.approx(cli["objective"], abs=1e-7)
+    assert res.objective == pytest.approx(1.1306250, abs=1e-6)
 
 
 def test_plant_problem_must_match_the_controllers_declaration(tmp_path):

@@ -1,7 +1,7 @@
 """The exact hybrid plant of a declaration with regimes: the piecewise field, its switches
 located, and sliding motion by Filippov's convex combination.
 
-:class:`FilippovPlant` integrates ``dz/dt = f_{k,r}(z, u_k)`` of the active mode ``k`` in
+:class:`FilippovPlant` integrates ``dz/dt = f_{k,r}(t, z, u_k)`` of the active mode ``k`` in
 the regime ``r`` the signs of the switching functions ``c(z)`` select
 (``scipy.integrate.solve_ivp`` with events), not the controller's smoothed field. When
 ``c_j`` reaches 0 (located by the integrator's root finding on its dense output: the
@@ -18,8 +18,11 @@ inside the ``1e-9`` the tests ask) it compares the fields on both sides of the s
 
 Every change is logged (:meth:`FilippovPlant.events_frame`, written as ``events.csv``):
 its time, the switching function, the regimes before and after (``r-|r+`` while
-sliding) and its kind (``crossing``, ``slide`` or ``leave``). A sliding motion on the
-intersection of two surfaces is not followed (an error says so).
+sliding) and its kind (``crossing``, ``slide`` or ``leave``). A sliding motion that
+reaches a second surface goes on sliding on its far side if the fields there still push
+onto the first one, else leaves it by the crossing rule; a sliding motion on the
+intersection of two surfaces (both sides of the second push back onto it) is not
+followed (an error says so).
 """
 
 from __future__ import annotations
@@ -30,10 +33,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from wmr_ocp import interrupts
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.limits import samples_problem
-from wmr_ocp.switched.loop.plants import SAMPLES_PER_HORIZON
+from wmr_ocp.switched.loop.plants import SAMPLES_PER_HORIZON, PieceGuard, check_piece
 from wmr_ocp.switched.loop.regimetranslate import translate_regimes
 from wmr_ocp.switched.model.declaration import SwitchedOCP
 from wmr_ocp.switched.model.regimes import regime_of
@@ -42,9 +44,21 @@ EVENT_COLUMNS = ("t", "function", "from", "to", "kind")
 """Columns of ``events.csv`` of a plant with regimes (kind ``crossing``, ``slide`` or
 ``leave``)."""
 
+RETRIES = 2
+"""Re-integrations of a segment whose samples leave its regime (each with steps
+:data:`RETRY_FACTOR` times shorter)."""
+
+RETRY_FACTOR = 16.0
+
+SIGN_TOL = 1e-7
+"""How far (relative) a sample's switching value may be on the wrong side of its regime,
+or a sliding projection on the wrong sign, before the segment counts as having stepped
+over an event: the integration's error, not a crossing."""
+
 MAX_EVENTS = 10_000
-"""Most events in one piece: more is a Zeno motion (or a chattering the plant cannot
-resolve), which ends in an error rather than a run that does not end."""
+"""Most integration segments in one piece (each ends at an event, whether it changes the
+regime or not): more is a Zeno motion (or a chattering the plant cannot resolve), which
+ends in an error rather than a run that does not end."""
 
 
 @dataclass(frozen=True)
@@ -101,7 +115,8 @@ class FilippovPlant:
     WmrOcpError
         For a declaration without regimes, a bad ``z0`` or ``sample_dt``.
     UserCodeError
-        For a field or switching function that depends on ``t``.
+        For a field that depends on ``t`` in a way the plant cannot evaluate at its own
+        time (:mod:`~wmr_ocp.switched.loop.regimetranslate`).
     """
 
     def __init__(
@@ -123,6 +138,10 @@ class FilippovPlant:
         self.states = tuple(ocp.states)
         self.modes = tuple(k.name for k in ocp.modes)
         self.rtol, self.atol, self.sample_dt = rtol, atol, sample_dt
+        # The events are found by sign changes between accepted steps: a step longer than
+        # this could step over a surface c crosses and crosses back (or over a leave of
+        # the sliding) with low-order fields, whose steps grow without bound.
+        self.max_step = min(sample_dt, T / SAMPLES_PER_HORIZON)
         self.t = 0.0
         self.z = np.array(ocp.z0 if z0 is None else z0, dtype=float)
         if self.z.shape != (len(self.states),):
@@ -132,7 +151,7 @@ class FilippovPlant:
         self._regime: str | None = regime_of(self.reg, c)
         self._sliding: _Sliding | None = None
         self._pending = self._regime is None  # starts on a surface: decided by the fields
-        self._armed: tuple[int, float] | None = None  # (surface just left, its new side)
+        self._armed: dict[int, float] = {}  # {surface just left: its new side}
         self._t = [0.0]
         self._z = [self.z.copy()]
         self._mode: list[str | None] = [None]
@@ -145,8 +164,9 @@ class FilippovPlant:
     def _grad(self, z, j: int) -> np.ndarray:
         return np.asarray(self.fns.gradient(z, self.fns.p), dtype=float)[j]
 
-    def _f(self, mode: str, regime: str, z, u) -> np.ndarray:
-        return np.asarray(self.fns.fields[mode, regime](z, u, self.fns.p), dtype=float).ravel()
+    def _f(self, mode: str, regime: str, z, u, t: float) -> np.ndarray:
+        p = self.fns.params(t)
+        return np.asarray(self.fns.fields[mode, regime](z, u, p), dtype=float).ravel()
 
     @property
     def regime(self) -> str:
@@ -179,48 +199,41 @@ class FilippovPlant:
         Raises
         ------
         WmrOcpError
-            For a piece that is not ``(mode, t0, t1, controls)`` with a known mode and
-            ``t0 < t1`` starting where the plant is; for more than :data:`MAX_EVENTS`
-            events in a piece, or a failed integration.
+            For a piece :func:`~wmr_ocp.switched.loop.plants.check_piece` refuses; for
+            more than :data:`MAX_EVENTS` events (integration segments) in a piece, or a
+            failed integration.
         """
         for piece in pieces:
-            if not (isinstance(piece, tuple | list) and len(piece) == 4):
-                raise WmrOcpError(
-                    f"a piece must be (mode, t0, t1, {{control: value}}), got {piece!r}"
-                )
-            mode, t0, t1, controls = piece
-            if mode not in self.modes or not isinstance(controls, dict):
-                raise WmrOcpError(
-                    f"a piece must be (mode, t0, t1, {{control: value}}) with a mode of "
-                    f"{', '.join(self.modes)}, got {piece!r}"
-                )
-            if not t1 > t0 or abs(t0 - self.t) > 1e-9 * (t1 - t0):
-                raise WmrOcpError(f"piece [{t0}, {t1}] does not start at the plant's t = {self.t}")
+            mode, _, t1, controls = check_piece(piece, self.modes, self.t, self.sample_dt)
             u = np.array([controls.get(c, 0.0) for c in self.fns.controls[mode]], dtype=float)
-            self._run(mode, float(t1), u)
+            self._run(mode, t1, u)
 
     def _run(self, mode: str, t1: float, u: np.ndarray) -> None:
-        guard = interrupts.solver_call().__enter__()
+        # One budget of evaluations for the piece's segments, a clear line where the
+        # state overflows, and the interrupt read (as the plant without regimes).
+        guard = PieceGuard(None, mode, self.t, t1)
+        logged = len(self.events)
         for _ in range(MAX_EVENTS):
             if self._pending:
                 self._decide(mode, u, self.t, None)
             if self.t >= t1:
                 return
-            guard.check()
-            self._segment(mode, t1, u)
+            guard.interrupt.check()
+            self._segment(mode, t1, u, guard)
         raise WmrOcpError(
-            f"more than {MAX_EVENTS} regime events before t = {t1:g} in mode {mode!r} "
-            f"(last at t = {self.t:.9g}): a Zeno motion the plant cannot follow"
+            f"more than {MAX_EVENTS} events ({len(self.events) - logged} of them regime "
+            f"changes) in the piece of mode {mode!r} before t = {t1:g}, the last at "
+            f"t = {self.t:.9g}: a Zeno motion the plant cannot follow"
         )
 
     def _rhs(self, mode: str, u: np.ndarray):
         if self._sliding is None:
             regime = self._regime
-            return lambda t, z: self._f(mode, regime, z, u)
+            return lambda t, z: self._f(mode, regime, z, u, t)
         s = self._sliding
 
         def sliding(t, z):
-            fm, fp = self._f(mode, s.minus, z, u), self._f(mode, s.plus, z, u)
+            fm, fp = self._f(mode, s.minus, z, u, t), self._f(mode, s.plus, z, u, t)
             g = self._grad(z, s.j)
             a, b = g @ fm, g @ fp
             lam = a / (a - b) if a != b else 0.5
@@ -240,10 +253,10 @@ class FilippovPlant:
             if self._sliding is not None and j == self._sliding.j:
                 continue
             side, offset = (-1.0 if c0[j] < 0 else 1.0), 0.0
-            if self._armed is not None and self._armed[0] == j:
+            if j in self._armed:
                 # The surface just left: its value there is 0 up to the integration's
                 # error, of either sign; what counts is its change from there.
-                side, offset = self._armed[1], c0[j]
+                side, offset = self._armed[j], c0[j]
 
             def ev(t, z, j=j, side=side, offset=offset):
                 v = 0.0 if t <= t_start else self._c(z)[j] - offset
@@ -253,7 +266,7 @@ class FilippovPlant:
 
             ev.terminal = True
             events.append((("c", j), ev))
-        self._armed = None  # for the segment right after its event only
+        self._armed = {}  # for the segment right after its event only
         if self._sliding is not None:
             s = self._sliding
 
@@ -261,7 +274,7 @@ class FilippovPlant:
                 if t <= t_start:
                     return 1e-300 if which == "a" else -1e-300
                 g = self._grad(z, s.j)
-                return g @ self._f(mode, s.minus if which == "a" else s.plus, z, u)
+                return g @ self._f(mode, s.minus if which == "a" else s.plus, z, u, t)
 
             for which in ("a", "b"):
                 ev = lambda t, z, w=which: proj(t, z, w)  # noqa: E731
@@ -269,33 +282,45 @@ class FilippovPlant:
                 events.append(((which, s.j), ev))
         return events
 
-    def _segment(self, mode: str, t1: float, u: np.ndarray) -> None:
+    def _segment(self, mode: str, t1: float, u: np.ndarray, guard: PieceGuard) -> None:
         t0 = self.t
-        events = self._events(mode, u, t0)
+        armed = self._armed
         n = max(1, int(np.ceil((t1 - t0) / self.sample_dt)))
         grid = np.linspace(t0, t1, n + 1)
-        with np.errstate(over="ignore", invalid="ignore"):
-            sol = solve_ivp(
-                self._rhs(mode, u),
-                (t0, t1),
-                self.z,
-                t_eval=grid,
-                events=[e for _, e in events] or None,
-                rtol=self.rtol,
-                atol=self.atol,
-                dense_output=False,
-            )
-        if sol.status == -1:
-            raise WmrOcpError(f"integration of mode {mode} on [{t0}, {t1}] failed: {sol.message}")
-        hit = None
-        if sol.status == 1:
-            for (kind, j), te, ye in zip(
-                [k for k, _ in events], sol.t_events, sol.y_events, strict=True
-            ):
-                if len(te) and (hit is None or te[0] < hit[2]):
-                    hit = (kind, j, float(te[0]), ye[0].copy())
-        keep = sol.t[1:] if hit is None else sol.t[1:][sol.t[1:] < hit[2]]
-        self._record(keep, sol.y.T[1 : 1 + len(keep)], mode)
+        max_step = self.max_step
+        for _ in range(RETRIES + 1):
+            self._armed = armed
+            events = self._events(mode, u, t0)
+            guard.rhs = self._rhs(mode, u)
+            with np.errstate(over="ignore", invalid="ignore"):
+                sol = solve_ivp(
+                    guard,
+                    (t0, t1),
+                    self.z,
+                    t_eval=grid,
+                    events=[e for _, e in events] or None,
+                    rtol=self.rtol,
+                    atol=self.atol,
+                    max_step=max_step,
+                    dense_output=False,
+                )
+            if sol.status == -1:
+                raise guard.failure(sol.message)
+            hit = None
+            if sol.status == 1:
+                for (kind, j), te, ye in zip(
+                    [k for k, _ in events], sol.t_events, sol.y_events, strict=True
+                ):
+                    if len(te) and (hit is None or te[0] < hit[2]):
+                        hit = (kind, j, float(te[0]), ye[0].copy())
+            keep = sol.t[1:] if hit is None else sol.t[1:][sol.t[1:] < hit[2]]
+            zs = sol.y.T[1 : 1 + len(keep)]
+            if self._consistent(mode, u, keep, zs, armed):
+                break
+            # A sample outside the regime (or the sliding) the segment ran in: an event
+            # fell between two steps; the same segment again, with shorter steps.
+            max_step = min(max_step, t1 - t0) / RETRY_FACTOR
+        self._record(keep, zs, mode)
         if hit is None:
             self.t, self.z = float(t1), sol.y[:, -1].copy()
             self._record([self.t], [self.z], mode)
@@ -304,6 +329,31 @@ class FilippovPlant:
         self.t, self.z = te, ye
         self._decide(mode, u, te, (kind, j))
         self._record([self.t], [self.z], mode)
+
+    def _consistent(self, mode: str, u: np.ndarray, ts, zs, armed) -> bool:
+        """Whether the samples ``zs`` of a segment stay in its regime, or while sliding
+        keep ``a >= 0 >= b`` (``lam`` in [0, 1]), up to the integration's tolerance;
+        the surface just left (``armed``) and the sliding surface are not judged."""
+        tol = SIGN_TOL
+        skip = set(armed)
+        if self._sliding is not None:
+            skip.add(self._sliding.j)
+            signs = dict(zip(self.reg.functions, self.reg.signs[self._sliding.minus], strict=True))
+        else:
+            signs = dict(zip(self.reg.functions, self.reg.signs[self._regime], strict=True))
+        for t, z in zip(ts, zs, strict=True):
+            c = self._c(z)
+            for j, name in enumerate(self.reg.functions):
+                if j not in skip and signs[name] * c[j] < -tol * (1.0 + abs(c[j])):
+                    return False
+            if self._sliding is not None:
+                s = self._sliding
+                g = self._grad(z, s.j)
+                a = g @ self._f(mode, s.minus, z, u, t)
+                b = g @ self._f(mode, s.plus, z, u, t)
+                if a < -tol * (1.0 + abs(a - b)) or b > tol * (1.0 + abs(a - b)):
+                    return False
+        return True
 
     def _record(self, ts, zs, mode: str) -> None:
         for t, z in zip(ts, zs, strict=True):
@@ -323,7 +373,7 @@ class FilippovPlant:
             s = self._sliding
             self._sliding = None
             self._regime = s.minus if hit[0] == "a" else s.plus
-            self._armed = (s.j, -1.0 if hit[0] == "a" else 1.0)
+            self._armed = {s.j: -1.0 if hit[0] == "a" else 1.0}
             self._log(t, hit[1], before, self._regime, "leave")
             return
         c = self._c(z)
@@ -337,20 +387,14 @@ class FilippovPlant:
             j = hit[1]
         signs = self._signs(z)
         if self._sliding is not None:  # another function crossed while sliding
-            s = self._sliding
-            signs[j] = 1.0 if self._f_crosses(mode, u, z, j) > 0 else -1.0
-            self._armed = (j, signs[j])
-            minus, plus = self._sides(z, s.j, signs)
-            self._sliding = _Sliding(s.j, minus, plus)
-            self._log(t, self.reg.functions[j], before, self.regime, "crossing")
-            self._check_sliding(mode, u, z)
+            self._cross_while_sliding(mode, u, t, z, j, signs, before)
             return
         minus, plus = self._sides(z, j, signs)
         g = self._grad(z, j)
-        a = g @ self._f(mode, minus, z, u)
-        b = g @ self._f(mode, plus, z, u)
+        a = g @ self._f(mode, minus, z, u, t)
+        b = g @ self._f(mode, plus, z, u, t)
         if a > 0 > b:
-            self._sliding, self._regime, self._armed = _Sliding(j, minus, plus), None, None
+            self._sliding, self._regime, self._armed = _Sliding(j, minus, plus), None, {}
             self._log(t, self.reg.functions[j], before, self.regime, "slide")
             return
         if a >= 0 and b >= 0:
@@ -360,7 +404,7 @@ class FilippovPlant:
         else:  # a repelling surface: each side's field points away; keep the old side
             new = self._regime if self._regime is not None else plus
         self._regime = new
-        self._armed = (j, 1.0 if new == plus else -1.0)
+        self._armed = {j: 1.0 if new == plus else -1.0}
         if new != before:
             self._log(t, self.reg.functions[j], before, new, "crossing")
 
@@ -369,15 +413,40 @@ class FilippovPlant:
         g = self._grad(z, j)
         return float(g @ self._rhs(mode, u)(self.t, z))
 
-    def _check_sliding(self, mode: str, u: np.ndarray, z) -> None:
+    def _cross_while_sliding(self, mode, u, t, z, k: int, signs, before: str) -> None:
+        """Sliding on ``c_j = 0``, the motion reaches ``c_k = 0``: it goes on sliding
+        on the far side if both fields there still push onto ``c_j = 0``; otherwise it
+        leaves ``c_j = 0`` by the crossing rule (both projections >= 0: the side
+        ``c_j > 0``; both <= 0: ``c_j < 0``). A motion that the far side sends back
+        onto ``c_k = 0`` would slide on the intersection of the two surfaces, which
+        this plant does not follow (an error says so)."""
         s = self._sliding
+        signs[k] = 1.0 if self._f_crosses(mode, u, z, k) > 0 else -1.0
+        minus, plus = self._sides(z, s.j, signs)
         g = self._grad(z, s.j)
-        a, b = g @ self._f(mode, s.minus, z, u), g @ self._f(mode, s.plus, z, u)
-        if not a > 0 > b:
+        a, b = g @ self._f(mode, minus, z, u, t), g @ self._f(mode, plus, z, u, t)
+        if a > 0 > b:
+            self._sliding = _Sliding(s.j, minus, plus)
+            self._armed = {k: signs[k]}
+            self._log(t, k, before, self.regime, "crossing")
+            into = self._f_crosses(mode, u, z, k)
+        else:
+            # Not attracted on the far side: a repelling surface there (a < 0 < b)
+            # goes on in the side c_j > 0, as at a start on a surface.
+            side = -1.0 if (a <= 0 and b <= 0 and not (a == 0 and b == 0)) else 1.0
+            self._sliding = None
+            self._regime = minus if side < 0 else plus
+            self._armed = {s.j: side, k: signs[k]}
+            # Two events at one time: the crossing of c_k, then the leave of c_j.
+            self._log(t, k, before, f"{minus}|{plus}", "crossing")
+            self._log(t, s.j, f"{minus}|{plus}", self._regime, "leave")
+            into = float(self._grad(z, k) @ self._f(mode, self._regime, z, u, t))
+        if into * signs[k] < 0:
             raise WmrOcpError(
                 f"at t = {self.t:.9g} the plant slides on {self.reg.functions[s.j]} = 0 "
-                "and crosses another surface where the sliding does not go on: a motion "
-                "on the intersection of two surfaces, which this plant does not follow"
+                f"and reaches {self.reg.functions[k]} = 0, where the fields on both sides "
+                "push back onto it: a motion on the intersection of two surfaces, which "
+                "this plant does not follow"
             )
 
     def _log(self, t: float, j, before: str, after: str, kind: str) -> None:
