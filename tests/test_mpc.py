@@ -40,6 +40,7 @@ def test_loop_translates_once_and_logs_each_step(case1, tmp_path, monkeypatch):
         out_dir=tmp_path,
         steps=STEPS,
         on_step=lambda row: seen.append(len(pd.read_csv(tmp_path / "steps.csv"))),
+        start="multistart:8",
     )
     # The model is never rebuilt: the first step's multistart makes the hard and the
     # penalty structure once each (its penalty starts), the later steps reuse the first.

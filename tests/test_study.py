@@ -254,9 +254,9 @@ def test_study_resumes_without_recomputing_finished_runs(tmp_path):
     assert (sur["bang_bang_fraction"] == 1.0).all()
     # Every start of the embedded solve is recorded, and the chosen one is the best.
     for _, r in df[df["formulation"] != "minlp"].iterrows():
-        assert r["start_strategy"] == "multistart:8" and r["start_seed"] == 0
+        assert r["start_strategy"] == DEFAULT_START and r["start_seed"] == 0
         starts = json.loads(r["starts"])
-        assert len(starts) == 9 and sum(x["chosen"] for x in starts) == 1
+        assert len(starts) > 1 and sum(x["chosen"] for x in starts) == 1
         ok = [x["objective"] for x in starts if x["normalized"] == "optimal"]
         assert next(x for x in starts if x["chosen"])["objective"] == min(ok)
 

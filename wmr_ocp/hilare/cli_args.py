@@ -48,7 +48,7 @@ def start_flags(args: argparse.Namespace, *, open_loop: bool):
     if not open_loop and strategy.kind == "grid":
         raise WmrOcpError(
             f"--start {args.start!r} is for open-loop solves (solve, study); the first MPC "
-            "step allows linear, penalty or multistart:K"
+            "step allows linear, penalty, multistart:K or auto[:K]"
         )
     return strategy
 
@@ -177,8 +177,8 @@ def add_start_arguments(p: argparse.ArgumentParser, parallel: bool) -> None:
     p.add_argument(
         "--start",
         default=DEFAULT_START,
-        help="start strategy of the cold solve: linear, penalty, grid[:L], multistart:K "
-        f"(default {DEFAULT_START})",
+        help="start strategy of the cold solve: linear, penalty, grid[:L], multistart:K, "
+        f"auto[:K] (default {DEFAULT_START})",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
     if parallel:

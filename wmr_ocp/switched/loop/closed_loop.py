@@ -164,7 +164,8 @@ class ClosedLoop:
     policy
         How each step is solved (:func:`~wmr_ocp.switched.loop.policies.make_policy`).
     start, seed
-        Start strategy of the first plan (``linear``, ``penalty``, ``multistart:K``).
+        Start strategy of the first plan (``linear``, ``penalty``, ``multistart:K``,
+        ``auto[:K]``).
     formulation, penalty_weights
         State equations ``"hard"`` or the penalty continuation (on the first plan; the
         later steps solve at the last weight).
@@ -229,7 +230,7 @@ class ClosedLoop:
         if self.strategy.kind == "grid":
             raise WmrOcpError(
                 "the grid start strategy is for open-loop solves; use linear, penalty or "
-                "multistart:K for the first MPC step"
+                "multistart:K or auto[:K] for the first MPC step"
             )
         self.m, self.plant, self.policy, self.log = m, plant, policy, log
         self.formulation, self.penalty_weights = formulation, tuple(penalty_weights)

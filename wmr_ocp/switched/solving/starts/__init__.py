@@ -28,11 +28,17 @@ better starts and keep the best local optimum found:
   the model itself (one translation per formulation), or in parallel worker processes
   when a ``rebuild`` function and ``workers > 1`` are given.
 
+* ``auto`` (or ``auto:K``; the default): the starts that paid on the robot's cases,
+  chosen by the grid's size: on grids of at most 20 intervals ``linear`` and the
+  ``sequence`` draws of ``multistart:K``, on grids of more than 16 the ``penalty``
+  start; then cold re-solves of the best point (:mod:`~.auto` says what was measured).
+  Its starts run one after the other on the model itself.
+
 Each start is recorded as a :class:`StartRecord` (kind, seed, status, objective, time),
 and the best one's values are left in the model.
 
 The modules: :mod:`~.plan` (the strategies as data, the records), :mod:`~.serial`,
-:mod:`~.parallel` and :mod:`~.grid` (the ways to run them).
+:mod:`~.parallel`, :mod:`~.grid` and :mod:`~.auto` (the ways to run them).
 """
 
 from __future__ import annotations
@@ -47,6 +53,7 @@ from wmr_ocp.switched.backends.registry import SolverConfig
 from wmr_ocp.switched.backends.result import SolveResult
 from wmr_ocp.switched.model import set_formulation
 from wmr_ocp.switched.solving.continuation import DEFAULT_PENALTY_WEIGHTS
+from wmr_ocp.switched.solving.starts.auto import run_auto
 from wmr_ocp.switched.solving.starts.grid import run_grid
 from wmr_ocp.switched.solving.starts.parallel import run_parallel
 from wmr_ocp.switched.solving.starts.plan import (
@@ -95,7 +102,8 @@ def solve(
         A backend, or a solver configuration (a backend is made from it).
     strategy
         A :class:`StartStrategy` or its text (see :func:`parse_start`): ``"linear"``,
-        ``"penalty"``, ``"grid[:L]"``, ``"multistart:K"``.
+        ``"penalty"``, ``"grid[:L]"``, ``"multistart:K"``, ``"auto[:K]"`` (the default
+        of the command line).
     formulation
         ``"hard"`` (the state equations as constraints) or ``"penalty"`` (the
         continuation (26)-(27) over ``penalty_weights``): every start ends with it.
@@ -125,6 +133,8 @@ def solve(
         res, stages, records = run_grid(
             m, backend, formulation, weights, strategy, rebuild, on_start
         )
+    elif strategy.kind == "auto":
+        res, stages, records = run_auto(m, backend, formulation, weights, strategy, on_start)
     elif strategy.kind == "multistart" and workers > 1 and strategy.starts > 1:
         res, stages, records = run_parallel(
             m, backend, formulation, weights, strategy, rebuild, workers, on_start

@@ -9,13 +9,16 @@ from dataclasses import asdict, dataclass, field
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.backends.result import SolveResult
 
-START_KINDS = ("linear", "penalty", "grid", "multistart")
+START_KINDS = ("linear", "penalty", "grid", "multistart", "auto")
 """The start strategies (see the module's text)."""
 
-DEFAULT_START = "multistart:8"
+DEFAULT_START = "auto"
 """The strategy used where none is asked for (the README says what it reaches)."""
 
 MAX_STARTS = 256
+
+AUTO_STARTS = 8
+"""``auto`` is ``auto:8``: it screens the cheap starts of ``multistart:8``."""
 
 
 @dataclass(frozen=True)
@@ -44,11 +47,14 @@ class StartStrategy:
             return f"multistart:{self.starts}"
         if self.kind == "grid":
             return f"grid:{self.levels}"
+        if self.kind == "auto":
+            return "auto" if self.starts == AUTO_STARTS else f"auto:{self.starts}"
         return self.kind
 
 
 def parse_start(text: str | StartStrategy, seed: int = 0) -> StartStrategy:
-    """``"linear"``, ``"penalty"``, ``"grid"``, ``"grid:L"`` or ``"multistart:K"``.
+    """``"linear"``, ``"penalty"``, ``"grid"``, ``"grid:L"``, ``"multistart:K"``,
+    ``"auto"`` or ``"auto:K"``.
 
     Raises
     ------
@@ -57,23 +63,28 @@ def parse_start(text: str | StartStrategy, seed: int = 0) -> StartStrategy:
     """
     if isinstance(text, StartStrategy):
         return text
-    allowed = "allowed: linear, penalty, grid, grid:L (L >= 1), multistart:K (K >= 1)"
+    allowed = (
+        "allowed: linear, penalty, grid, grid:L (L >= 1), multistart:K (K >= 1), auto, "
+        "auto:K (K >= 1)"
+    )
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise WmrOcpError(f"the start seed must be an integer >= 0, got {seed!r}")
     head, _, arg = str(text).strip().partition(":")
     if head in ("linear", "penalty") and not arg:
         return StartStrategy(head, seed=seed)
-    if head in ("grid", "multistart"):
+    if head in ("grid", "multistart", "auto"):
         if head == "grid" and not arg:
             return StartStrategy("grid", seed=seed)
+        if head == "auto" and not arg:
+            return StartStrategy("auto", starts=AUTO_STARTS, seed=seed)
         try:
             n = int(arg)
         except ValueError:
             n = 0
         if head == "grid" and 1 <= n <= 10:
             return StartStrategy("grid", levels=n, seed=seed)
-        if head == "multistart" and 1 <= n <= MAX_STARTS:
-            return StartStrategy("multistart", starts=n, seed=seed)
+        if head != "grid" and 1 <= n <= MAX_STARTS:
+            return StartStrategy(head, starts=n, seed=seed)
         limit = "1..10" if head == "grid" else f"1..{MAX_STARTS}"
         raise WmrOcpError(f"start strategy {text!r}: the number must be in {limit}; {allowed}")
     raise WmrOcpError(f"unknown start strategy {text!r}; {allowed}")

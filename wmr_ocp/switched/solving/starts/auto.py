@@ -1,0 +1,117 @@
+"""The ``auto`` start strategy (the default): the starts that paid on the robot's cases,
+chosen by the grid's size.
+
+Measured on case 1 for N = 4..80 and on cases 2-3 at N = 80 (benchmarks/bench_starts.py,
+benchmarks/README.md):
+
+* on fine grids the penalty continuation from the straight line ends at the best local
+  optimum ``multistart:8`` finds, for about the cost of one cold solve, while its random
+  starts cost one to three cold solves each and end there too or higher;
+* on coarse grids (N <= 16) the penalty start never won and cost two to three cold
+  solves; the better optima came from the random switched schedules (``sequence``
+  starts, about one cold solve each there) and from a cold re-solve of the best point;
+* grid continuation (a coarse solution refined grid by grid, from one coarse grid or
+  from several coarse starts) ended at other local optima 0.1-10 % higher at N = 80.
+
+So ``auto:K`` (``auto`` is ``auto:8``) solves, on the problem's grid:
+
+1. on grids of at most :data:`SCREEN_N` intervals, the cheap starts of ``multistart:K``:
+   ``linear`` and its ``sequence`` draws (the same seeds, ``[seed, i]`` for even ``i``);
+2. on grids of more than :data:`PENALTY_FROM_N` intervals, the ``penalty`` start;
+3. a cold re-solve of the best point (``restart``), again while it gains more than
+   :data:`RESTART_GAIN`, at most :data:`MAX_RESTARTS` times.
+
+Every start ends with the asked formulation, from the model's given point; a result is
+reproduced from ``(strategy, seed)``.
+"""
+
+from __future__ import annotations
+
+import time
+
+from wmr_ocp.switched.backends.protocol import Backend
+from wmr_ocp.switched.backends.result import best_index
+from wmr_ocp.switched.model import discretization, set_formulation
+from wmr_ocp.switched.model.points import restore, snapshot
+from wmr_ocp.switched.solving.starts.plan import StartRecord, StartStrategy, make_record
+from wmr_ocp.switched.solving.starts.serial import one_start
+
+SCREEN_N = 20
+"""Grids of at most this many intervals get the random switched schedules (there they
+cost about one cold solve each, and found the better optima)."""
+
+PENALTY_FROM_N = 16
+"""Grids of more intervals get the penalty start (below it never won on the robot's
+cases, and cost two to three cold solves)."""
+
+MAX_RESTARTS = 2
+"""Cold re-solves of the best point at most."""
+
+RESTART_GAIN = 1e-6
+"""A restart that gains less (relative) is the last one: the next would stay there too."""
+
+
+def auto_plan(strategy: StartStrategy, N: int, formulation: str = "hard") -> list:
+    """The starts of ``auto:K`` on a grid of ``N`` intervals, as ``(kind, seed)`` pairs
+    (the restarts come after them)."""
+    plan: list[tuple[str, list[int] | None]] = []
+    if N <= SCREEN_N:
+        plan.append(("linear", None))
+        plan += [("sequence", [strategy.seed, i]) for i in range(2, strategy.starts, 2)]
+    if N > PENALTY_FROM_N:
+        # With the penalty formulation every start runs the continuation already.
+        plan.append(("penalty" if formulation == "hard" else "linear", None))
+    return plan
+
+
+def run_auto(m, backend: Backend, formulation, weights, strategy, on_start) -> tuple:
+    """The starts of :func:`auto_plan` and the restarts; the best point is left in ``m``.
+
+    Returns
+    -------
+    (result, stages, records)
+    """
+    N = discretization(m).N
+    given = snapshot(m)
+    records: list[StartRecord] = []
+    best: dict = {}
+    first: dict = {}
+
+    def attempt(kind, seed, point) -> bool:
+        """One cold start from ``point``; kept if it beats the best (True then)."""
+        t = time.perf_counter()
+        restore(m, point)
+        backend.forget_multipliers(m)  # every start is a cold start
+        res, stages, iters = one_start(m, backend, kind, seed, formulation, weights)
+        rec = make_record(len(records), kind, seed, N, res, iters, time.perf_counter() - t)
+        records.append(rec)
+        if on_start is not None:
+            on_start(rec)
+        if not records[1:]:  # the first start: its failure is the result if all fail
+            first.update(res=res, stages=stages, values=snapshot(m))
+        old = [best["res"]] if best else []
+        if best_index([*old, res]) != len(old):
+            return False
+        best.update(res=res, stages=stages, index=rec.index, values=snapshot(m))
+        best["lam"] = backend.multipliers(m)
+        return True
+
+    for kind, seed in auto_plan(strategy, N, formulation):
+        attempt(kind, seed, given)
+    if not best:  # every start failed: the first one's result says why
+        records[0].chosen = True
+        restore(m, first["values"])
+        set_formulation(m, formulation)
+        return first["res"], first["stages"], records
+    for _ in range(MAX_RESTARTS):
+        before = best["res"].objective
+        if not attempt("restart", None, best["values"]):
+            break
+        if before - best["res"].objective <= RESTART_GAIN * abs(before):
+            break
+    restore(m, best["values"])
+    set_formulation(m, formulation)
+    backend.prepare(m)
+    backend.set_multipliers(m, best["lam"])
+    records[best["index"]].chosen = True
+    return best["res"], best["stages"], records
