@@ -252,6 +252,7 @@ def _run_into(args, sc, cfg, start, out) -> int:
         policy=args.mode,
         delay=args.delay,
         deadline=args.deadline,
+        plan_cache="refresh" if args.fresh_plan else "use",
     )
     bar.close()
     # The data first, summary.json with them (the run finished); the figures after, so

@@ -340,6 +340,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="how fractional mode weights reach the plant (default duty_cycle)",
     )
     add_start_arguments(run, parallel=False)
+    run.add_argument(
+        "--fresh-plan",
+        action="store_true",
+        help="solve the first plan even if the plan cache holds one of the same model, "
+        "data, start strategy and solver (and store the new one)",
+    )
     run.add_argument("--gif", action="store_true", help="also write an animation (GIF)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--no-plot", action="store_true", help="skip the figures")

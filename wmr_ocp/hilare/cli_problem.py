@@ -105,6 +105,7 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
             policy=args.mode,
             delay=args.delay,
             deadline=args.deadline,
+            plan_cache="refresh" if args.fresh_plan else "use",
             plot=not args.no_plot,
             on_step=progress,
             plant=plant,

@@ -166,6 +166,7 @@ def run_mpc(
     policy: str = "converged",
     delay: str = "none",
     deadline: float | None = None,
+    plan_cache: str = "off",
 ) -> ClosedLoopRun:
     """Run the shrinking-horizon MPC of scenario ``sc`` against the exact plant.
 
@@ -198,6 +199,10 @@ def run_mpc(
     delay, deadline
         How a step's compute time reaches the plant, and the time a step may take
         (:class:`~wmr_ocp.switched.loop.ClosedLoop`).
+    plan_cache
+        ``"off"``, ``"use"`` or ``"refresh"``: the first plan from and into the plan
+        cache (:mod:`wmr_ocp.switched.loop.plancache`; the command line's ``run`` uses
+        it, ``--fresh-plan`` refreshes it).
     """
     if sc.scheme != "midpoint":
         raise WmrOcpError(f"MPC needs the midpoint scheme (interval switching), got {sc.scheme!r}")
@@ -221,4 +226,5 @@ def run_mpc(
         pin_past=pin_past,
         delay=delay,
         deadline=deadline,
+        plan_cache=plan_cache,
     )

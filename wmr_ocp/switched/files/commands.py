@@ -207,10 +207,13 @@ def run_problem(
     plot: bool = True,
     on_step=None,
     plant: VectorFieldPlant | None = None,
+    plan_cache: str = "off",
 ) -> dict:
     """The closed loop of a problem file against its own vector field (``plant``, by
     default :func:`problem_plant`), its steps solved by the step ``policy``; writes
-    ``steps.csv``, ``trajectory.csv``, ``summary.json`` and ``closed_loop.png``."""
+    ``steps.csv``, ``trajectory.csv``, ``summary.json`` and ``closed_loop.png``.
+    ``plan_cache``: the first plan from and into the plan cache
+    (:class:`~wmr_ocp.switched.loop.ClosedLoop`)."""
     ocp = pf.declaration()
     plant = problem_plant(pf) if plant is None else plant
     m = pf.build(N)
@@ -228,6 +231,7 @@ def run_problem(
             out_dir=out,
             delay=delay,
             deadline=deadline,
+            plan_cache=plan_cache,
         )
     z = plant.state()
     summary = {

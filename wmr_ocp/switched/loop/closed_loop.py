@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -39,16 +39,25 @@ from wmr_ocp.switched.backends.protocol import Backend
 from wmr_ocp.switched.backends.registry import SolverConfig
 from wmr_ocp.switched.backends.result import SolveResult
 from wmr_ocp.switched.loop.logs import RunLog, step_columns
+from wmr_ocp.switched.loop.plancache import load_plan, plan_key, save_plan
 from wmr_ocp.switched.loop.plants import Plant
 from wmr_ocp.switched.loop.policies import StepPolicy, make_policy
 from wmr_ocp.switched.model import discretization, set_formulation
 from wmr_ocp.switched.model.points import clip_to_bounds
 from wmr_ocp.switched.solving.continuation import DEFAULT_PENALTY_WEIGHTS
 from wmr_ocp.switched.solving.rounding import RunningRounding, duty_cycle_pieces
-from wmr_ocp.switched.solving.starts import DEFAULT_START, StartRecord, parse_start
+from wmr_ocp.switched.solving.starts import (
+    DEFAULT_START,
+    StartOutcome,
+    StartRecord,
+    parse_start,
+)
 
 REALIZATIONS = ("duty_cycle", "sur")
 """How fractional mode weights reach the plant."""
+
+PLAN_CACHE = ("off", "use", "refresh")
+"""What the first plan does with the plan cache (:class:`ClosedLoop`'s ``plan_cache``)."""
 
 DELAYS = ("none", "measured", "one-step")
 """How the computation time of a step reaches the plant:
@@ -93,6 +102,8 @@ class ClosedLoopRun:
         The model's exact time grid (step ``j`` runs on ``[grid[j], grid[j + 1]]``).
     delay : str
         How the steps' compute time reached the plant (:data:`DELAYS`).
+    plan_cached : bool
+        The first plan was a stored one (:mod:`~wmr_ocp.switched.loop.plancache`).
     """
 
     plant: object
@@ -106,6 +117,7 @@ class ClosedLoopRun:
     policy: str = "converged"
     grid: tuple[float, ...] = ()
     delay: str = "none"
+    plan_cached: bool = False
 
     def summary(self) -> dict:
         """The numbers of the run any problem has (``summary.json``): steps, failed
@@ -134,6 +146,7 @@ class ClosedLoopRun:
             "steps_after_first_s": float(np.sum(times[1:])),
             "translations": self.translations,
             "initial_plan_s": self.initial_plan_s,
+            "plan_cached": self.plan_cached,
             "start_strategy": self.start_strategy,
             "starts": [r.to_dict() for r in self.starts],
         }
@@ -187,6 +200,11 @@ class ClosedLoop:
         length, the sample). A step that misses it is *late*: the previous plan's
         interval is applied instead of its own (its result still serves the next step).
         ``math.inf``: no deadline.
+    plan_cache
+        One of :data:`PLAN_CACHE`: ``"off"`` (the default), ``"use"`` (the first plan
+        is taken from the plan cache when it holds one of the same model, data,
+        strategy and solver, and stored there when it is solved) or ``"refresh"``
+        (solved again, and stored).
     """
 
     def __init__(
@@ -206,7 +224,12 @@ class ClosedLoop:
         pin_past: bool = True,
         delay: str = "none",
         deadline: float | None = None,
+        plan_cache: str = "off",
     ) -> None:
+        if plan_cache not in PLAN_CACHE:
+            raise WmrOcpError(
+                f"plan_cache must be one of {', '.join(PLAN_CACHE)}, got {plan_cache!r}"
+            )
         if realization not in REALIZATIONS:
             raise WmrOcpError(f"realization must be 'duty_cycle' or 'sur', got {realization!r}")
         if window is not None and (not isinstance(window, int) or window < 1):
@@ -237,6 +260,7 @@ class ClosedLoop:
         self.window, self.realization = window, realization
         self.before_step, self.pin_past = before_step, pin_past
         self.delay, self.deadline = delay, deadline
+        self.plan_cache = plan_cache
         self.disc = disc
         # The exact grid t_j = j T / N: the plant's pieces end on it, so the plant is at
         # t_j when step j starts, for every N (the points of m.t are the same numbers).
@@ -294,11 +318,30 @@ class ClosedLoop:
                 for (k, c), v in controls.items():
                     _pin(m.u[k, c, t], v)
 
+    def _first_plan(self, j: int) -> StartOutcome:
+        """The first plan: from the plan cache (step 0, when it is on and holds one), or
+        solved with the start strategy (and stored)."""
+        key = None
+        if j == 0 and self.plan_cache != "off":
+            t0 = time.perf_counter()
+            cfg = self.policy.first_config(j)
+            key = plan_key(self.m, cfg, self.strategy, self.formulation, self.penalty_weights)
+            stored = load_plan(key) if self.plan_cache == "use" else None
+            if stored is not None:
+                self.policy.use_plan(self.m, stored.values, stored.multipliers)
+                res = replace(stored.outcome.result, wall_time_s=time.perf_counter() - t0)
+                self.run.plan_cached = True
+                return replace(stored.outcome, result=res)
+        outcome = self.policy.first(
+            self.m, j, self.strategy, self.formulation, self.penalty_weights
+        )
+        if key is not None and outcome.result.success:
+            save_plan(key, self.m, outcome, self.policy.latest)
+        return outcome
+
     def _solve(self, j: int, events: list) -> tuple[SolveResult, str]:
         if self._last_good is None:
-            outcome = self.policy.first(
-                self.m, j, self.strategy, self.formulation, self.penalty_weights
-            )
+            outcome = self._first_plan(j)
             if j == 0:
                 self.run.initial_plan_s = outcome.result.wall_time_s
                 self.run.start_strategy = str(self.strategy)

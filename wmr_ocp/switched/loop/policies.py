@@ -30,7 +30,7 @@ from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.backends.protocol import Backend
 from wmr_ocp.switched.backends.registry import REGISTRY, SolverConfig, solver_config
 from wmr_ocp.switched.backends.result import SolveResult
-from wmr_ocp.switched.model.points import restore, snapshot
+from wmr_ocp.switched.model.points import load_by_name, restore, snapshot
 from wmr_ocp.switched.solving.starts import StartOutcome, StartStrategy, solve
 
 POLICIES = ("converged", "budget", "rti")
@@ -112,6 +112,7 @@ class StepPolicy:
         self.real_time = real_time
         self.step_options = step_options
         self._holder: Backend | None = None  # whose multipliers are the latest
+        self._stored = None  # a stored plan's multipliers, until a backend takes them
 
     @property
     def translations(self) -> int:
@@ -131,7 +132,9 @@ class StepPolicy:
             return
         holder = self._holder or self.backend
         be.prepare(m)
-        be.set_multipliers(m, holder.multipliers(m))
+        lam = self._stored if self._holder is None and self._stored is not None else None
+        be.set_multipliers(m, lam if lam is not None else holder.multipliers(m))
+        self._stored = None
         self._holder = be
 
     def first(
@@ -148,6 +151,24 @@ class StepPolicy:
         outcome = solve(m, be, strategy, formulation=formulation, penalty_weights=penalty_weights)
         self._holder = be
         return outcome
+
+    @property
+    def latest(self) -> Backend:
+        """The backend that holds the latest multipliers."""
+        return self._holder or self.backend
+
+    def first_config(self, j: int) -> SolverConfig:
+        """The configuration :meth:`first` solves step ``j`` with (a plan's key)."""
+        return self._for_step(self.backend, j).config
+
+    def use_plan(self, m, values: dict, multipliers) -> None:
+        """Take a stored first plan instead of :meth:`first`: its point into ``m``, its
+        multipliers for the backend that solves next (the steps after it warm-start from
+        them; that backend translates then, so that the first, which may never solve
+        again, does not)."""
+        load_by_name(m, values)
+        self._holder = None
+        self._stored = multipliers
 
     def step(self, m, j: int, event: bool) -> StepSolve:
         """Solve step ``j`` (after a plan exists); ``event``: the model changed since the
