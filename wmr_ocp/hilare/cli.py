@@ -39,6 +39,7 @@ from wmr_ocp.jsonout import dumps_json
 from wmr_ocp.limits import intervals_problem, samples_problem
 from wmr_ocp.outdir import Figures, output_folder, write_csv, write_text
 from wmr_ocp.switched.files.problemfile import is_problem_file
+from wmr_ocp.timings import Timings
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -133,21 +134,25 @@ def _solve_scenario(args: argparse.Namespace, strategy) -> int:
 
 
 def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
-    import functools
+    timings = args.timings
+    with timings.part("imports (model, solver, tables)"):
+        import functools
 
-    from wmr_ocp.hilare.controller import build_wmr_model, metrics, solution_table
-    from wmr_ocp.hilare.plots import plot_plan
-    from wmr_ocp.switched.files.commands import solve_model
-    from wmr_ocp.switched.model.discretize import discretization
-    from wmr_ocp.switched.results.plots import save_figure
+        from wmr_ocp.hilare.controller import build_wmr_model, solution_table
+        from wmr_ocp.switched.files.commands import solve_model
+        from wmr_ocp.switched.model.discretize import discretization
+        from wmr_ocp.switched.results.solution import Solution
 
     t0 = time.perf_counter()
     m = build_wmr_model(sc, N=args.N, scheme=args.scheme)
     disc = discretization(m)
     build_s = time.perf_counter() - t0
-    workers = args.workers or (min(2, os.cpu_count() or 1) if strategy.starts > 1 else 1)
+    timings.add(f"build (N = {disc.N})", build_s)
+    many = strategy.kind == "multistart" and strategy.starts > 1
+    workers = args.workers or (min(2, os.cpu_count() or 1) if many else 1)
     kind = "mixed-integer" if args.integer else f"{formulation}, start {strategy}"
     print(f"solving {sc.name} (N = {disc.N}, {disc.scheme}, {kind}) with {cfg.name} ...")
+    t0 = time.perf_counter()
     res, stages, part = solve_model(
         m,
         cfg,
@@ -157,9 +162,13 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
         strategy=strategy,
         rebuild=functools.partial(build_wmr_model, sc, scheme=disc.scheme),
         workers=workers,
-        on_start=start_printer(disc.N),
+        on_start=None if args.quiet else start_printer(disc.N),
     )
-    res.metrics = metrics(m)
+    solve_parts(timings, time.perf_counter() - t0, res, part.get("starts", []), workers)
+    with timings.part("metrics and tables"):
+        sol = Solution.from_model(m)  # once: metrics and table
+        res.metrics = sol.metrics
+        df = solution_table(m, sc, sol)
     summary = res.to_dict() | {
         "scenario": sc.name,
         "N": disc.N,
@@ -170,20 +179,26 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
         "stages": [s.to_dict() for s in stages],
         **part,
     }
-    df = solution_table(m, sc)
-    write_csv(out / "solution.csv", df)
-    write_text(out / "summary.json", dumps_json(summary) + "\n")  # the solve finished
+    with timings.part("files (solution.csv, summary.json)"):
+        write_csv(out / "solution.csv", df)
+        write_text(out / "summary.json", dumps_json(summary) + "\n")  # the solve finished
     figures = Figures()  # after the data: a figure that cannot be written loses nothing
     if not args.no_plot:
-        title = (
-            f"{sc.name}: planned solution ({cfg.name}, {kind}, N = {disc.N}, "
-            f"{disc.scheme}); J = {res.objective:.5g}"
-        )
-        figures.write(
-            out / "plan.png",
-            lambda p: save_figure(plot_plan(df, sc.controller.friction, title=title)[0], p),
-        )
+        with timings.part("figures (plan.png, matplotlib included)"):
+            from wmr_ocp.hilare.plots import plot_plan
+            from wmr_ocp.switched.results.plots import save_figure
+
+            title = (
+                f"{sc.name}: planned solution ({cfg.name}, {kind}, N = {disc.N}, "
+                f"{disc.scheme}); J = {res.objective:.5g}"
+            )
+            figures.write(
+                out / "plan.png",
+                lambda p: save_figure(plot_plan(df, sc.controller.friction, title=title)[0], p),
+            )
     figures.check(f"summary.json and solution.csv are in {out}/")
+    if not args.quiet:
+        print(timings.report())
     print(
         f"{status_text(res)}: objective {res.objective:.6g}, terminal error "
         f"{res.metrics['terminal_error']:.4f}, max defect {res.metrics['max_defect']:.2e}, "
@@ -191,6 +206,17 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
         f"wrote {out}/"
     )
     return 0 if res.success else 1
+
+
+def solve_parts(timings, seconds: float, res, starts: list[dict], workers: int) -> None:
+    """The solve's part of the timings: its whole wall time, the translation and compile
+    in it (this process's), and each start."""
+    timings.add("solve" + (f" ({workers} worker processes)" if workers > 1 else ""), seconds)
+    prep = sum(s.get("prepare_s", 0.0) for s in starts) if starts else res.translate_s
+    timings.add("translation and compile (in the starts)", prep, depth=1)
+    for s in starts:
+        at = "" if s["N"] == starts[-1]["N"] else f", N = {s['N']}"
+        timings.add(f"start {s['index']} ({s['kind']}{at})", s["time_s"], depth=1)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -215,11 +241,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run_into(args, sc, cfg, start, out) -> int:
-    from tqdm import tqdm
+    timings = args.timings
+    with timings.part("imports (model, solver, plant, tables)"):
+        from tqdm import tqdm
 
-    from wmr_ocp.hilare.mpc import run_mpc, save_run
-    from wmr_ocp.hilare.plots import animate_run, plot_closed_loop
-    from wmr_ocp.switched.results.plots import save_figure
+        from wmr_ocp.hilare.mpc import run_mpc, save_run
 
     bar = tqdm(
         total=sc.N if args.steps is None else min(args.steps, sc.N),
@@ -240,6 +266,7 @@ def _run_into(args, sc, cfg, start, out) -> int:
             f"t = {row['t'] + sc.h:.1f} s); the interrupted step was not applied"
         )
 
+    t0 = time.perf_counter()
     run = run_mpc(
         sc,
         cfg,
@@ -255,21 +282,43 @@ def _run_into(args, sc, cfg, start, out) -> int:
         plan_cache="refresh" if args.fresh_plan else "use",
     )
     bar.close()
+    loop_s = time.perf_counter() - t0
+    timings.add("build, backends", loop_s - run.wall_time_s)
+    timings.add("closed loop", run.wall_time_s)
+    cached = " (from the plan cache)" if run.plan_cached else ""
+    timings.add(f"first plan, start {run.start_strategy}{cached}", run.initial_plan_s, depth=1)
+    if not run.plan_cached:
+        prep = sum(s.prepare_s for s in run.starts)
+        timings.add("translation and compile (in the starts)", prep, depth=2)
+        for s in run.starts:
+            timings.add(f"start {s.index} ({s.kind})", s.time_s, depth=2)
+    after = sum(r["solve_time_s"] for r in run.steps[1:])
+    timings.add(f"solves of the {len(run.steps) - 1} steps after the first", after, depth=1)
+    rest = run.wall_time_s - run.initial_plan_s - after
+    timings.add("plant, logs (steps.csv, trajectory.csv)", rest, depth=1)
     # The data first, summary.json with them (the run finished); the figures after, so
     # that one that cannot be written loses nothing else.
-    traj, ev, summary = save_run(run, sc, out)
+    with timings.part("files (trajectory.csv, events.csv, summary.json)"):
+        traj, ev, summary = save_run(run, sc, out)
     figures = Figures()
-    if not args.no_plot:
-        title = f"{sc.name}: hybrid MPC against the exact plant"
-        figures.write(
-            out / "closed_loop.png",
-            lambda p: save_figure(plot_closed_loop(traj, ev, sc.plant_friction, title=title)[0], p),
-        )
-    if args.gif:
-        figures.write(
-            out / "closed_loop.gif",
-            lambda p: animate_run(traj, p, sc.plant_friction, L=sc.robot.L),
-        )
+    if not args.no_plot or args.gif:
+        with timings.part("figures (matplotlib included)"):
+            from wmr_ocp.hilare.plots import animate_run, plot_closed_loop
+            from wmr_ocp.switched.results.plots import save_figure
+
+            if not args.no_plot:
+                title = f"{sc.name}: hybrid MPC against the exact plant"
+                figures.write(
+                    out / "closed_loop.png",
+                    lambda p: save_figure(
+                        plot_closed_loop(traj, ev, sc.plant_friction, title=title)[0], p
+                    ),
+                )
+            if args.gif:
+                figures.write(
+                    out / "closed_loop.gif",
+                    lambda p: animate_run(traj, p, sc.plant_friction, L=sc.robot.L),
+                )
     figures.check(f"the run's data and summary.json are in {out}/")
     print(
         f"{sc.name}: final error {summary['final_error']:.4f}, position error "
@@ -284,6 +333,8 @@ def _run_into(args, sc, cfg, start, out) -> int:
         )
         + f"; wrote {out}/"
     )
+    if not args.quiet:
+        print(timings.report())
     # Every step fell back (no plan was ever usable): the run is not a result.
     return 1 if summary["failed_steps"] == summary["steps"] else 0
 
@@ -302,8 +353,10 @@ def main(argv: list[str] | None = None, process_ends: bool = False) -> int:
     applied). ``process_ends``: the console script, whose process ends with the command
     (:func:`wmr_ocp.interrupts.handled`).
     """
+    timings = Timings()  # first: the time before it is the interpreter's and the imports'
     args = build_parser().parse_args(argv)
     args.kept = "nothing was written"
+    args.timings = timings
     with interrupts.handled(process_ends):
         try:
             return COMMANDS[args.command](args)

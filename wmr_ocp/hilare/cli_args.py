@@ -286,6 +286,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="also optimize the switching times of the schedule's mode sequence",
     )
     sol.add_argument("--no-plot", action="store_true", help="skip the figure")
+    sol.add_argument(
+        "--quiet", action="store_true", help="no line per start, no table of where the time went"
+    )
 
     run = sub.add_parser(
         "run",
@@ -347,7 +350,9 @@ def build_parser() -> argparse.ArgumentParser:
         "data, start strategy and solver (and store the new one)",
     )
     run.add_argument("--gif", action="store_true", help="also write an animation (GIF)")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--quiet", action="store_true", help="no progress bar, no table of where the time went"
+    )
     run.add_argument("--no-plot", action="store_true", help="skip the figures")
 
     stu = sub.add_parser(

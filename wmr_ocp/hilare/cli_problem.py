@@ -44,7 +44,7 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
             workers=workers,
             integer=args.integer,
             plot=not args.no_plot,
-            on_start=start_printer(args.N or pf.N),
+            on_start=None if args.quiet else start_printer(args.N or pf.N),
             rounding=args.rounding,
             max_switches=args.max_switches,
             min_dwell=args.min_dwell,

@@ -24,7 +24,6 @@ from dataclasses import replace
 
 import numpy as np
 import pyomo.environ as pyo
-from scipy.integrate import trapezoid
 
 from wmr_ocp.hilare import equations as hilare
 from wmr_ocp.hilare.config import MODES, STATE_NAMES, Detection, Scenario
@@ -220,11 +219,13 @@ def metrics(m: pyo.ConcreteModel) -> dict:
     return Solution.from_model(m).metrics
 
 
-def solution_table(m: pyo.ConcreteModel, sc: Scenario):
+def solution_table(m: pyo.ConcreteModel, sc: Scenario, sol: Solution | None = None):
     """The planned trajectory: the generic solution table (states at the grid points;
     weights and controls of interval ``[t_j, t_{j+1})`` in row ``j``) with the effective
-    torque of each wheel, ``u1_eff`` and ``u2_eff``, after the states."""
-    sol = Solution.from_model(m)
+    torque of each wheel, ``u1_eff`` and ``u2_eff``, after the states. ``sol``: the
+    model's :class:`~wmr_ocp.switched.results.solution.Solution` if read already (its
+    defect check walks every state equation)."""
+    sol = Solution.from_model(m) if sol is None else sol
     df = sol.to_dataframe()
     p = sc.robot
     eff = {1: np.zeros(sol.N), 2: np.zeros(sol.N)}
@@ -274,7 +275,7 @@ def plant_cost(sim, schedule: list[Segment], sc: Scenario) -> dict:
         u2 = float(np.clip(seg.u2, -p.u_max, p.u_max))
         control += dt * (c.c1 * u1**2 * (seg.mode[0] == "p") + c.c2 * u2**2 * (seg.mode[1] == "p"))
     slips = np.array([hilare.slip_velocities(list(z), p) for z in sim.z])
-    slip = c.c3 * float(trapezoid(np.sum(slips**2, axis=1), sim.t))
+    slip = c.c3 * float(np.trapezoid(np.sum(slips**2, axis=1), sim.t))
     keep = [i for i, s in enumerate(STATE_NAMES) if s not in sc.free]
     err = np.asarray(sim.final_state)[keep] - np.asarray(sc.z_f)[keep]
     terminal = c.c0 * float(err @ err)

@@ -17,55 +17,111 @@ loop, its step policies, plants) <- ``study`` and ``files`` (studies; problem fi
 their commands). Nothing in it imports a particular system.
 """
 
-from wmr_ocp.switched.backends import (
-    MINLP_SOLVERS,
-    REGISTRY,
-    Backend,
-    SolverConfig,
-    SolveResult,
-    solver_config,
-)
-from wmr_ocp.switched.files import ProblemFile, load_problem
-from wmr_ocp.switched.loop import (
-    POLICIES,
-    ClosedLoop,
-    ClosedLoopRun,
-    Plant,
-    StepPolicy,
-    VectorFieldPlant,
-    make_policy,
-    run_closed_loop,
-)
-from wmr_ocp.switched.model import (
-    MODE_DOMAINS,
-    SCHEMES,
-    Discretization,
-    Mode,
-    SwitchedOCP,
-    build_model,
-    discretization,
-    discretize,
-    initialize_linear,
-    max_defect,
-    set_formulation,
-    set_mode_domain,
-)
-from wmr_ocp.switched.results import Solution, plot_solution
-from wmr_ocp.switched.solving import (
-    DEFAULT_PENALTY_WEIGHTS,
-    DEFAULT_START,
-    StartOutcome,
-    StartRecord,
-    StartStrategy,
-    duty_cycle_pieces,
-    parse_start,
-    round_and_resolve,
-    solve,
-    solve_formulation,
-    sum_up_rounding,
-)
-from wmr_ocp.switched.solving.cia import CIAConstraints, CIAResult, cia
-from wmr_ocp.switched.solving.switching import STOResult, optimize_switching_times
+# Lazy (PEP 562): a submodule import (``wmr_ocp.switched.model``, say) runs this file
+# first, and the command line must not pay for the solvers, the plants and the
+# figures before it needs them. ``from wmr_ocp.switched import X`` works as before.
+import importlib
+from typing import TYPE_CHECKING
+
+_WHERE = {
+    "MINLP_SOLVERS": "wmr_ocp.switched.backends",
+    "REGISTRY": "wmr_ocp.switched.backends",
+    "Backend": "wmr_ocp.switched.backends",
+    "SolverConfig": "wmr_ocp.switched.backends",
+    "SolveResult": "wmr_ocp.switched.backends",
+    "solver_config": "wmr_ocp.switched.backends",
+    "ProblemFile": "wmr_ocp.switched.files",
+    "load_problem": "wmr_ocp.switched.files",
+    "POLICIES": "wmr_ocp.switched.loop",
+    "ClosedLoop": "wmr_ocp.switched.loop",
+    "ClosedLoopRun": "wmr_ocp.switched.loop",
+    "Plant": "wmr_ocp.switched.loop",
+    "StepPolicy": "wmr_ocp.switched.loop",
+    "VectorFieldPlant": "wmr_ocp.switched.loop",
+    "make_policy": "wmr_ocp.switched.loop",
+    "run_closed_loop": "wmr_ocp.switched.loop",
+    "MODE_DOMAINS": "wmr_ocp.switched.model",
+    "SCHEMES": "wmr_ocp.switched.model",
+    "Discretization": "wmr_ocp.switched.model",
+    "Mode": "wmr_ocp.switched.model",
+    "SwitchedOCP": "wmr_ocp.switched.model",
+    "build_model": "wmr_ocp.switched.model",
+    "discretization": "wmr_ocp.switched.model",
+    "discretize": "wmr_ocp.switched.model",
+    "initialize_linear": "wmr_ocp.switched.model",
+    "max_defect": "wmr_ocp.switched.model",
+    "set_formulation": "wmr_ocp.switched.model",
+    "set_mode_domain": "wmr_ocp.switched.model",
+    "Solution": "wmr_ocp.switched.results",
+    "plot_solution": "wmr_ocp.switched.results",
+    "DEFAULT_PENALTY_WEIGHTS": "wmr_ocp.switched.solving",
+    "DEFAULT_START": "wmr_ocp.switched.solving",
+    "StartOutcome": "wmr_ocp.switched.solving",
+    "StartRecord": "wmr_ocp.switched.solving",
+    "StartStrategy": "wmr_ocp.switched.solving",
+    "duty_cycle_pieces": "wmr_ocp.switched.solving",
+    "parse_start": "wmr_ocp.switched.solving",
+    "round_and_resolve": "wmr_ocp.switched.solving",
+    "solve": "wmr_ocp.switched.solving",
+    "solve_formulation": "wmr_ocp.switched.solving",
+    "sum_up_rounding": "wmr_ocp.switched.solving",
+    "CIAConstraints": "wmr_ocp.switched.solving.cia",
+    "CIAResult": "wmr_ocp.switched.solving.cia",
+    "cia": "wmr_ocp.switched.solving.cia",
+    "STOResult": "wmr_ocp.switched.solving.switching",
+    "optimize_switching_times": "wmr_ocp.switched.solving.switching",
+}
+
+if TYPE_CHECKING:  # the names for type checkers and editors
+    from wmr_ocp.switched.backends import (
+        MINLP_SOLVERS,
+        REGISTRY,
+        Backend,
+        SolverConfig,
+        SolveResult,
+        solver_config,
+    )
+    from wmr_ocp.switched.files import ProblemFile, load_problem
+    from wmr_ocp.switched.loop import (
+        POLICIES,
+        ClosedLoop,
+        ClosedLoopRun,
+        Plant,
+        StepPolicy,
+        VectorFieldPlant,
+        make_policy,
+        run_closed_loop,
+    )
+    from wmr_ocp.switched.model import (
+        MODE_DOMAINS,
+        SCHEMES,
+        Discretization,
+        Mode,
+        SwitchedOCP,
+        build_model,
+        discretization,
+        discretize,
+        initialize_linear,
+        max_defect,
+        set_formulation,
+        set_mode_domain,
+    )
+    from wmr_ocp.switched.results import Solution, plot_solution
+    from wmr_ocp.switched.solving import (
+        DEFAULT_PENALTY_WEIGHTS,
+        DEFAULT_START,
+        StartOutcome,
+        StartRecord,
+        StartStrategy,
+        duty_cycle_pieces,
+        parse_start,
+        round_and_resolve,
+        solve,
+        solve_formulation,
+        sum_up_rounding,
+    )
+    from wmr_ocp.switched.solving.cia import CIAConstraints, CIAResult, cia
+    from wmr_ocp.switched.solving.switching import STOResult, optimize_switching_times
 
 __all__ = [
     "DEFAULT_PENALTY_WEIGHTS",
@@ -115,3 +171,15 @@ __all__ = [
     "solver_config",
     "sum_up_rounding",
 ]
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        value = getattr(importlib.import_module(_WHERE[name]), name)
+        globals()[name] = value  # once
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -1,9 +1,41 @@
 """The exact hybrid plant: schedules, simulator and results."""
 
-from wmr_ocp.hilare.plant.result import EnergyLedger, RegimeEvent, SimulationResult, SurfaceEvent
-from wmr_ocp.hilare.plant.schedule import ControlPlan, Segment, constant, duty_cycle
-from wmr_ocp.hilare.plant.simulator import ROLLING, SLIDING, HybridPlant, PlantOptions, simulate
-from wmr_ocp.switched.solving.rounding import sum_up_rounding
+# Lazy (PEP 562), as the front door wmr_ocp.switched: the controller needs the schedules
+# only, and the simulator's scipy.integrate and the results' pandas cost a solve 0.5 s.
+import importlib
+from typing import TYPE_CHECKING
+
+_WHERE = {
+    **dict.fromkeys(
+        ("EnergyLedger", "RegimeEvent", "SimulationResult", "SurfaceEvent"),
+        "wmr_ocp.hilare.plant.result",
+    ),
+    **dict.fromkeys(
+        ("ControlPlan", "Segment", "constant", "duty_cycle"), "wmr_ocp.hilare.plant.schedule"
+    ),
+    **dict.fromkeys(
+        ("ROLLING", "SLIDING", "HybridPlant", "PlantOptions", "simulate"),
+        "wmr_ocp.hilare.plant.simulator",
+    ),
+    "sum_up_rounding": "wmr_ocp.switched.solving.rounding",
+}
+
+if TYPE_CHECKING:
+    from wmr_ocp.hilare.plant.result import (
+        EnergyLedger,
+        RegimeEvent,
+        SimulationResult,
+        SurfaceEvent,
+    )
+    from wmr_ocp.hilare.plant.schedule import ControlPlan, Segment, constant, duty_cycle
+    from wmr_ocp.hilare.plant.simulator import (
+        ROLLING,
+        SLIDING,
+        HybridPlant,
+        PlantOptions,
+        simulate,
+    )
+    from wmr_ocp.switched.solving.rounding import sum_up_rounding
 
 __all__ = [
     "ROLLING",
@@ -21,3 +53,15 @@ __all__ = [
     "simulate",
     "sum_up_rounding",
 ]
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        value = getattr(importlib.import_module(_WHERE[name]), name)
+        globals()[name] = value  # once
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

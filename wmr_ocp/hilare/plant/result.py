@@ -4,13 +4,16 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from wmr_ocp.hilare.config import STATE_NAMES
 from wmr_ocp.jsonout import dumps_json
 from wmr_ocp.outdir import write_csv, write_text
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 TRAJECTORY_COLUMNS = (
     "t",
@@ -194,6 +197,8 @@ class SimulationResult:
     # -- tables -----------------------------------------------------------------------
     def to_frame(self) -> pd.DataFrame:
         """The trajectory as a tidy table (columns :data:`TRAJECTORY_COLUMNS`)."""
+        import pandas as pd  # here: a solve that never reads the plant skips pandas
+
         df = pd.DataFrame(self.z, columns=list(STATE_NAMES))
         df.insert(0, "t", self.t)
         df["u1"], df["u2"] = self.u[:, 0], self.u[:, 1]
@@ -209,6 +214,8 @@ class SimulationResult:
         rows = [(e.t, e.wheel, e.from_, e.to, "regime") for e in self.events]
         rows += [(e.t, e.wheel, e.from_, e.to, "surface") for e in self.surface_events]
         rows.sort(key=lambda r: r[0])
+        import pandas as pd
+
         return pd.DataFrame(rows, columns=list(EVENT_COLUMNS))
 
     def summary(self) -> dict:

@@ -22,7 +22,6 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare import equations as hilare
@@ -166,6 +165,8 @@ class HybridPlant(ContactResolution, EventLocation):
             self._run_segment(seg)
 
     def _run_segment(self, seg: Segment) -> None:
+        from scipy.integrate import solve_ivp  # here: the controller's imports skip scipy
+
         self._resolve(seg)
         n_events = 0
         t_end = seg.t1

@@ -26,7 +26,6 @@ import math
 from typing import Protocol, runtime_checkable
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from wmr_ocp import interrupts
 from wmr_ocp.errors import WmrOcpError
@@ -143,6 +142,8 @@ class VectorFieldPlant:
             For a piece that is not ``(mode, t0, t1, controls)`` with a known mode,
             numbers ``t0 < t1`` starting where the plant is, and a dict of controls.
         """
+        from scipy.integrate import solve_ivp  # here: importing the loop skips scipy
+
         for piece in pieces:
             if not (isinstance(piece, tuple | list) and len(piece) == 4):
                 raise WmrOcpError(

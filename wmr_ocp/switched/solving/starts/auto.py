@@ -82,8 +82,8 @@ def run_auto(m, backend: Backend, formulation, weights, strategy, on_start) -> t
         t = time.perf_counter()
         restore(m, point)
         backend.forget_multipliers(m)  # every start is a cold start
-        res, stages, iters = one_start(m, backend, kind, seed, formulation, weights)
-        rec = make_record(len(records), kind, seed, N, res, iters, time.perf_counter() - t)
+        res, stages, iters, prep = one_start(m, backend, kind, seed, formulation, weights)
+        rec = make_record(len(records), kind, seed, N, res, iters, time.perf_counter() - t, prep)
         records.append(rec)
         if on_start is not None:
             on_start(rec)

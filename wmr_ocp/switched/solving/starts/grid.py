@@ -33,8 +33,8 @@ def run_grid(m, backend: Backend, formulation, weights, strategy, rebuild, on_st
         if prev is not None:
             interpolate_solution(prev, level)
         # One backend for every level: it keeps a translation per model.
-        res, stages, iters = one_start(level, backend, "linear", None, formulation, weights)
-        rec = make_record(i, "grid", None, n, res, iters, time.perf_counter() - t)
+        res, stages, iters, prep = one_start(level, backend, "linear", None, formulation, weights)
+        rec = make_record(i, "grid", None, n, res, iters, time.perf_counter() - t, prep)
         records.append(rec)
         if on_start is not None:
             on_start(rec)

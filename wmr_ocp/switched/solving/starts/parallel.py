@@ -52,7 +52,7 @@ def run_parallel(m, backend: Backend, formulation, weights, strategy, rebuild, w
         for f in as_completed(futs):
             i = futs[f]
             try:
-                res, stages, iters, seconds, values, lam = f.result()
+                res, stages, iters, prep, seconds, values, lam = f.result()
             except BrokenProcessPool as exc:
                 done = sum(r is not None for r in records)
                 raise FaultError(
@@ -60,7 +60,7 @@ def run_parallel(m, backend: Backend, formulation, weights, strategy, rebuild, w
                     f"starts; this solve has no result and nothing of it was written "
                     "(fewer --workers if memory ran out)"
                 ) from None
-            rec = make_record(i, plan[i][0], plan[i][1], N, res, iters, seconds)
+            rec = make_record(i, plan[i][0], plan[i][1], N, res, iters, seconds, prep)
             records[i] = rec
             results[i] = (res, stages, values, lam)
             if on_start is not None:
@@ -96,7 +96,8 @@ def _start_worker(rebuild, N, given, kind, seed, formulation, weights, cfg):
     m, backend = _WORKER_MODELS[key]
     load_by_name(m, given)
     backend.forget_multipliers(m)  # a cold start, as in the serial path
-    res, stages, iters = one_start(m, backend, kind, seed, formulation, weights)
+    res, stages, iters, prep = one_start(m, backend, kind, seed, formulation, weights)
     for r in (res, *stages):
         r.log = ""  # a solver's log stays in its worker
-    return res, stages, iters, time.perf_counter() - t, values_by_name(m), backend.multipliers(m)
+    seconds = time.perf_counter() - t
+    return res, stages, iters, prep, seconds, values_by_name(m), backend.multipliers(m)

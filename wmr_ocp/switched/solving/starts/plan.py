@@ -114,6 +114,9 @@ class StartRecord:
         Solver iterations, penalty stages included.
     time_s : float
         Wall time of the start.
+    prepare_s : float
+        The part of it spent translating and compiling (0 for structures solved
+        before on the same model).
     chosen : bool
         Whether its point is the result.
     """
@@ -128,6 +131,7 @@ class StartRecord:
     iterations: int | None = None
     time_s: float = 0.0
     chosen: bool = False
+    prepare_s: float = 0.0
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -194,7 +198,9 @@ def start_plan(
     return plan[: strategy.starts]
 
 
-def make_record(index, kind, seed, N, res: SolveResult, iters, seconds) -> StartRecord:
+def make_record(
+    index, kind, seed, N, res: SolveResult, iters, seconds, prepare_s: float = 0.0
+) -> StartRecord:
     """The record of one finished start."""
     return StartRecord(
         index=index,
@@ -206,4 +212,5 @@ def make_record(index, kind, seed, N, res: SolveResult, iters, seconds) -> Start
         objective=res.objective if math.isfinite(res.objective) else math.nan,
         iterations=iters,
         time_s=seconds,
+        prepare_s=prepare_s,
     )

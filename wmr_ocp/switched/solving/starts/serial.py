@@ -14,8 +14,9 @@ from wmr_ocp.switched.solving.starts.plan import StartRecord, make_record, start
 
 def one_start(m, backend: Backend, kind, seed, formulation, weights) -> tuple:
     """Solve ``m`` from one start of the given kind (the model's point drawn at random
-    first for the random kinds); returns ``(result, stages, iterations of the start)``."""
-    iters = 0
+    first for the random kinds); returns ``(result, stages, iterations of the start,
+    seconds of translation and compile in the start)``."""
+    iters, prep = 0, 0.0
     if kind == "sequence":
         randomize_sequence(m, seed)
     elif seed is not None:
@@ -23,10 +24,11 @@ def one_start(m, backend: Backend, kind, seed, formulation, weights) -> tuple:
     if kind.endswith("penalty"):  # a globalizer before the asked formulation
         pre, _ = solve_formulation(m, backend, "penalty", weights)
         iters += pre.iterations or 0
+        prep += pre.translate_s + pre.compile_s
         if pre.normalized == "error":
-            return pre, [pre], iters
+            return pre, [pre], iters, prep
     res, stages = solve_formulation(m, backend, formulation, weights)
-    return res, stages, iters + (res.iterations or 0)
+    return res, stages, iters + (res.iterations or 0), prep + res.translate_s + res.compile_s
 
 
 def run_serial(m, backend: Backend, formulation, weights, strategy, on_start) -> tuple:
@@ -46,8 +48,8 @@ def run_serial(m, backend: Backend, formulation, weights, strategy, on_start) ->
         t = time.perf_counter()
         restore(m, given)
         backend.forget_multipliers(m)  # every start is a cold start, also on a warm one
-        res, stages, iters = one_start(m, backend, kind, seed, formulation, weights)
-        rec = make_record(i, kind, seed, N, res, iters, time.perf_counter() - t)
+        res, stages, iters, prep = one_start(m, backend, kind, seed, formulation, weights)
+        rec = make_record(i, kind, seed, N, res, iters, time.perf_counter() - t, prep)
         records.append(rec)
         if on_start is not None:
             on_start(rec)
@@ -78,8 +80,8 @@ def restart(m, backend: Backend, formulation, weights, res, stages, records, on_
     t = time.perf_counter()
     keep, lam = snapshot(m), backend.multipliers(m)
     backend.forget_multipliers(m)
-    again, again_stages, iters = one_start(m, backend, "restart", None, formulation, weights)
-    rec = make_record(len(records), "restart", None, discretization(m).N, again, iters, 0.0)
+    again, again_stages, iters, prep = one_start(m, backend, "restart", None, formulation, weights)
+    rec = make_record(len(records), "restart", None, discretization(m).N, again, iters, 0.0, prep)
     rec.time_s = time.perf_counter() - t
     records.append(rec)
     if on_start is not None:
