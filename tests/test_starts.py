@@ -15,7 +15,8 @@ from wmr_ocp.switched.backends import solver_config
 from wmr_ocp.switched.model.discretize import discretization
 from wmr_ocp.switched.model.points import interpolate_solution, randomize_controls
 from wmr_ocp.switched.solving.continuation import solve_formulation
-from wmr_ocp.switched.solving.starts import parse_start, solve, start_plan
+from wmr_ocp.switched.solving.starts import DEFAULT_START, parse_start, solve, start_plan
+from wmr_ocp.switched.solving.starts.auto import PENALTY_FROM_N, SCREEN_N, auto_plan
 
 
 def _gears(N: int, T: float = 2.0) -> pyo.ConcreteModel:
@@ -123,6 +124,38 @@ def test_multistart_is_reproducible_from_its_seed_and_keeps_the_best(case1):
     assert a.result.objective == pytest.approx(best)
     assert pyo.value(ma.obj) == pytest.approx(best)  # the best point is left in the model
     assert a.summary()["start_strategy"] == "multistart:5" and len(a.summary()["starts"]) == 6
+
+
+def test_auto_is_the_default_and_its_plan_follows_the_grid():
+    assert DEFAULT_START == "auto" and str(parse_start("auto")) == "auto"
+    assert parse_start("auto").starts == 8 and str(parse_start("auto:4", seed=2)) == "auto:4"
+    with pytest.raises(WmrOcpError, match="auto:K"):
+        parse_start("auto:0")
+    coarse = auto_plan(parse_start("auto", seed=3), PENALTY_FROM_N)
+    assert coarse == [("linear", None), *(("sequence", [3, i]) for i in (2, 4, 6))]
+    both = auto_plan(parse_start("auto"), SCREEN_N)
+    assert [k for k, _ in both] == ["linear", "sequence", "sequence", "sequence", "penalty"]
+    assert auto_plan(parse_start("auto"), 80) == [("penalty", None)]
+    # With the penalty formulation every start runs the continuation already.
+    assert auto_plan(parse_start("auto"), 80, "penalty") == [("linear", None)]
+
+
+def test_auto_matches_or_beats_multistart(case1):
+    """The default reaches multistart:8's objective (or lower) with fewer solves; its
+    chosen start is its best, and the best point is left in the model."""
+    N = 4
+    be = solver_config("ipopt").backend()
+    m = build_wmr_model(case1, N=N)
+    auto = solve(m, be, "auto")
+    many = solve(build_wmr_model(case1, N=N), be, "multistart:8")
+    assert auto.result.success and many.result.success
+    assert auto.result.objective <= many.result.objective * (1 + 1e-6)
+    assert pyo.value(m.obj) == pytest.approx(auto.result.objective)
+    chosen = [r for r in auto.records if r.chosen]
+    assert len(chosen) == 1 and chosen[0].objective == auto.result.objective
+    assert sum(r.iterations for r in auto.records) < sum(r.iterations for r in many.records)
+    assert {r.kind for r in auto.records} == {"linear", "sequence", "restart"}
+    assert all(r.prepare_s >= 0 for r in auto.records)
 
 
 @pytest.mark.parametrize("formulation", ["hard", "penalty"])

@@ -28,14 +28,17 @@ def process_age() -> float | None:
 class Timings:
     """Named parts of a command's wall time, in the order they ran.
 
-    The first part is the interpreter's start and the command line's own imports, from
-    the process's start (where :func:`process_age` knows it) to this object's creation.
+    Parameters
+    ----------
+    process
+        The command is the process (the console script): the first part is then the
+        interpreter's start and the command line's own imports, from the process's
+        start (where :func:`process_age` knows it) to this object's creation.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, process: bool = False) -> None:
         self.t0 = time.perf_counter()
-        age = process_age()
-        self.before = age  # the process's age when the command began
+        self.before = process_age() if process else None  # the process's age now
         self.parts: list[tuple[str, float, int]] = []  # (name, seconds, depth)
 
     @contextlib.contextmanager

@@ -353,7 +353,9 @@ def main(argv: list[str] | None = None, process_ends: bool = False) -> int:
     applied). ``process_ends``: the console script, whose process ends with the command
     (:func:`wmr_ocp.interrupts.handled`).
     """
-    timings = Timings()  # first: the time before it is the interpreter's and the imports'
+    # First: without argv, this process is the command, and its time before this point
+    # is the interpreter's start and the imports.
+    timings = Timings(process=argv is None)
     args = build_parser().parse_args(argv)
     args.kept = "nothing was written"
     args.timings = timings

@@ -116,8 +116,12 @@ class StepPolicy:
 
     @property
     def translations(self) -> int:
-        """Translations the first backend made (1 per structure: no rebuild per step)."""
-        return self.backend.translations
+        """Translations the first backend made (1 per structure: no rebuild per step); the
+        step backend's after a stored first plan (then the first backend may never
+        translate)."""
+        if self.backend.translations or self.step_backend is None:
+            return self.backend.translations
+        return self.step_backend.translations
 
     def _options(self, j: int) -> dict:
         return (self.step_options(j) or {}) if self.step_options is not None else {}
