@@ -8,9 +8,10 @@ It prints, in one run:
    cases 1-3 at N = 80: the objective J of ``auto``, of ``multistart:8`` (2 worker
    processes, as ``wmr-ocp solve`` runs it) and of ``linear``, and the wall time of each
    over the wall time of one ``linear`` solve of the same row (``t/lin``; each strategy
-   from a new build of the model, the translation cache warm). ``auto`` passes a row
-   when its J is at most ``multistart:8``'s (1e-6 relative) and its time at most 3 times
-   the row's ``linear`` solve; ``t/ref`` is the same time over case 1's ``linear`` solve
+   from a new build of the model, the translation cache warm; ``auto`` and ``linear``
+   the fastest of ``--repeat`` runs, taken in turns, as the machine is shared).
+   ``auto`` passes a row when its J is at most ``multistart:8``'s (1e-6 relative) and
+   its time at most 3 times the row's ``linear`` solve; ``t/ref`` is the same time over case 1's ``linear`` solve
    at N = 80 (one reference for every row);
 2. the closed loop's first plan (``initial_plan_s`` of ``run_mpc`` of case 1, one step)
    with an empty cache (a new ``WMR_OCP_CACHE`` folder) and with its plan stored, over
@@ -20,7 +21,8 @@ It prints, in one run:
 
 The machine is shared: compare the ratios, not the seconds.
 
-Run: python benchmarks/bench_starts.py [--rows case1:8,case2:80] [--no-loop] [--no-cli]
+Run: python benchmarks/bench_starts.py [--rows case1:8,case2:80] [--repeat R] [--no-loop]
+[--no-cli]
 """
 
 from __future__ import annotations
@@ -66,7 +68,7 @@ def _solve(sc, N: int, strategy: str) -> tuple[float, float]:
     return out.result.objective, out.result.wall_time_s
 
 
-def strategies(rows: list[tuple[str, int]]) -> float:
+def strategies(rows: list[tuple[str, int]], repeat: int = 3) -> float:
     """Section 1; returns the reference (case 1's linear solve at N = 80) [s]."""
     from wmr_ocp.hilare.config import load_scenario
 
@@ -74,7 +76,12 @@ def strategies(rows: list[tuple[str, int]]) -> float:
     for case, N in rows:
         sc = load_scenario(ROOT / "models" / f"{case}.toml")
         _solve(sc, N, "linear")  # warm-up: the translation cache holds this model now
-        results[case, N] = {s: _solve(sc, N, s) for s in STRATEGIES}
+        r = {"multistart:8": _solve(sc, N, "multistart:8")}
+        for _ in range(repeat):  # in turns: a busy spell slows both
+            for s in ("linear", "auto"):
+                J, t = _solve(sc, N, s)
+                r[s] = (J, min(t, r.get(s, (J, t))[1]))
+        results[case, N] = r
         print(f"  {case} N = {N}: done", file=sys.stderr, flush=True)
     ref = results.get(("case1", 80), {}).get("linear", (0, float("nan")))[1]
     head = (
@@ -146,11 +153,12 @@ def command_line() -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", default=None, help="case:N,... (default: see the text)")
+    parser.add_argument("--repeat", type=int, default=3, help="runs of auto and linear per row")
     parser.add_argument("--no-loop", action="store_true", help="skip the first-plan section")
     parser.add_argument("--no-cli", action="store_true", help="skip the command-line section")
     args = parser.parse_args()
     os.chdir(ROOT)
-    ref = strategies(_rows(args.rows))
+    ref = strategies(_rows(args.rows), args.repeat)
     if ref != ref:  # NaN: no case 1 at N = 80 among the rows; measure it
         from wmr_ocp.hilare.config import load_scenario
 
