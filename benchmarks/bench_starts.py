@@ -11,8 +11,8 @@ It prints, in one run:
    from a new build of the model, the translation cache warm; ``auto`` and ``linear``
    the fastest of ``--repeat`` runs, taken in turns, as the machine is shared).
    ``auto`` passes a row when its J is at most ``multistart:8``'s (1e-6 relative) and
-   its time at most 3 times the row's ``linear`` solve; ``t/ref`` is the same time over case 1's ``linear`` solve
-   at N = 80 (one reference for every row);
+   its time at most 3 times the row's ``linear`` solve; ``t/ref`` is the same time over
+   case 1's ``linear`` solve at N = 80 (one reference for every row);
 2. the closed loop's first plan (``initial_plan_s`` of ``run_mpc`` of case 1, one step)
    with an empty cache (a new ``WMR_OCP_CACHE`` folder) and with its plan stored, over
    the same ``linear`` solve (targets: 3 times it, and 1 s);
