@@ -16,7 +16,7 @@ from wmr_ocp.switched.model.discretize import discretization
 from wmr_ocp.switched.model.points import interpolate_solution, randomize_controls
 from wmr_ocp.switched.solving.continuation import solve_formulation
 from wmr_ocp.switched.solving.starts import DEFAULT_START, parse_start, solve, start_plan
-from wmr_ocp.switched.solving.starts.auto import PENALTY_FROM_N, SCREEN_N, auto_plan
+from wmr_ocp.switched.solving.starts.auto import COARSE_N, auto_plan
 
 
 def _gears(N: int, T: float = 2.0) -> pyo.ConcreteModel:
@@ -131,11 +131,10 @@ def test_auto_is_the_default_and_its_plan_follows_the_grid():
     assert parse_start("auto").starts == 8 and str(parse_start("auto:4", seed=2)) == "auto:4"
     with pytest.raises(WmrOcpError, match="auto:K"):
         parse_start("auto:0")
-    coarse = auto_plan(parse_start("auto", seed=3), PENALTY_FROM_N)
+    coarse = auto_plan(parse_start("auto", seed=3), COARSE_N)
     assert coarse == [("linear", None), *(("sequence", [3, i]) for i in (2, 4, 6))]
-    both = auto_plan(parse_start("auto"), SCREEN_N)
-    assert [k for k, _ in both] == ["linear", "sequence", "sequence", "sequence", "penalty"]
-    assert auto_plan(parse_start("auto"), 80) == [("penalty", None)]
+    assert auto_plan(parse_start("auto:4"), 4) == [("linear", None), ("sequence", [0, 2])]
+    assert auto_plan(parse_start("auto"), COARSE_N + 1) == [("penalty", None)]
     # With the penalty formulation every start runs the continuation already.
     assert auto_plan(parse_start("auto"), 80, "penalty") == [("linear", None)]
 

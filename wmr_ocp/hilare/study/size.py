@@ -63,8 +63,8 @@ def _start_solves(start: str) -> float:
         return 1.0 + PENALTY_SOLVES
     if strategy.kind == "grid":  # the coarser grids together cost about one solve
         return 2.0
-    if strategy.kind == "auto":  # measured: 1.2-4 cold solves (benchmarks/bench_starts.py)
-        return 3.0
+    if strategy.kind == "auto":  # measured: 1-2 cold solves, 4 on coarse grids
+        return 2.0
     return 1.0
 
 

@@ -29,9 +29,9 @@ better starts and keep the best local optimum found:
   when a ``rebuild`` function and ``workers > 1`` are given.
 
 * ``auto`` (or ``auto:K``; the default): the starts that paid on the robot's cases,
-  chosen by the grid's size: on grids of at most 20 intervals ``linear`` and the
-  ``sequence`` draws of ``multistart:K``, on grids of more than 16 the ``penalty``
-  start; then cold re-solves of the best point (:mod:`~.auto` says what was measured).
+  chosen by the grid's size: on grids of at most 16 intervals ``linear`` and the
+  ``sequence`` draws of ``multistart:K``, on finer grids the ``penalty`` start; then
+  cold re-solves of the best point (:mod:`~.auto` says what was measured).
   Its starts run one after the other on the model itself.
 
 Each start is recorded as a :class:`StartRecord` (kind, seed, status, objective, time),

@@ -13,13 +13,20 @@ benchmarks/README.md):
 * grid continuation (a coarse solution refined grid by grid, from one coarse grid or
   from several coarse starts) ended at other local optima 0.1-10 % higher at N = 80.
 
+* a loose tolerance for the screened starts (1e-4, the winner re-solved at 1e-8) saved
+  no iterations worth having (674 -> 703 at N = 8, 914 -> 791 at N = 16) and lost N = 4's
+  optimum.
+
 So ``auto:K`` (``auto`` is ``auto:8``) solves, on the problem's grid:
 
-1. on grids of at most :data:`SCREEN_N` intervals, the cheap starts of ``multistart:K``:
+1. on grids of at most :data:`COARSE_N` intervals, the cheap starts of ``multistart:K``:
    ``linear`` and its ``sequence`` draws (the same seeds, ``[seed, i]`` for even ``i``);
-2. on grids of more than :data:`PENALTY_FROM_N` intervals, the ``penalty`` start;
+2. on finer grids, the ``penalty`` start;
 3. a cold re-solve of the best point (``restart``), again while it gains more than
    :data:`RESTART_GAIN`, at most :data:`MAX_RESTARTS` times.
+
+On coarse grids this costs about four cold solves (the draws are what finds the better
+optima there); on fine grids one to two.
 
 Every start ends with the asked formulation, from the model's given point; a result is
 reproduced from ``(strategy, seed)``.
@@ -36,13 +43,11 @@ from wmr_ocp.switched.model.points import restore, snapshot
 from wmr_ocp.switched.solving.starts.plan import StartRecord, StartStrategy, make_record
 from wmr_ocp.switched.solving.starts.serial import one_start
 
-SCREEN_N = 20
+COARSE_N = 16
 """Grids of at most this many intervals get the random switched schedules (there they
-cost about one cold solve each, and found the better optima)."""
-
-PENALTY_FROM_N = 16
-"""Grids of more intervals get the penalty start (below it never won on the robot's
-cases, and cost two to three cold solves)."""
+found the better optima, at about one cold solve each); finer grids get the penalty
+start (it never won on the coarse ones, where it cost two to three cold solves; on the
+finer ones it always did, at about one)."""
 
 MAX_RESTARTS = 2
 """Cold re-solves of the best point at most."""
@@ -54,14 +59,12 @@ RESTART_GAIN = 1e-6
 def auto_plan(strategy: StartStrategy, N: int, formulation: str = "hard") -> list:
     """The starts of ``auto:K`` on a grid of ``N`` intervals, as ``(kind, seed)`` pairs
     (the restarts come after them)."""
-    plan: list[tuple[str, list[int] | None]] = []
-    if N <= SCREEN_N:
-        plan.append(("linear", None))
-        plan += [("sequence", [strategy.seed, i]) for i in range(2, strategy.starts, 2)]
-    if N > PENALTY_FROM_N:
-        # With the penalty formulation every start runs the continuation already.
-        plan.append(("penalty" if formulation == "hard" else "linear", None))
-    return plan
+    if N <= COARSE_N:
+        return [("linear", None)] + [
+            ("sequence", [strategy.seed, i]) for i in range(2, strategy.starts, 2)
+        ]
+    # With the penalty formulation every start runs the continuation already.
+    return [("penalty" if formulation == "hard" else "linear", None)]
 
 
 def run_auto(m, backend: Backend, formulation, weights, strategy, on_start) -> tuple:
