@@ -197,7 +197,7 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
                 lambda p: save_figure(plot_plan(df, sc.controller.friction, title=title)[0], p),
             )
     figures.check(f"summary.json and solution.csv are in {out}/")
-    if not args.quiet:
+    if not args.quiet:  # before the last line, which scripts read
         print(timings.report())
     print(
         f"{status_text(res)}: objective {res.objective:.6g}, terminal error "
@@ -320,6 +320,8 @@ def _run_into(args, sc, cfg, start, out) -> int:
                     lambda p: animate_run(traj, p, sc.plant_friction, L=sc.robot.L),
                 )
     figures.check(f"the run's data and summary.json are in {out}/")
+    if not args.quiet:  # before the last line, which scripts read
+        print(timings.report())
     print(
         f"{sc.name}: final error {summary['final_error']:.4f}, position error "
         f"{summary['position_error']:.4f}, {summary['failed_steps']} failed steps, wall "
@@ -333,8 +335,6 @@ def _run_into(args, sc, cfg, start, out) -> int:
         )
         + f"; wrote {out}/"
     )
-    if not args.quiet:
-        print(timings.report())
     # Every step fell back (no plan was ever usable): the run is not a result.
     return 1 if summary["failed_steps"] == summary["steps"] else 0
 
