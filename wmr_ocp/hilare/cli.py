@@ -152,6 +152,7 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
     workers = args.workers or (min(2, os.cpu_count() or 1) if many else 1)
     kind = "mixed-integer" if args.integer else f"{formulation}, start {strategy}"
     print(f"solving {sc.name} (N = {disc.N}, {disc.scheme}, {kind}) with {cfg.name} ...")
+    prefetch = prefetch_imports(figures=not args.no_plot)
     t0 = time.perf_counter()
     res, stages, part = solve_model(
         m,
@@ -165,6 +166,7 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
         on_start=None if args.quiet else start_printer(disc.N),
     )
     solve_parts(timings, time.perf_counter() - t0, res, part.get("starts", []), workers)
+    prefetch.join()
     with timings.part("metrics and tables"):
         sol = Solution.from_model(m)  # once: metrics and table
         res.metrics = sol.metrics
@@ -206,6 +208,28 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
         f"wrote {out}/"
     )
     return 0 if res.success else 1
+
+
+def _import_for_files(figures: bool) -> None:
+    import pandas  # noqa: F401 (imported for later: the tables)
+
+    if figures:
+        import wmr_ocp.hilare.plots  # noqa: F401 (matplotlib, with the Agg backend)
+        from wmr_ocp.switched.results.plots import pyplot
+
+        pyplot()
+
+
+def prefetch_imports(figures: bool):
+    """Import pandas (and matplotlib) in a thread while the solver runs: IPOPT runs
+    without the GIL, so on a second core the imports cost the command nothing (0.2-0.5 s
+    otherwise, after the solve). The caller joins the thread before using them (the import
+    lock would make it wait anyway)."""
+    import threading
+
+    thread = threading.Thread(target=_import_for_files, args=(figures,), daemon=True)
+    thread.start()
+    return thread
 
 
 def solve_parts(timings, seconds: float, res, starts: list[dict], workers: int) -> None:
