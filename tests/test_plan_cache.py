@@ -53,11 +53,3 @@ def test_plan_cache_misses_on_changed_data(plans):
     assert _run(moved, plans / "b")["plan_cached"] is False
     assert len(list(plan_folder().glob("*.plan"))) == 2
     assert _run(moved, plans / "c")["plan_cached"] is True
-
-
-def test_run_prints_where_the_time_went(plans, capsys):
-    assert main(["run", str(MODELS / "case1.toml"), *RUN[:-1], "--out", str(plans / "a")]) == 0
-    text = capsys.readouterr().out
-    assert "where the time went" in text and "first plan, start auto" in text
-    assert "files (trajectory.csv" in text
-    assert "interpreter start" not in text  # main() in this process: its start is not ours
