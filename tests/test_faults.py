@@ -30,6 +30,8 @@ from wmr_ocp.switched.study.store import folder_lock
 
 from .conftest import MODELS
 
+EXAMPLES = MODELS.parent / "examples"
+
 INTERRUPTED_WORDS = ("nonipopt_exception", "userinterrupt", "interrupt", "keyboard")
 
 
@@ -113,13 +115,26 @@ def test_corrupt_store_is_a_clear_error(tmp_path, capsys):
 
 
 # -- real processes, real signals ------------------------------------------------------------
-def _cli(*args: str, cwd: Path) -> subprocess.Popen:
+def _default_signals(ignored: tuple[int, ...] = ()):
+    """A preexec function: the stop signals at their defaults, whatever this process
+    inherited (a shell's background job starts with SIGINT ignored, and the command keeps
+    an inherited SIG_IGN), except those in ``ignored`` (as ``nohup`` ignores SIGHUP)."""
+
+    def apply():
+        for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(s, signal.SIG_IGN if s in ignored else signal.SIG_DFL)
+
+    return apply
+
+
+def _cli(*args: str, cwd: Path, ignored: tuple[int, ...] = ()) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "wmr_ocp.cli", *args],
         cwd=cwd,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=_default_signals(ignored),
     )
 
 
@@ -906,6 +921,51 @@ def test_real_file_size_limit(tmp_path, kib, code, words):
         assert len(_stored_rows(out)) == 2
 
 
+@pytest.mark.slow
+def test_an_address_space_limit_does_not_hang_the_solver(tmp_path):
+    """Under ``ulimit -v 700000`` CasADi's multi-threaded OpenBLAS used to spin for ever
+    inside MUMPS, deaf to SIGTERM; the console script runs it with one thread."""
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (700_000 * 1024, 700_000 * 1024))
+
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1])
+    argv = ["solve", str(EXAMPLES / "lotka_volterra_fishing.py"), "--N", "40"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "wmr_ocp.cli", *argv, "--start", "linear", "--no-plot"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        preexec_fn=limit,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_a_too_small_address_space_is_one_line(tmp_path):
+    """Under 576 MiB an import fails or OpenBLAS spins: refused before anything loads."""
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (400_000 * 1024, 400_000 * 1024))
+
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    proc = subprocess.run(
+        [sys.executable, "-m", "wmr_ocp.cli", "solve", str(MODELS / "case1.toml")],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        preexec_fn=limit,
+        timeout=60,
+    )
+    assert proc.returncode == 1, proc.stderr
+    assert "ulimit -v" in _one_line(proc.stderr)
+
+
 # -- issue 18: user code -------------------------------------------------------------------
 # A user's problem file at run time: a vector field that reads its time argument, mode
 # names the user chose, bounds that keep the states away from 0, horizons of any scale.
@@ -1240,6 +1300,24 @@ def test_an_interrupt_during_the_plants_integration_is_one(monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         plant.apply([("a", 0.0, 1.0, {})])
     assert len(calls) == 6
+
+
+@pytest.mark.slow
+def test_an_ignored_sighup_stays_ignored(tmp_path):
+    """Under ``nohup`` (SIGHUP ignored from the start) the terminal going away does not
+    stop a run; a SIGTERM still does."""
+    out = tmp_path / "run"
+    proc = _cli(
+        "run", str(MODELS / "case1.toml"), "--steps", "40", "--start", "linear", "--out",
+        str(out), "--quiet", "--no-plot", cwd=tmp_path, ignored=(signal.SIGHUP,),
+    )  # fmt: skip
+    _wait_for(lambda: _rows(out / "steps.csv") >= 2, 120, proc)
+    proc.send_signal(signal.SIGHUP)
+    n = _rows(out / "steps.csv")
+    _wait_for(lambda: _rows(out / "steps.csv") >= n + 2, 60, proc)  # it goes on
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
 
 
 @pytest.mark.slow

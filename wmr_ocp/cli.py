@@ -2,17 +2,38 @@
 
 import logging
 import os
+import resource
 import sys
 
-from wmr_ocp.hilare.cli import build_parser
-from wmr_ocp.hilare.cli import main as run_command
+# One BLAS thread unless the user chose otherwise, set before CasADi loads its bundled
+# OpenBLAS. The NLPs here are small (MUMPS factors sparse matrices of a few thousand
+# rows), so more threads do not pay, and a study already runs one solve per core. And
+# under an address-space limit (`ulimit -v`, a batch queue's memory cap) a multi-threaded
+# OpenBLAS spins for ever retrying its per-thread buffers inside the factorization, deaf
+# to SIGTERM; with one thread the same solve finishes (measured: ulimit -v 700000).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-__all__ = ["build_parser", "main"]
+MIN_ADDRESS_SPACE_MIB = 576
+"""The smallest address-space limit the command starts under. Measured on the smallest
+problem file: CasADi, Pyomo, pandas and their libraries map about 560 MiB before the first
+solve; under 488 MiB an import fails, under 400 MiB OpenBLAS spins for ever even with one
+thread."""
+
+
+def _address_space_problem() -> str | None:
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft == resource.RLIM_INFINITY or soft >= MIN_ADDRESS_SPACE_MIB * 2**20:
+        return None
+    return (
+        f"the address-space limit (ulimit -v) is {soft // 2**20} MiB; wmr-ocp needs at "
+        f"least {MIN_ADDRESS_SPACE_MIB} MiB (its solver libraries map about 560 MiB "
+        "before the first solve): raise the limit"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     """The console script: :func:`wmr_ocp.hilare.cli.main` in a process that ends with
-    it (after an interrupt, further signals are only recorded while it ends).
+    it (after an interrupt, further signals are ignored while it ends).
 
     Called without ``argv`` (the process is the command) after ``solve``, ``run`` or
     ``simulate``, the process ends at once: the interpreter's finalization would free
@@ -20,6 +41,12 @@ def main(argv: list[str] | None = None) -> int:
     at N = 80), and these commands leave nothing open (their files are written
     atomically and closed; no pool or cluster outlives them).
     """
+    problem = _address_space_problem()
+    if problem is not None:
+        print(f"wmr-ocp: error: {problem}", file=sys.stderr)
+        return 1
+    from wmr_ocp.hilare.cli import main as run_command
+
     code = run_command(argv, process_ends=True)
     if argv is None and len(sys.argv) > 1 and sys.argv[1] in FAST_EXIT:
         sys.stdout.flush()
@@ -31,6 +58,16 @@ def main(argv: list[str] | None = None) -> int:
 
 FAST_EXIT = ("solve", "run", "simulate")
 """The commands after which the console script's process ends without finalization."""
+
+
+def build_parser():
+    """The command's argument parser (:func:`wmr_ocp.hilare.cli.build_parser`)."""
+    from wmr_ocp.hilare.cli import build_parser as robot_parser
+
+    return robot_parser()
+
+
+__all__ = ["build_parser", "main"]
 
 
 if __name__ == "__main__":
