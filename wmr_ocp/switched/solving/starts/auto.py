@@ -10,8 +10,11 @@ benchmarks/README.md):
 * on coarse grids (N <= 16) the penalty start never won and cost two to three cold
   solves; the better optima came from the random switched schedules (``sequence``
   starts, about one cold solve each there) and from a cold re-solve of the best point;
-* grid continuation (a coarse solution refined grid by grid, from one coarse grid or
-  from several coarse starts) ended at other local optima 0.1-10 % higher at N = 80.
+* grid continuation (a coarse solution refined grid by grid) depends on its path: at
+  N = 80, of the paths 8-16-32-64-80, 10-20-40-80, 20-40-80 and 16-32-80 only the last
+  reached that optimum (the others 0.1-0.7 % higher), from 4-8-16-32-80 or 5-10-20-40-80
+  31 % higher; several coarse starts screened at N / 4 with the best carried to N ended
+  11 % higher, after 0.5-1 cold solves spent on the way.
 
 * a loose tolerance for the screened starts (1e-4, the winner re-solved at 1e-8) saved
   no iterations worth having (674 -> 703 at N = 8, 914 -> 791 at N = 16) and lost N = 4's
