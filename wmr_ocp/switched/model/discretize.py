@@ -363,14 +363,39 @@ def interval_values(m: pyo.ConcreteModel, var, index_prefix: tuple) -> np.ndarra
     return np.array([pyo.value(var[(*index_prefix, t)]) for t in discretization(m).first_points])
 
 
+def _shared_evaluator():
+    """``value(expr)`` that evaluates each node once over all its calls: the vector
+    field's entries at a time point share their subexpressions (the builder makes them in
+    one call), which Pyomo's own ``value`` walks again for every entry."""
+    from pyomo.common.numeric_types import native_types
+
+    seen: dict[int, float] = {}
+
+    def value(node):
+        if type(node) in native_types:
+            return node
+        key = id(node)  # the nodes live in the model for the whole walk
+        if key not in seen:
+            if not node.is_expression_type():
+                seen[key] = pyo.value(node)
+            elif node.is_named_expression_type():
+                seen[key] = value(node.expr)
+            else:
+                seen[key] = node._apply_operation([value(a) for a in node.args])
+        return seen[key]
+
+    return value
+
+
 def max_defect(m: pyo.ConcreteModel) -> float:
     """Largest state-equation residual ``|dz - sum alpha f|`` over the collocation points
     (NaN where one cannot be evaluated: a division by zero at the model's point)."""
     worst = 0.0
+    value = _shared_evaluator()
     for t in discretization(m).colloc:
         for s in m.S:
             try:
-                r = abs(pyo.value(m.defect[s, t]))
+                r = abs(value(m.defect[s, t]))
             except (ArithmeticError, ValueError):
                 return math.nan
             if math.isnan(r):
