@@ -39,7 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     ``simulate``, the process ends at once: the interpreter's finalization would free
     every Pyomo and CasADi object of the model one by one (0.3-0.6 s measured on case 1
     at N = 80), and these commands leave nothing open (their files are written
-    atomically and closed; no pool or cluster outlives them).
+    atomically and closed; no pool or cluster outlives them), unless a profiler or a
+    tracer (coverage) watches the process.
     """
     problem = _address_space_problem()
     if problem is not None:
@@ -48,7 +49,9 @@ def main(argv: list[str] | None = None) -> int:
     from wmr_ocp.hilare.cli import main as run_command
 
     code = run_command(argv, process_ends=True)
-    if argv is None and len(sys.argv) > 1 and sys.argv[1] in FAST_EXIT:
+    # Not under a profiler or a coverage tracer: they write their data at the end.
+    watched = sys.getprofile() is not None or sys.gettrace() is not None
+    if argv is None and not watched and len(sys.argv) > 1 and sys.argv[1] in FAST_EXIT:
         sys.stdout.flush()
         sys.stderr.flush()
         logging.shutdown()
