@@ -1,8 +1,9 @@
 """Step policies: how each step of a closed loop is solved, with the backends they own.
 
 The first plan is a cold solve with a start strategy (:func:`~wmr_ocp.switched.solving.solve`)
-by the policy's ``backend``; the steps after it, warm-started from the previous primal-dual
-solution, follow the policy (:data:`POLICIES`, the command line's ``--mode``):
+by the policy's ``planner`` (a cold sibling of a warm IPOPT backend, else ``backend``);
+the steps after it, warm-started from the previous primal-dual solution, follow the policy
+(:data:`POLICIES`, the command line's ``--mode``):
 
 * ``converged``: every step to convergence (with IPOPT, by a second backend that starts
   its barrier small, :data:`WARM_STEP_OPTIONS`; a step it fails is rescued by the first);
@@ -93,6 +94,8 @@ class StepPolicy:
     step_options
         ``j -> options``: other options for the solves of step ``j`` (one-off backends;
         for example a smaller iteration limit at some steps). The tests force failures so.
+    planner
+        The backend of the first plan's cold starts; None: ``backend``.
     """
 
     def __init__(
@@ -103,11 +106,13 @@ class StepPolicy:
         *,
         real_time: bool = False,
         step_options: Callable[[int], dict] | None = None,
+        planner: Backend | None = None,
     ) -> None:
         if name not in POLICIES:
             raise WmrOcpError(f"the policy must be one of {', '.join(POLICIES)}, got {name!r}")
         self.name = name
         self.backend = backend
+        self.planner = backend if planner is None else planner
         self.step_backend = step_backend
         self.real_time = real_time
         self.step_options = step_options
@@ -116,11 +121,11 @@ class StepPolicy:
 
     @property
     def translations(self) -> int:
-        """Translations the first backend made (1 per structure: no rebuild per step); the
-        step backend's after a stored first plan (then the first backend may never
-        translate)."""
-        if self.backend.translations or self.step_backend is None:
-            return self.backend.translations
+        """Translations the first plan's backend made (1 per structure: no rebuild per
+        step); the step backend's after a stored first plan (then the first plan's
+        backend never translates)."""
+        if self.planner.translations or self.step_backend is None:
+            return self.planner.translations
         return self.step_backend.translations
 
     def _options(self, j: int) -> dict:
@@ -151,7 +156,7 @@ class StepPolicy:
     ) -> StartOutcome:
         """A cold plan with the start strategy (the first step, and any step before which
         no plan has succeeded yet)."""
-        be = self._for_step(self.backend, j)
+        be = self._for_step(self.planner, j)
         outcome = solve(m, be, strategy, formulation=formulation, penalty_weights=penalty_weights)
         self._holder = be
         return outcome
@@ -163,7 +168,7 @@ class StepPolicy:
 
     def first_config(self, j: int) -> SolverConfig:
         """The configuration :meth:`first` solves step ``j`` with (a plan's key)."""
-        return self._for_step(self.backend, j).config
+        return self._for_step(self.planner, j).config
 
     def use_plan(self, m, values: dict, multipliers) -> None:
         """Take a stored first plan instead of :meth:`first`: its point into ``m``, its
@@ -240,17 +245,23 @@ def make_policy(
     check_policy(name, solver)
     plugin = REGISTRY[solver.name].plugin
     backend = solver.backend()
+    # The first plan's starts are cold: a warm IPOPT backend would compile a cold and a
+    # warm solver object per structure, and its penalty stages ended at a point whose
+    # restart took 203 iterations instead of 68 (case 1: 7.1-9.5 s against 5.0-5.5 s).
+    cold = plugin == "ipopt" and solver.warm_start
+    kw = {"step_options": step_options}
+    kw["planner"] = replace(solver, warm_start=False).backend() if cold else None
     if name == "rti":
         rti = solver_config("sqp", RTI_OPTIONS, warm_start=True, local_files=False)
         step = replace(rti, capped_step=True).backend()
-        return StepPolicy(name, backend, step, real_time=True, step_options=step_options)
+        return StepPolicy(name, backend, step, real_time=True, **kw)
     if name == "budget":
         step = _step_config(solver, BUDGET_OPTIONS, capped=True).backend()
-        return StepPolicy(name, backend, step, real_time=True, step_options=step_options)
+        return StepPolicy(name, backend, step, real_time=True, **kw)
     if plugin == "ipopt" and solver.warm_start:
         step = _step_config(solver, {}).backend()
-        return StepPolicy(name, backend, step, step_options=step_options)
-    return StepPolicy(name, backend, step_options=step_options)
+        return StepPolicy(name, backend, step, **kw)
+    return StepPolicy(name, backend, **kw)
 
 
 def check_policy(name: str, solver: SolverConfig) -> None:
