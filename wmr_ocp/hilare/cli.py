@@ -186,7 +186,7 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
         write_text(out / "summary.json", dumps_json(summary) + "\n")  # the solve finished
     figures = Figures()  # after the data: a figure that cannot be written loses nothing
     if not args.no_plot:
-        with timings.part("figures (plan.png, matplotlib included)"):
+        with timings.part("figures (plan.png)"):
             from wmr_ocp.hilare.plots import plot_plan
             from wmr_ocp.switched.results.plots import save_figure
 
