@@ -30,8 +30,8 @@ better starts and keep the best local optimum found:
 
 * ``auto`` (or ``auto:K``; the default): the starts that paid on the robot's cases,
   chosen by the grid's size: on grids of at most 16 intervals ``linear`` and the
-  ``sequence`` draws of ``multistart:K``, on finer grids the ``penalty`` start; then
-  cold re-solves of the best point (:mod:`~.auto` says what was measured).
+  ``sequence`` draws of ``multistart:K``, on finer grids the ``penalty`` start; then a
+  cold re-solve of the best point (:mod:`~.auto` says what was measured).
   Its starts run one after the other on the model itself.
 
 Each start is recorded as a :class:`StartRecord` (kind, seed, status, objective, time),

@@ -25,11 +25,12 @@ So ``auto:K`` (``auto`` is ``auto:8``) solves, on the problem's grid:
 1. on grids of at most :data:`COARSE_N` intervals, the cheap starts of ``multistart:K``:
    ``linear`` and its ``sequence`` draws (the same seeds, ``[seed, i]`` for even ``i``);
 2. on finer grids, the ``penalty`` start;
-3. a cold re-solve of the best point (``restart``), again while it gains more than
-   :data:`RESTART_GAIN`, at most :data:`MAX_RESTARTS` times.
+3. a cold re-solve of the best point (``restart``), kept if better: it found the best
+   optima at N = 4 and 16 (a second one gained less than 1e-8, relative, at 93
+   iterations at N = 16, so there is one).
 
 On coarse grids this costs about four cold solves (the draws are what finds the better
-optima there); on fine grids one to two.
+optima there); on fine grids one and a half.
 
 Every start ends with the asked formulation, from the model's given point; a result is
 reproduced from ``(strategy, seed)``.
@@ -52,16 +53,10 @@ found the better optima, at about one cold solve each); finer grids get the pena
 start (it never won on the coarse ones, where it cost two to three cold solves; on the
 finer ones it always did, at about one)."""
 
-MAX_RESTARTS = 2
-"""Cold re-solves of the best point at most."""
-
-RESTART_GAIN = 1e-6
-"""A restart that gains less (relative) is the last one: the next would stay there too."""
-
 
 def auto_plan(strategy: StartStrategy, N: int, formulation: str = "hard") -> list:
     """The starts of ``auto:K`` on a grid of ``N`` intervals, as ``(kind, seed)`` pairs
-    (the restarts come after them)."""
+    (the restart comes after them)."""
     if N <= COARSE_N:
         return [("linear", None)] + [
             ("sequence", [strategy.seed, i]) for i in range(2, strategy.starts, 2)
@@ -71,7 +66,7 @@ def auto_plan(strategy: StartStrategy, N: int, formulation: str = "hard") -> lis
 
 
 def run_auto(m, backend: Backend, formulation, weights, strategy, on_start) -> tuple:
-    """The starts of :func:`auto_plan` and the restarts; the best point is left in ``m``.
+    """The starts of :func:`auto_plan` and the restart; the best point is left in ``m``.
 
     Returns
     -------
@@ -109,12 +104,7 @@ def run_auto(m, backend: Backend, formulation, weights, strategy, on_start) -> t
         restore(m, first["values"])
         set_formulation(m, formulation)
         return first["res"], first["stages"], records
-    for _ in range(MAX_RESTARTS):
-        before = best["res"].objective
-        if not attempt("restart", None, best["values"]):
-            break
-        if before - best["res"].objective <= RESTART_GAIN * abs(before):
-            break
+    attempt("restart", None, best["values"])
     restore(m, best["values"])
     set_formulation(m, formulation)
     backend.prepare(m)
