@@ -23,6 +23,7 @@ from wmr_ocp.hilare.cli_args import (
     finite_flag,
     out_dir_flag,
     positive_int_flag,
+    regime_flags,
     rounding_flags,
     run_flags,
     run_solver,
@@ -30,6 +31,7 @@ from wmr_ocp.hilare.cli_args import (
     start_flags,
     start_printer,
     status_text,
+    switch_text,
     workers_flag,
 )
 from wmr_ocp.hilare.cli_problem import run_problem_file, solve_problem_file
@@ -116,6 +118,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     strategy = start_flags(args, open_loop=True)
     workers_flag(args.workers)
     args.rounding = rounding_flags(args, is_problem_file(args.scenario))
+    args.regime_changes = regime_flags(args, is_problem_file(args.scenario))
     if is_problem_file(args.scenario):
         return solve_problem_file(args, strategy)
     return _solve_scenario(args, strategy)
@@ -304,6 +307,7 @@ def _run_into(args, sc, cfg, start, out) -> int:
         delay=args.delay,
         deadline=args.deadline,
         plan_cache="refresh" if args.fresh_plan else "use",
+        max_switches=args.max_switches,
     )
     bar.close()
     loop_s = time.perf_counter() - t0
@@ -357,6 +361,7 @@ def _run_into(args, sc, cfg, start, out) -> int:
             if args.mode != "converged"
             else ""
         )
+        + switch_text(summary)
         + f"; wrote {out}/"
     )
     # Every step fell back (no plan was ever usable): the run is not a result.

@@ -7,6 +7,7 @@ ends in one line naming the flag (``main()`` prints it), never in a traceback mi
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import os
 from pathlib import Path
@@ -53,6 +54,34 @@ def start_flags(args: argparse.Namespace, *, open_loop: bool):
     return strategy
 
 
+def regime_flags(args: argparse.Namespace, problem_file: bool) -> dict | None:
+    """``--regimes`` and ``--eps`` checked; the changes to the declaration's
+    ``Regimes`` (None: none asked)."""
+    asked = {}
+    if args.regimes is not None:
+        asked["formulation"] = args.regimes
+    if args.eps is not None:
+        try:
+            eps = tuple(float(x) for x in args.eps.split(","))
+        except ValueError:
+            raise WmrOcpError(
+                f"--eps must be comma-separated numbers (0.1,0.01,0.001), got {args.eps!r}"
+            ) from None
+        if not all(math.isfinite(e) and e > 0 for e in eps) or any(
+            b >= a for a, b in itertools.pairwise(eps)
+        ):
+            raise WmrOcpError(f"--eps must be decreasing numbers > 0, got {args.eps!r}")
+        asked["eps"] = eps
+    if asked and not problem_file:
+        raise WmrOcpError(
+            f"--{'regimes' if 'formulation' in asked else 'eps'} is for problem files with "
+            "regimes (examples/filippov_*.py); the robot has none"
+        )
+    if asked and args.integer:
+        raise WmrOcpError("--regimes and --eps are for the relaxed problem; drop --integer")
+    return asked or None
+
+
 def rounding_flags(args: argparse.Namespace, problem_file: bool) -> str:
     """``--rounding``, ``--max-switches``, ``--min-dwell``, ``--switch-times`` checked;
     the rounding (``sur`` by default)."""
@@ -95,6 +124,27 @@ def run_flags(args: argparse.Namespace) -> None:
         raise WmrOcpError(f"--N {problem}")
     if args.deadline is not None and not (math.isfinite(args.deadline) and args.deadline > 0):
         raise WmrOcpError(f"--deadline must be a finite number of seconds > 0, got {args.deadline}")
+    if args.max_switches is not None:
+        if args.realization != "cia":
+            raise WmrOcpError(
+                f"--max-switches needs --realization cia (the switch budget of its rounding; "
+                f"--realization {args.realization} has none)"
+            )
+        if args.max_switches < 0:
+            raise WmrOcpError(
+                f"--max-switches must be an integer >= 0 (switches in the run), got "
+                f"{args.max_switches}"
+            )
+
+
+def switch_text(summary: dict) -> str:
+    """``", 3 switches applied (at most 4)"`` for a run with the realization ``cia``."""
+    if summary.get("realization") != "cia":
+        return ""
+    limit = summary.get("max_switches")
+    return f", {summary['applied_switches']} switches applied" + (
+        "" if limit is None else f" (at most {limit})"
+    )
 
 
 def run_solver(args: argparse.Namespace):
@@ -285,6 +335,19 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also optimize the switching times of the schedule's mode sequence",
     )
+    sol.add_argument(
+        "--regimes",
+        choices=("smoothing", "complementarity"),
+        default=None,
+        help="a problem file with regimes: how the NLP selects the regime (default: the "
+        "declaration's Regimes.formulation)",
+    )
+    sol.add_argument(
+        "--eps",
+        default=None,
+        help="a problem file with regimes: the widths of the eps continuation, decreasing, "
+        "comma-separated (0.1,0.01,0.001; default: the declaration's Regimes.eps)",
+    )
     sol.add_argument("--no-plot", action="store_true", help="skip the figure")
     sol.add_argument(
         "--quiet", action="store_true", help="no line per start, no table of where the time went"
@@ -338,9 +401,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--realization",
-        choices=("duty_cycle", "sur"),
+        choices=("duty_cycle", "sur", "cia"),
         default="duty_cycle",
-        help="how fractional mode weights reach the plant (default duty_cycle)",
+        help="how fractional mode weights reach the plant: duty_cycle (one sub-interval "
+        "per mode, the default), sur (sum-up rounding over the steps) or cia (CIA of the "
+        "whole horizon at every step, with --max-switches)",
+    )
+    run.add_argument(
+        "--max-switches",
+        type=int,
+        default=None,
+        help="cia: at most this many switches of the applied mode over the run",
     )
     add_start_arguments(run, parallel=False)
     run.add_argument(

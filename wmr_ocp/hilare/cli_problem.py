@@ -15,6 +15,7 @@ from wmr_ocp.hilare.cli_args import (
     solver_for,
     start_printer,
     status_text,
+    switch_text,
 )
 from wmr_ocp.outdir import output_folder
 from wmr_ocp.switched.files.problemfile import load_problem
@@ -28,6 +29,11 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
     from wmr_ocp.switched.files.commands import solve_problem
 
     pf = load_problem(args.scenario)
+    if args.regime_changes and pf.declaration().regimes is None:
+        raise WmrOcpError(
+            f"{args.scenario}: --regimes and --eps are for a declaration with regimes "
+            "(SwitchedOCP.regimes); this one has none"
+        )
     cfg = solver_for(args)
     out = out_dir_flag(args.out, f"out/{Path(args.scenario).stem}-solve")
     workers = args.workers or (min(2, os.cpu_count() or 1) if strategy.starts > 1 else 1)
@@ -49,6 +55,7 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
             max_switches=args.max_switches,
             min_dwell=args.min_dwell,
             switch_times=args.switch_times,
+            regimes=args.regime_changes,
         )
     pub = s["published"]["integer" if args.integer else "relaxed"]
     said = f"{status_text(s)}: objective {s['objective']}"
@@ -64,8 +71,20 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
         )
         if r["sto_objective"] is not None or r["sto_status"] is not None:
             said += f"; switching times optimized: {_num(r['sto_objective'])}"
+    if "regimes" in s:
+        said += "; " + _regimes_text(s["regimes"])
     print(f"{said}; wrote {out}/")
     return 0 if s["success"] else 1
+
+
+def _regimes_text(reg: dict) -> str:
+    """The regimes of a solve in a few words: formulation, widths, switches."""
+    widths = reg["eps_schedule"]
+    switches = ", ".join(f"{w['kind']} at {w['t']:.4g}" for w in reg["switches"]) or "none"
+    said = f"regimes ({reg['formulation']}, eps {widths[0]:g} to {widths[-1]:g}): {switches}"
+    if reg.get("switch_time_error") is not None:
+        said += f" (published switch times within {reg['switch_time_error']:.1e})"
+    return said
 
 
 def run_problem_file(args: argparse.Namespace, start) -> int:
@@ -106,6 +125,7 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
             delay=args.delay,
             deadline=args.deadline,
             plan_cache="refresh" if args.fresh_plan else "use",
+            max_switches=args.max_switches,
             plot=not args.no_plot,
             on_step=progress,
             plant=plant,
@@ -117,6 +137,13 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
         f"{pf.name} ({s['mode']} steps): {err}{s['failed_steps']} failed steps, wall "
         f"{s['wall_time_s']:.1f} s (median step {s['median_step_s']:.3f} s, max after the "
         f"first {s['max_step_after_first_s'] or 0:.3f} s, {s['late_steps']} late), "
-        f"{s['rescued_steps']} rescued and {s['replanned_steps']} replanned steps; wrote {out}/"
+        f"{s['rescued_steps']} rescued and {s['replanned_steps']} replanned steps"
+        f"{switch_text(s)}"
+        + (
+            f", {len(s['regime_events'])} regime events (final regime {s['final_regime']})"
+            if "regime_events" in s
+            else ""
+        )
+        + f"; wrote {out}/"
     )
     return 1 if s["failed_steps"] == s["steps"] else 0  # no step had a usable plan

@@ -167,6 +167,7 @@ def run_mpc(
     delay: str = "none",
     deadline: float | None = None,
     plan_cache: str = "off",
+    max_switches: int | None = None,
 ) -> ClosedLoopRun:
     """Run the shrinking-horizon MPC of scenario ``sc`` against the exact plant.
 
@@ -188,7 +189,10 @@ def run_mpc(
         Receding window of this many intervals, shrinking at the end. None: the paper's
         shrinking horizon to ``T``.
     realization
-        ``"duty_cycle"`` (paper III-E) or ``"sur"`` (sum-up rounding over the steps).
+        ``"duty_cycle"`` (paper III-E), ``"sur"`` (sum-up rounding over the steps) or
+        ``"cia"`` (CIA over the steps, with at most ``max_switches`` switches in the run).
+    max_switches
+        The switch budget of the ``cia`` realization (None: no limit).
     pin_past
         Give the variables of past intervals equal bounds (a smaller NLP every step).
     start, seed
@@ -227,4 +231,5 @@ def run_mpc(
         delay=delay,
         deadline=deadline,
         plan_cache=plan_cache,
+        max_switches=max_switches,
     )

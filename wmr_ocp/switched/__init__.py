@@ -7,6 +7,7 @@ Everything the tutorial uses comes from here::
         solver_config, solve,                                           # solve
         Solution,                                                       # read the result
         VectorFieldPlant, run_closed_loop,                              # closed loop
+        Regimes, FilippovPlant,                        # autonomous regimes, their plant
     )
 
 The package is grouped by role, and imports run one way (``tests/test_layers.py``):
@@ -35,6 +36,7 @@ _WHERE = {
     "POLICIES": "wmr_ocp.switched.loop",
     "ClosedLoop": "wmr_ocp.switched.loop",
     "ClosedLoopRun": "wmr_ocp.switched.loop",
+    "FilippovPlant": "wmr_ocp.switched.loop",
     "Plant": "wmr_ocp.switched.loop",
     "StepPolicy": "wmr_ocp.switched.loop",
     "VectorFieldPlant": "wmr_ocp.switched.loop",
@@ -44,6 +46,7 @@ _WHERE = {
     "SCHEMES": "wmr_ocp.switched.model",
     "Discretization": "wmr_ocp.switched.model",
     "Mode": "wmr_ocp.switched.model",
+    "Regimes": "wmr_ocp.switched.model",
     "SwitchedOCP": "wmr_ocp.switched.model",
     "build_model": "wmr_ocp.switched.model",
     "discretization": "wmr_ocp.switched.model",
@@ -54,6 +57,8 @@ _WHERE = {
     "set_mode_domain": "wmr_ocp.switched.model",
     "Solution": "wmr_ocp.switched.results",
     "plot_solution": "wmr_ocp.switched.results",
+    "regime_switches": "wmr_ocp.switched.results.regimes",
+    "regimes_summary": "wmr_ocp.switched.results.regimes",
     "DEFAULT_PENALTY_WEIGHTS": "wmr_ocp.switched.solving",
     "DEFAULT_START": "wmr_ocp.switched.solving",
     "StartOutcome": "wmr_ocp.switched.solving",
@@ -86,6 +91,7 @@ if TYPE_CHECKING:  # the names for type checkers and editors
         POLICIES,
         ClosedLoop,
         ClosedLoopRun,
+        FilippovPlant,
         Plant,
         StepPolicy,
         VectorFieldPlant,
@@ -97,6 +103,7 @@ if TYPE_CHECKING:  # the names for type checkers and editors
         SCHEMES,
         Discretization,
         Mode,
+        Regimes,
         SwitchedOCP,
         build_model,
         discretization,
@@ -107,6 +114,7 @@ if TYPE_CHECKING:  # the names for type checkers and editors
         set_mode_domain,
     )
     from wmr_ocp.switched.results import Solution, plot_solution
+    from wmr_ocp.switched.results.regimes import regime_switches, regimes_summary
     from wmr_ocp.switched.solving import (
         DEFAULT_PENALTY_WEIGHTS,
         DEFAULT_START,
@@ -137,9 +145,11 @@ __all__ = [
     "ClosedLoop",
     "ClosedLoopRun",
     "Discretization",
+    "FilippovPlant",
     "Mode",
     "Plant",
     "ProblemFile",
+    "Regimes",
     "STOResult",
     "Solution",
     "SolveResult",
@@ -162,6 +172,8 @@ __all__ = [
     "optimize_switching_times",
     "parse_start",
     "plot_solution",
+    "regime_switches",
+    "regimes_summary",
     "round_and_resolve",
     "run_closed_loop",
     "set_formulation",

@@ -8,7 +8,13 @@ with plain values; they write the same files as for the robot's scenarios:
   the sum-up-rounded switched schedule with its switches), ``solution.csv``
   (:meth:`~wmr_ocp.switched.results.solution.Solution.to_dataframe`) and ``plan.png``;
 * run: ``steps.csv`` and ``trajectory.csv`` (as the run goes), ``summary.json`` and
-  ``closed_loop.png``, against :class:`~wmr_ocp.switched.loop.plants.VectorFieldPlant`.
+  ``closed_loop.png``, against :class:`~wmr_ocp.switched.loop.plants.VectorFieldPlant`;
+  for a declaration with regimes against their exact plant
+  (:class:`~wmr_ocp.switched.loop.filippov.FilippovPlant`), with ``events.csv``.
+
+A solve of a declaration with regimes adds ``regimes`` to ``summary.json``: the regime
+formulation, the eps schedule of its continuation and the switches of the solution
+(:func:`~wmr_ocp.switched.results.regimes.regimes_summary`).
 """
 
 from __future__ import annotations
@@ -23,22 +29,28 @@ from wmr_ocp.jsonout import dumps_json
 from wmr_ocp.outdir import Figures, write_csv, write_text
 from wmr_ocp.switched.backends import BOUND_KIND, SolverConfig, SolveResult
 from wmr_ocp.switched.files.problemfile import ProblemFile, build_problem
-from wmr_ocp.switched.loop import VectorFieldPlant, run_closed_loop
+from wmr_ocp.switched.loop import FilippovPlant, VectorFieldPlant, run_closed_loop
 from wmr_ocp.switched.model import discretization, set_mode_domain, target_error
 from wmr_ocp.switched.results import Solution, plot_solution, save_figure
+from wmr_ocp.switched.results.plots import mark_events
+from wmr_ocp.switched.results.regimes import regimes_summary
 from wmr_ocp.switched.solving import (
     DEFAULT_PENALTY_WEIGHTS,
     StartRecord,
     StartStrategy,
     solve,
 )
+from wmr_ocp.switched.solving.continuation import eps_widths, has_regimes
 from wmr_ocp.switched.solving.schedules import switched_schedule
 
 
 def solve_minlp(m, cfg: SolverConfig) -> dict:
     """Solve a model as the mixed-integer problem (alpha in {0, 1}); the summary's part
-    that says so: the mode domain and what the solver's bound is worth."""
+    that says so: the mode domain and what the solver's bound is worth. A model with
+    regimes is solved once, at the last width of its eps schedule."""
     set_mode_domain(m, "minlp")
+    if has_regimes(m):  # one solve: at the sharpest width, with no continuation
+        m.eps.set_value(eps_widths(m)[-1])
     res = cfg.backend().solve(m)
     return {
         "result": res,
@@ -102,20 +114,22 @@ def solve_problem(
     max_switches: int | None = None,
     min_dwell: float | None = None,
     switch_times: bool = False,
+    regimes: dict | None = None,
 ) -> dict:
     """Solve a problem file and write ``summary.json``, ``solution.csv`` and ``plan.png``.
 
     A relaxed solution is then rounded to a switched schedule (``rounding``: ``sur``, or
     ``cia`` with ``max_switches`` and ``min_dwell``), costed, and with ``switch_times``
     its switching times optimized (:func:`~wmr_ocp.switched.solving.schedules.switched_schedule`;
-    ``summary.json``'s ``rounding``).
+    ``summary.json``'s ``rounding``). ``regimes`` changes fields of the declaration's
+    :class:`~wmr_ocp.switched.model.regimes.Regimes` (``formulation``, ``eps``).
 
     Returns
     -------
     dict
         The summary (as written).
     """
-    m = pf.build(N, scheme)
+    m = pf.build(N, scheme, regimes=regimes)
     disc = discretization(m)
     res, stages, part = solve_model(
         m,
@@ -123,7 +137,7 @@ def solve_problem(
         integer=integer,
         formulation=formulation,
         strategy=strategy,
-        rebuild=functools.partial(build_problem, str(pf.path), scheme=disc.scheme),
+        rebuild=functools.partial(build_problem, str(pf.path), scheme=disc.scheme, regimes=regimes),
         workers=workers,
         on_start=on_start,
     )
@@ -143,6 +157,9 @@ def solve_problem(
     ref = pf.published["integer" if integer else "relaxed"]
     if ref is not None and res.success:
         summary["relative_error"] = abs(res.objective - ref) / abs(ref)
+    if has_regimes(m):
+        widths = eps_widths(m)[-1:] if integer else eps_widths(m)
+        summary["regimes"] = regimes_summary(m, widths, pf.switch_times)
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "solution.csv", sol.to_dataframe())
     if not integer and res.success:
@@ -178,8 +195,10 @@ def solve_problem(
     return summary
 
 
-def problem_plant(pf: ProblemFile) -> VectorFieldPlant:
-    """The plant of a problem file's closed loop: its own vector field, integrated.
+def problem_plant(pf: ProblemFile) -> VectorFieldPlant | FilippovPlant:
+    """The plant of a problem file's closed loop: its own vector field, integrated; for
+    a declaration with regimes the exact plant of its regimes, of the file's
+    ``plant_problem()`` if it has one (a model mismatch).
 
     Raises
     ------
@@ -187,8 +206,9 @@ def problem_plant(pf: ProblemFile) -> VectorFieldPlant:
         For a vector field the plant cannot evaluate at its own time (a UserCodeError)
         or a horizon it cannot sample, naming the file.
     """
+    ocp = pf.plant_declaration()
     with pf.in_file():
-        return VectorFieldPlant(pf.declaration())
+        return FilippovPlant(ocp) if ocp.regimes is not None else VectorFieldPlant(ocp)
 
 
 def run_problem(
@@ -204,13 +224,15 @@ def run_problem(
     policy: str = "converged",
     delay: str = "none",
     deadline: float | None = None,
+    max_switches: int | None = None,
     plot: bool = True,
     on_step=None,
     plant: VectorFieldPlant | None = None,
     plan_cache: str = "off",
 ) -> dict:
     """The closed loop of a problem file against its own vector field (``plant``, by
-    default :func:`problem_plant`), its steps solved by the step ``policy``; writes
+    default :func:`problem_plant`), its steps solved by the step ``policy``, the weights
+    realized by ``realization`` (``cia``: with at most ``max_switches`` switches); writes
     ``steps.csv``, ``trajectory.csv``, ``summary.json`` and ``closed_loop.png``.
     ``plan_cache``: the first plan from and into the plan cache
     (:class:`~wmr_ocp.switched.loop.ClosedLoop`)."""
@@ -232,6 +254,7 @@ def run_problem(
             delay=delay,
             deadline=deadline,
             plan_cache=plan_cache,
+            max_switches=max_switches,
         )
     z = plant.state()
     summary = {
@@ -241,6 +264,16 @@ def run_problem(
         "final_error": target_error(ocp, z),
         **run.summary(),
     }
+    if ocp.regimes is not None:  # the controller's regime formulation
+        summary["regimes"] = {
+            "formulation": ocp.regimes.formulation,
+            "eps_schedule": [float(e) for e in ocp.regimes.eps],
+        }
+    if isinstance(plant, FilippovPlant):
+        events = plant.events_frame()
+        write_csv(out / "events.csv", events)
+        summary["regime_events"] = events.to_dict(orient="records")
+        summary["final_regime"] = plant.regime
     write_text(out / "summary.json", dumps_json(summary) + "\n")  # the run finished
     figures = Figures()  # after the data: a figure that cannot be written loses nothing
     if plot:
@@ -251,7 +284,15 @@ def run_problem(
         title = f"{pf.name}: closed loop, the applied schedule and the plant (dotted)"
         figures.write(
             out / "closed_loop.png",
-            lambda p: save_figure(plot_solution(applied, title=title, closed_loop=frame)[0], p),
+            lambda p: save_figure(_closed_loop_figure(applied, title, frame, plant), p),
         )
     figures.check(f"the run's data and summary.json are in {out}/")
     return summary
+
+
+def _closed_loop_figure(applied: Solution, title: str, frame, plant):
+    """The closed loop's figure, with the exact plant's regime events marked."""
+    fig, axes = plot_solution(applied, title=title, closed_loop=frame)
+    if isinstance(plant, FilippovPlant):
+        mark_events(axes, plant.events_frame().to_dict(orient="records"))
+    return fig

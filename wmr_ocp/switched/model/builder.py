@@ -14,7 +14,14 @@ continuous-time Pyomo DAE model of the embedded problem (paper III-C).
   distance of ``z(T)`` to the fixed entries of the target (weighted by ``m.w_terminal``
   in the cost when the target is soft); ``m.mayer``, the declaration's own
   ``terminal_cost``; ``m.defect[s, t]``, the state-equation residual of the penalty (26);
-* mutable Params ``m.z_target``, ``m.w_terminal`` and ``m.penalty_weight`` (``c4`` of (26)).
+* mutable Params ``m.z_target``, ``m.w_terminal`` and ``m.penalty_weight`` (``c4`` of (26));
+* for a declaration with regimes (:mod:`~wmr_ocp.switched.model.regimes`): the sets
+  ``m.R`` (regimes) and ``m.C`` (switching functions), the mutable Param ``m.eps``,
+  ``m.c_switch[j, t]``, the switching functions at the evaluation state, and
+  ``m.theta[r, t]``, the weight of each regime, by which ``m.f`` blends the regimes'
+  fields; under the complementarity formulation also the variables ``m.step``,
+  ``m.lam_p``, ``m.lam_n`` and the constraints ``m.step_split``, ``m.step_comp_n``,
+  ``m.step_comp_p``.
 
 The user may add constraints, change Params or fix variables before
 :func:`~wmr_ocp.switched.model.discretize.discretize` turns it into an NLP.
@@ -29,12 +36,14 @@ import pyomo.environ as pyo
 
 from wmr_ocp.errors import UserCodeError, WmrOcpError
 from wmr_ocp.switched.model.declaration import SwitchedOCP, _clip, fixed_states
+from wmr_ocp.switched.model.regimes import regime_weights, step_weights
 from wmr_ocp.switched.model.usercode import (
     call_declare,
     check_finite,
     cost_value,
     keys_hint,
     quiet_pyomo,
+    switching_values,
     time_text,
     vector_field_values,
 )
@@ -45,6 +54,13 @@ LATER_COMPONENTS = (
 )
 """The components the builder makes after ``declare(m)``, the discretization's and the
 closed-loop plant's: names ``declare`` may not take."""
+
+REGIME_COMPONENTS = (
+    *("c_switch", "theta", "step", "lam_p", "lam_n", "step_split", "step_comp_n"),
+    "step_comp_p",
+)
+"""The components the builder makes after ``declare(m)`` for a declaration with regimes
+(:func:`_declare_regimes`): names its ``declare`` may not take either."""
 
 
 def build_model(ocp: SwitchedOCP) -> pyo.ConcreteModel:
@@ -105,10 +121,17 @@ def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
     )
     m.w_terminal = pyo.Param(initialize=float(ocp.terminal_weight), mutable=True)
     m.penalty_weight = pyo.Param(initialize=1.0, mutable=True, doc="c4 of the penalty (26)")
+    if ocp.regimes is not None:
+        m.R = pyo.Set(initialize=list(ocp.regimes.signs), ordered=True)
+        m.C = pyo.Set(initialize=list(ocp.regimes.functions), ordered=True)
+        m.eps = pyo.Param(
+            initialize=float(ocp.regimes.eps[0]), mutable=True, doc="width of the smooth step"
+        )
     fixed = fixed_states(ocp)
 
     if ocp.declare is not None:
-        call_declare(ocp.declare, m, LATER_COMPONENTS)
+        later = LATER_COMPONENTS + (REGIME_COMPONENTS if ocp.regimes is not None else ())
+        call_declare(ocp.declare, m, later)
         for name in ("z0", "z_target", "w_terminal"):  # the builder's Params it may set
             for key, p in getattr(m, name).items():
                 if not math.isfinite(float(pyo.value(p))):
@@ -124,6 +147,8 @@ def _build(ocp: SwitchedOCP) -> pyo.ConcreteModel:
     index = {s: i for i, s in enumerate(ocp.states)}
 
     t0 = m.t.first()
+    if ocp.regimes is not None:
+        _declare_regimes(m)
 
     def f_rule(m, k, s, t):
         if (k, t) not in fields:
@@ -187,8 +212,71 @@ def _umap(m, k, t) -> dict:
 
 def _field_at(m, k: str, point, time) -> list:
     """Mode ``k``'s vector field at the model's point ``point`` (its state and controls),
-    the declaration given ``time`` as its ``t``."""
-    return vector_field_values(m.ocp, m, k, time, _zmap(m, point), _umap(m, k, point))
+    the declaration given ``time`` as its ``t``; with regimes, their fields blended by the
+    smoothed weights ``m.theta``."""
+    z, u = _zmap(m, point), _umap(m, k, point)
+    if m.ocp.regimes is None:
+        return vector_field_values(m.ocp, m, k, time, z, u)
+    per = {r: vector_field_values(m.ocp, m, k, time, z, u, regime=r) for r in m.R}
+    return [sum(m.theta[r, point] * per[r][i] for r in m.R) for i in range(len(m.ocp.states))]
+
+
+def _declare_regimes(m) -> None:
+    """``m.c_switch[j, t]``, the switching functions at the evaluation state, and
+    ``m.theta[r, t]``, the smoothed weight of each regime (width ``m.eps``)."""
+    reg = m.ocp.regimes
+
+    def c_rule(m, t):
+        return switching_values(reg, m, _zmap(m, t), f"at {time_text(t)}")
+
+    values: dict = {}
+
+    def c_one(m, j, t):
+        if t not in values:
+            values[t] = dict(zip(reg.functions, c_rule(m, t), strict=True))
+        return values[t][j]
+
+    m.c_switch = pyo.Expression(m.C, m.t, rule=c_one)
+    t0 = m.t.first()
+    check_finite(
+        "SwitchedOCP.regimes.switching", reg.switching, f"at {time_text(t0)}",
+        {f"{j}(z)": m.c_switch[j, t0] for j in m.C},
+    )  # fmt: skip
+
+    if reg.formulation == "complementarity":
+        _declare_steps(m)
+
+        def theta_rule(m, r, t):
+            return step_weights(reg, {j: m.step[j, t] for j in m.C})[r]
+
+    else:
+
+        def theta_rule(m, r, t):
+            return regime_weights(reg, {j: m.c_switch[j, t] for j in m.C}, m.eps)[r]
+
+    m.theta = pyo.Expression(m.R, m.t, rule=theta_rule)
+
+
+def _declare_steps(m) -> None:
+    """The set-valued step of each switching function as variables with relaxed
+    complementarity (:data:`~wmr_ocp.switched.model.regimes.FORMULATIONS`), at every
+    point but the first (where no state equation reads them)."""
+    m.step = pyo.Var(m.C, m.t, bounds=(0.0, 1.0), initialize=0.5)
+    m.lam_p = pyo.Var(m.C, m.t, bounds=(0.0, None), initialize=0.0)
+    m.lam_n = pyo.Var(m.C, m.t, bounds=(0.0, None), initialize=0.0)
+
+    def at_points(rule):
+        return lambda m, j, t: pyo.Constraint.Skip if t == m.t.first() else rule(m, j, t)
+
+    m.step_split = pyo.Constraint(
+        m.C, m.t, rule=at_points(lambda m, j, t: m.c_switch[j, t] == m.lam_p[j, t] - m.lam_n[j, t])
+    )
+    m.step_comp_n = pyo.Constraint(
+        m.C, m.t, rule=at_points(lambda m, j, t: m.lam_n[j, t] * m.step[j, t] <= m.eps)
+    )
+    m.step_comp_p = pyo.Constraint(
+        m.C, m.t, rule=at_points(lambda m, j, t: m.lam_p[j, t] * (1.0 - m.step[j, t]) <= m.eps)
+    )
 
 
 def _running_at(m, point, time):
