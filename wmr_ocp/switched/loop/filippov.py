@@ -28,7 +28,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from wmr_ocp import interrupts
 from wmr_ocp.errors import WmrOcpError
@@ -270,6 +269,8 @@ class FilippovPlant:
         return events
 
     def _segment(self, mode: str, t1: float, u: np.ndarray) -> None:
+        from scipy.integrate import solve_ivp  # here: importing the loop skips scipy
+
         t0 = self.t
         events = self._events(mode, u, t0)
         n = max(1, int(np.ceil((t1 - t0) / self.sample_dt)))
