@@ -49,7 +49,7 @@ def start_flags(args: argparse.Namespace, *, open_loop: bool):
     if not open_loop and strategy.kind == "grid":
         raise WmrOcpError(
             f"--start {args.start!r} is for open-loop solves (solve, study); the first MPC "
-            "step allows linear, penalty or multistart:K"
+            "step allows linear, penalty, multistart:K or auto[:K]"
         )
     return strategy
 
@@ -227,8 +227,8 @@ def add_start_arguments(p: argparse.ArgumentParser, parallel: bool) -> None:
     p.add_argument(
         "--start",
         default=DEFAULT_START,
-        help="start strategy of the cold solve: linear, penalty, grid[:L], multistart:K "
-        f"(default {DEFAULT_START})",
+        help="start strategy of the cold solve: linear, penalty, grid[:L], multistart:K, "
+        f"auto[:K] (default {DEFAULT_START})",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
     if parallel:
@@ -349,6 +349,9 @@ def build_parser() -> argparse.ArgumentParser:
         "comma-separated (0.1,0.01,0.001; default: the declaration's Regimes.eps)",
     )
     sol.add_argument("--no-plot", action="store_true", help="skip the figure")
+    sol.add_argument(
+        "--quiet", action="store_true", help="no line per start, no table of where the time went"
+    )
 
     run = sub.add_parser(
         "run",
@@ -411,8 +414,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="cia: at most this many switches of the applied mode over the run",
     )
     add_start_arguments(run, parallel=False)
+    run.add_argument(
+        "--fresh-plan",
+        action="store_true",
+        help="solve the first plan even if the plan cache holds one of the same model, "
+        "data, start strategy and solver (and store the new one)",
+    )
     run.add_argument("--gif", action="store_true", help="also write an animation (GIF)")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--quiet", action="store_true", help="no progress bar, no table of where the time went"
+    )
     run.add_argument("--no-plot", action="store_true", help="skip the figures")
 
     stu = sub.add_parser(

@@ -31,7 +31,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.limits import samples_problem
@@ -283,6 +282,8 @@ class FilippovPlant:
         return events
 
     def _segment(self, mode: str, t1: float, u: np.ndarray, guard: PieceGuard) -> None:
+        from scipy.integrate import solve_ivp  # here: importing the loop skips scipy
+
         t0 = self.t
         armed = self._armed
         n = max(1, int(np.ceil((t1 - t0) / self.sample_dt)))
