@@ -11,7 +11,14 @@ The key is the model's content, as far as it can be read without translating:
 * the declaration's own ``key`` (:class:`~wmr_ocp.switched.SwitchedOCP`; a declaration
   without one is never cached), which stands for everything the declaration puts into the
   builder's expressions (numbers, friction laws, ...);
-* the grid and the scheme, the package and CasADi versions;
+* the grid and the scheme; the CasADi, Pyomo, NumPy and Python versions;
+* the package's code (:func:`code_fingerprint`, a hash of every ``.py`` file of
+  ``wmr_ocp``): the builder, the discretization and the translation decide which
+  expressions a declaration becomes, and a change of them keeps every name and the
+  version number (the exact time grid changed the NLP's step lengths in the last bits;
+  a translation stored before it was read after it and led IPOPT to another optimum).
+  A change anywhere in the package makes the stored translations unreachable, which
+  costs one translation each (and their files are safe to delete);
 * the names of the active constraints and objective, of the fixed and of the discrete
   variables (the structure);
 * the full text of every active constraint or objective that the builder did not make
@@ -24,13 +31,17 @@ not seen: turn the cache off for such models).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import pickle
+import platform
 import time
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
+import pyomo
 import pyomo.environ as pyo
 
 BUILDER_NAMES = "switched_builder_names"
@@ -45,6 +56,55 @@ def cache_dir() -> Path | None:
     return Path(env) if env else Path.home() / ".cache" / "wmr_ocp"
 
 
+def code_fingerprint(root: Path | None = None) -> str | None:
+    """A hash of the source of every ``.py`` file under ``root`` (the ``wmr_ocp``
+    package by default), by relative path and content.
+
+    Parameters
+    ----------
+    root
+        The folder to hash; None for the installed ``wmr_ocp`` package (hashed once per
+        process: under 10 ms for its hundred files).
+
+    Returns
+    -------
+    str or None
+        The hex digest, or None when no source can be read (a package without its
+        ``.py`` files): then nothing is cached, since a stale translation could not be
+        told from a current one.
+
+    Notes
+    -----
+    The content, not the modification times: a checkout or a copy keeps the key, an
+    edit changes it. The package version is no substitute, it stays the same between
+    releases while the code that builds the expressions changes.
+    """
+    if root is None:
+        return _package_fingerprint()
+    return _fingerprint(root)
+
+
+@functools.cache
+def _package_fingerprint() -> str | None:
+    import wmr_ocp
+
+    return _fingerprint(Path(wmr_ocp.__file__).resolve().parent)
+
+
+def _fingerprint(root: Path) -> str | None:
+    h = hashlib.sha256()
+    n = 0
+    try:
+        for path in sorted(root.rglob("*.py")):
+            h.update(f"{path.relative_to(root).as_posix()}\x00".encode())
+            h.update(path.read_bytes())
+            h.update(b"\x00")
+            n += 1
+    except OSError:
+        return None
+    return h.hexdigest() if n else None
+
+
 def cache_key(model: pyo.Block) -> str | None:
     """The content key of a model's translation (None: the model is not cacheable)."""
     from wmr_ocp import __version__
@@ -54,11 +114,13 @@ def cache_key(model: pyo.Block) -> str | None:
     t = getattr(model, "t", None)
     info = t.get_discretization_info() if t is not None else {}
     disc = info.get("switched")
-    if key is None or disc is None:
+    code = code_fingerprint()
+    if key is None or disc is None or code is None:
         return None
     builder = info.get(BUILDER_NAMES, frozenset())
     h = hashlib.sha256()
-    for part in (__version__, ca.__version__, key, disc.N, disc.scheme):
+    versions = (__version__, ca.__version__, pyomo.__version__, np.__version__)
+    for part in (*versions, platform.python_version(), code, key, disc.N, disc.scheme):
         h.update(f"{part}\x00".encode())
     for kind in (pyo.Objective, pyo.Constraint):
         for c in model.component_data_objects(kind, active=True):

@@ -7,7 +7,8 @@ translation cache's (:mod:`wmr_ocp.switched.backends.cache`, whose folder it sha
 ``plans/``; ``WMR_OCP_CACHE=off`` turns both off):
 
 * the translation's key (declaration, grid, scheme, structure, the user's constraints;
-  a model without one is never cached), the package's and CasADi's versions with it;
+  a model without one is never cached), the package's code and the CasADi, Pyomo,
+  NumPy and Python versions with it;
 * the value of every mutable Param (initial state, weights, friction, intervals on);
 * every variable's bounds, fixed value and starting value (the given point);
 * the start strategy and its seed, the formulation and the penalty weights;
