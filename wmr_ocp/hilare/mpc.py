@@ -27,6 +27,7 @@ from wmr_ocp.outdir import write_csv, write_text
 from wmr_ocp.switched.backends import SolverConfig
 from wmr_ocp.switched.loop import (
     ClosedLoopRun,
+    StepPolicy,
     make_policy,
     run_closed_loop,
     step_columns,
@@ -163,7 +164,7 @@ def run_mpc(
     pin_past: bool = True,
     start: str | StartStrategy = DEFAULT_START,
     seed: int = 0,
-    policy: str = "converged",
+    policy: str | StepPolicy = "converged",
     delay: str = "none",
     deadline: float | None = None,
 ) -> ClosedLoopRun:
@@ -194,14 +195,16 @@ def run_mpc(
         Start strategy of the first, cold step; its time is ``initial_plan_s``.
     policy
         The step policy (:data:`~wmr_ocp.switched.loop.POLICIES`): ``converged``,
-        ``budget`` or ``rti`` (:mod:`wmr_ocp.switched.loop.policies`).
+        ``budget`` or ``rti`` (:mod:`wmr_ocp.switched.loop.policies`), or one made
+        already by :func:`~wmr_ocp.switched.loop.make_policy` (then ``step_options`` are
+        its own).
     delay, deadline
         How a step's compute time reaches the plant, and the time a step may take
         (:class:`~wmr_ocp.switched.loop.ClosedLoop`).
     """
     if sc.scheme != "midpoint":
         raise WmrOcpError(f"MPC needs the midpoint scheme (interval switching), got {sc.scheme!r}")
-    made = make_policy(policy, solver, step_options)  # its errors before the build
+    made = policy if isinstance(policy, StepPolicy) else make_policy(policy, solver, step_options)
     m = build_wmr_model(sc)
     return run_closed_loop(
         m,

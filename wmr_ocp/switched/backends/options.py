@@ -270,12 +270,17 @@ MINDTPY_OPTIONS = {
 # CasADi's sqpmethod (casadi wheel): an SQP whose QPs go to OSQP (sparse, and fast enough
 # for a real-time iteration) or to qrqp / qpOASES. The Lagrangian's
 # Hessian of a nonconvex problem is made convex by regularization: OSQP needs a convex QP.
+# qpsol = "hpipm" is our own SQP loop on the stage-ordered NLP (backends/sqp_backend.py:
+# the same steps, in a preparation and a feedback phase), with HPIPM's preset hpipm_mode.
 SQP_OPTIONS = {
     "max_iter": _int(_INT32),
     "min_iter": _int(_INT32),
     "tol_pr": _num("(0, inf)"),
     "tol_du": _num("(0, inf)"),
-    "qpsol": _str("osqp", "qrqp", "qpoases"),
+    "qpsol": _str("osqp", "qrqp", "qpoases", "hpipm"),
+    "hpipm_mode": _str("speed_abs", "speed", "balance", "robust"),
+    "hpipm_inf": _num("(0, inf)"),
+    "hpipm_condense": _BOOL,
     "convexify_strategy": _str("none", "regularize", "row-shift"),
     "max_iter_ls": _int(_INT32),
     "convexify_margin": _num("(0, inf)"),

@@ -42,6 +42,7 @@ from wmr_ocp.switched.backends.options import (
     UNO_OPTIONS,
 )
 from wmr_ocp.switched.backends.protocol import Backend
+from wmr_ocp.switched.backends.sqp_backend import StructuredSqpBackend
 from wmr_ocp.tomlreader import Table, read_toml
 
 
@@ -162,6 +163,8 @@ class SolverConfig:
         spec = REGISTRY[self.name]
         if spec.kind == "casadi" and spec.plugin == "fatrop":
             return FatropBackend(self)
+        if spec.plugin == "sqpmethod" and self.options.get("qpsol") == "hpipm":
+            return StructuredSqpBackend(self)  # sqpmethod has no phases: our own loop
         if spec.kind == "casadi":
             return CasadiBackend(self, spec.plugin)
         if spec.kind == "scip":

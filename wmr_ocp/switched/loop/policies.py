@@ -9,7 +9,11 @@ solution, follow the policy (:data:`POLICIES`, the command line's ``--mode``):
 * ``budget``: at most :data:`BUDGET_OPTIONS` ``["max_iter"]`` iterations of the solver per
   step (``ipopt`` or ``sqp``);
 * ``rti``: the real-time iteration, one SQP iteration (one QP) per step
-  (:data:`RTI_OPTIONS`).
+  (:data:`RTI_OPTIONS`), its QP solved by HPIPM on the stage-ordered NLP in two phases:
+  the *preparation* (linearize at the iterate the step left) is made right after each
+  step, while the plant runs its interval, and the next step is only the *feedback*
+  (the measurement into the QP's bounds, the QP, the step); ``rti:osqp`` is the former
+  one-shot step, CasADi's ``sqpmethod`` with OSQP (:data:`RTI_QP`).
 
 A budget or real-time step that ends at its cap is judged by its step (the backend is made
 with ``capped_step``): it must bring the constraint violation down. A step that fails is
@@ -48,6 +52,15 @@ RTI_OPTIONS = {"max_iter": 1, "min_iter": 1, "convexify_strategy": "regularize"}
 """The ``sqp`` solver's options in the ``rti`` mode: exactly one QP per step. CasADi's
 whole-Hessian ``regularize``, not the registry's ``row-shift``, which made the loop worse
 where a plant leaves the plan (benchmarks/README.md)."""
+
+RTI_QP = {
+    "hpipm": {"qpsol": "hpipm", "hpipm_mode": "robust", "qp_max_iter": 50, "max_iter_ls": 0},
+    "osqp": {"qpsol": "osqp"},
+}
+"""The ``rti`` policy's QP solvers (``rti:NAME``; ``rti`` alone is ``rti:hpipm``) and their
+``sqp`` options beside :data:`RTI_OPTIONS`: HPIPM with preparation and feedback phases
+(:mod:`~wmr_ocp.switched.backends.sqp_backend`), or CasADi's ``sqpmethod`` with OSQP, one
+shot per step. benchmarks/README.md has the measured choice of solver and preset."""
 
 STEP_SOLVES = ("converged", "real_time", "rescued", "replanned")
 """How a step was solved (the ``solve`` column of ``steps.csv``)."""
@@ -104,14 +117,14 @@ class StepPolicy:
         real_time: bool = False,
         step_options: Callable[[int], dict] | None = None,
     ) -> None:
-        if name not in POLICIES:
-            raise WmrOcpError(f"the policy must be one of {', '.join(POLICIES)}, got {name!r}")
+        _parse(name)
         self.name = name
         self.backend = backend
         self.step_backend = step_backend
         self.real_time = real_time
         self.step_options = step_options
         self._holder: Backend | None = None  # whose multipliers are the latest
+        self.prepare_s: list[float] = []  # the preparation phases' times (rti)
 
     @property
     def translations(self) -> int:
@@ -147,11 +160,32 @@ class StepPolicy:
         be = self._for_step(self.backend, j)
         outcome = solve(m, be, strategy, formulation=formulation, penalty_weights=penalty_weights)
         self._holder = be
+        if outcome.result.success:
+            self._prepare_next(m)
         return outcome
 
     def step(self, m, j: int, event: bool) -> StepSolve:
         """Solve step ``j`` (after a plan exists); ``event``: the model changed since the
-        last step (an environment event)."""
+        last step (an environment event). Then the next step's preparation phase, if the
+        step backend has one."""
+        solved = self._step(m, j, event)
+        self._prepare_next(m)
+        return solved
+
+    def _prepare_next(self, m) -> None:
+        """The preparation phase of the next step (a step backend with ``prepare_step``,
+        as :class:`~wmr_ocp.switched.backends.sqp_backend.StructuredSqpBackend`): at the
+        iterate this step left, with the latest multipliers. In real time it runs while
+        the plant runs this step's interval, before the next measurement: it is not part
+        of a step's ``solve_time_s``; :attr:`prepare_s` keeps its times."""
+        be = self.step_backend
+        prepare = getattr(be, "prepare_step", None)
+        if prepare is None:
+            return
+        self._hand_over(m, be)
+        self.prepare_s.append(prepare(m))
+
+    def _step(self, m, j: int, event: bool) -> StepSolve:
         if self.step_backend is None:
             be = self._for_step(self.backend, j)
             self._hand_over(m, be)
@@ -215,8 +249,9 @@ def make_policy(
     check_policy(name, solver)
     plugin = REGISTRY[solver.name].plugin
     backend = solver.backend()
-    if name == "rti":
-        rti = solver_config("sqp", RTI_OPTIONS, warm_start=True, local_files=False)
+    if name.startswith("rti"):
+        qp = RTI_QP[_parse(name)[1] or "hpipm"]
+        rti = solver_config("sqp", RTI_OPTIONS | qp, warm_start=True, local_files=False)
         step = replace(rti, capped_step=True).backend()
         return StepPolicy(name, backend, step, real_time=True, step_options=step_options)
     if name == "budget":
@@ -237,13 +272,29 @@ def check_policy(name: str, solver: SolverConfig) -> None:
         For an unknown policy, or ``budget`` with another solver than ``ipopt`` or
         ``sqp``.
     """
-    if name not in POLICIES:
-        raise WmrOcpError(f"the policy must be one of {', '.join(POLICIES)}, got {name!r}")
+    _parse(name)
     # Uno's cap is max_iterations, Fatrop counts one more, the .nl solvers cannot take
     # multipliers: the budget mode is for the solvers whose cap and status are IPOPT's,
     # and the real-time iteration hands multipliers to and from the first plan's solver.
     if name in ("budget", "rti") and REGISTRY[solver.name].plugin not in ("ipopt", "sqpmethod"):
         raise WmrOcpError(f"the {name} mode needs ipopt or sqp as the solver, got {solver.name!r}")
+
+
+def _parse(name: str) -> tuple[str, str]:
+    """A policy's name and its variant (``rti:osqp``: ``("rti", "osqp")``).
+
+    Raises
+    ------
+    WmrOcpError
+        For an unknown policy or variant.
+    """
+    base, _, variant = str(name).partition(":")
+    if base not in POLICIES or (variant and (base != "rti" or variant not in RTI_QP)):
+        raise WmrOcpError(
+            f"the policy must be one of {', '.join(POLICIES)} (or rti:QP, QP one of "
+            f"{', '.join(RTI_QP)}), got {name!r}"
+        )
+    return base, variant
 
 
 def default_policy(solver: SolverConfig) -> str:
