@@ -105,7 +105,7 @@ def sqp_options(opts: dict, nlp: dict | None = None) -> dict:
         opts["convexify_strategy"] = "none"
         opts["hess_lag"] = row_shifted_hessian(nlp, opts.pop("convexify_margin", 1e-6))
     qp = opts.pop("qpsol", "osqp")
-    for hpipm_only in ("hpipm_mode", "hpipm_inf", "hpipm_condense"):  # with qpsol = "hpipm" (sqp_backend.py)
+    for hpipm_only in ("hpipm_mode", "hpipm_inf", "hpipm_condense"):  # see sqp_backend.py
         opts.pop(hpipm_only, None)
     qp_iter, qp_tol = opts.pop("qp_max_iter", 4000), opts.pop("qp_tol", 1e-6)
     polish = bool(opts.pop("qp_polish", False))

@@ -128,9 +128,10 @@ class CondensedQp:
             gr = _Group(ks=ks, own=nk - w, nw=w, E=np.array(E, dtype=int), O=np.array(O, dtype=int))
             a_n = np.arange(nk)
             gr.cols = col0[ks][:, None] + a_n
-            gr.hidx = np.asarray(hoff)[ks][:, None, None] + a_n[None, :, None] + nk * a_n[None, None, :]
-            gr.jidx = (np.asarray(joff)[ks][:, None, None] + np.arange(g)[None, :, None]
-                       + g * a_n[None, None, :])  # fmt: skip
+            # Column-major blocks: entry (i, j) of a stage's block at offset + i + rows * j.
+            i, j = a_n[None, :, None], a_n[None, None, :]
+            gr.hidx = np.asarray(hoff)[ks][:, None, None] + i + nk * j
+            gr.jidx = np.asarray(joff)[ks][:, None, None] + np.arange(g)[None, :, None] + g * j
             path0 = (row0[ks] + w)[:, None]
             gr.rows_gap = row0[ks][:, None] + np.arange(w)
             gr.rows_E, gr.rows_O = path0 + gr.E, path0 + gr.O
@@ -155,6 +156,8 @@ class CondensedQp:
         lay = (N, list(nx), [own[k] - nx[k] for k in range(N + 1)], nO)
         self.layout = lay
         self.conic = _Conic("hpipm", self._h_sp, self._a_sp, conic_options("hpipm", options, lay))
+        # Eigenvalues of each condensed stage's Hessian clipped at this (None: as is).
+        self.project = options.margin if options.convexify == "project-reduced" else None
 
     def prepare(self, hb: np.ndarray, jb: np.ndarray):
         """The condensed QP's matrices from the stage blocks (the preparation phase), or
@@ -175,7 +178,11 @@ class CondensedQp:
                     d |= {"Einv": Einv, "T": T}
                 CO = Jk[:, gr.O, :]
                 d["COw"] = CO[:, :, own:]
-                h_vals.append((P.transpose(0, 2, 1) @ Hk @ P).reshape(-1))
+                Hc = P.transpose(0, 2, 1) @ Hk @ P
+                if self.project is not None:
+                    lam, V = np.linalg.eigh(Hc)
+                    Hc = (V * np.maximum(lam, self.project)[:, None, :]) @ V.transpose(0, 2, 1)
+                h_vals.append(Hc.reshape(-1))
                 if w:
                     a_vals += [-d["T"].reshape(-1), np.ones(len(gr.ks) * w)]
                 a_vals.append((CO @ P).reshape(-1))

@@ -281,7 +281,7 @@ SQP_OPTIONS = {
     "hpipm_mode": _str("speed_abs", "speed", "balance", "robust"),
     "hpipm_inf": _num("(0, inf)"),
     "hpipm_condense": _BOOL,
-    "convexify_strategy": _str("none", "regularize", "row-shift"),
+    "convexify_strategy": _str("none", "regularize", "row-shift", "project-reduced"),
     "max_iter_ls": _int(_INT32),
     "convexify_margin": _num("(0, inf)"),
     "hessian_approximation": _str("exact", "limited-memory"),

@@ -36,12 +36,16 @@ import numpy as np
 from wmr_ocp.switched.backends.condensing import CondensedQp, condensable
 from wmr_ocp.switched.backends.qp_forms import Buffered, SparseQp
 
-CONVEXIFY = ("regularize", "row-shift", "none")
+CONVEXIFY = ("regularize", "row-shift", "project-reduced", "none")
 """How the Hessian of the Lagrangian is made convex for the QP: ``regularize`` is
 CasADi's (the whole Hessian shifted by a Gershgorin bound on its smallest eigenvalue,
 exactly as ``sqpmethod`` does it), ``row-shift`` shifts each row to diagonal dominance
-(:func:`~wmr_ocp.switched.backends.casadi_plugins.row_shifted_hessian`), ``none`` keeps
-it as it is (HPIPM's Riccati recursion then needs it positive definite stage by stage)."""
+(:func:`~wmr_ocp.switched.backends.casadi_plugins.row_shifted_hessian`),
+``project-reduced`` clips the eigenvalues of each condensed stage's Hessian (the
+curvature along the directions its dynamics allow, acados' ``PROJECT_REDUC_HESS``; only
+with the condensed HPIPM QP, :class:`~wmr_ocp.switched.backends.condensing.CondensedQp`),
+``none`` keeps it as it is (HPIPM's Riccati recursion then needs it positive definite
+stage by stage)."""
 
 QP_SOLVERS = ("hpipm", "osqp", "qrqp")
 """The QP solvers of a step: HPIPM needs a stage layout, OSQP and qrqp do not."""
@@ -179,7 +183,7 @@ def convexified(H: ca.SX, strategy: str, margin: float) -> ca.SX:
     ``regularize`` is ``casadi_regularize``: ``reg = margin - min_c (H_cc - sum_{r != c}
     |H_rc|)``, and ``H + reg I`` where ``reg > 0``.
     """
-    if strategy == "none":
+    if strategy in ("none", "project-reduced"):  # (the latter on the condensed QP)
         return H
     d = ca.diag(H)
     off = ca.sum1(ca.fabs(H)).T - ca.fabs(d)
@@ -201,6 +205,8 @@ def qp_form(H: ca.SX, J: ca.SX, options: StepOptions, layout=None):
         name = "osqp"
     if name == "hpipm" and options.condense and condensable(J.sparsity(), layout):
         return CondensedQp(H, J, options, layout)
+    if options.convexify == "project-reduced":
+        raise ValueError("convexify = 'project-reduced' needs HPIPM on the condensed QP")
     sizes = (layout.N, layout.nx, layout.nu, layout.ng) if name == "hpipm" else None
     return SparseQp(H, J, name, options, sizes)
 
