@@ -1,30 +1,45 @@
-"""Speed of the closed loop: the converged loop and the real-time loop, side by side.
+"""Hard real time in the closed loop: the converged loop beside the real-time loop.
 
-Case 1 (and, with ``--cases``, 2 and 3): 80 shrinking-horizon steps against the exact
-plant. Both loops start from the same first plan (the start strategy, computed before
-the robot moves: ``initial_plan_s``, counted apart); then
+For each case (1-3, N = 80 by default) two loops run from the same first plan (the start
+strategy, computed before the robot moves: ``initial_plan_s``, counted apart):
 
-* **converged**: every step IPOPT to convergence, warm-started from the previous
-  primal-dual solution;
-* **rti**: every step exactly one SQP iteration (one QP, OSQP) from the previous
-  primal-dual solution, the real-time iteration; a step whose QP fails or leaves the
-  constraints violated above ``step_violation`` is *rescued* by a converged solve, and
-  a step after an environment event (case 3's detection) is *replanned* to convergence;
-* **budget**: every step at most 15 IPOPT iterations, warm-started (a step that ends at
-  the cap is used if it brought the constraint violation down), rescued and replanned
-  as in rti.
+* **converged, delay none**: every step IPOPT to convergence, warm-started, applied at
+  ``t_j`` as if it took no time (the ideal loop, the reference);
+* **the real-time loop, delay measured** (``--policy``, ``rti`` by default): the plant
+  goes on with the previous control for each step's measured compute time. ``rti`` is
+  one SQP iteration per step whose QP HPIPM solves on the stage-ordered NLP with the
+  midpoint copies condensed out of its stages (:mod:`wmr_ocp.switched.backends.sqp_backend`),
+  in two phases: the linearization and the condensed QP's matrices are made after each
+  step, while the plant runs its interval (the preparation, ``prep``), and a step is only
+  the feedback (the measurement into the bounds, the QP, the step). A step that misses
+  its deadline (the sample, 0.1 s) applies the previous plan and is counted ``late``.
 
-For each: the wall time of steps 1-79 (solve, plant and logging) over the 7.9 s of motion
-they stand for (target <= 1.0: real time), the median and 95th percentile of the step
-solve time (target p95 <= 0.1 s), ``initial_plan_s``, the closed-loop cost (20)-(21) of
-what the plant did, the position error at T and the fallback steps.
+Why HPIPM on the condensed stages: measured on the QPs of case 1's real-time steps
+(N = 80, 12 steps, see benchmarks/README.md for the figures), HPIPM on the condensed
+stages (nx = 8, nu = 8 per stage) takes about half the time of HPIPM on the
+stage-ordered QP as it is (nx = 8, nu = 16, the midpoint copies kept), OSQP 27-32 ms
+and qrqp 0.8 s for the same step; its ``robust`` preset with residual limits of 1e-6
+needed no more than 61 iterations and never failed, where ``speed_abs`` failed 2 of 12
+QPs (minimum step length) and ``speed`` / ``balance`` needed more iterations. Its step
+equals qrqp's to 1e-8 (tests/test_qp_step.py).
 
-Run: python benchmarks/bench_mpc.py [--cases] [--start multistart:8]
+Printed per case and loop: the step times after the first (max, p95, median; the
+targets of issue 20: max <= 25 ms at N = 80, 0 late steps), the preparation times, the
+closed-loop cost (20)-(21) of what the plant did, the position error at T, failed,
+rescued, replanned and late steps, and the real-time loop's ratios to the converged
+loop (cost within 2 %, position error within 15 %). With ``--N 160 400`` the real-time
+loop of case 1 runs at those N too (target at 160: max <= 50 ms, 0 late). The machine's
+load (``os.getloadavg``) is printed with the figures: the times are noisy, the ratios
+less so.
+
+Run: python benchmarks/bench_mpc.py [--cases case1 case2 case3] [--N 160 400]
+     [--policy rti] [--start multistart:8]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -33,66 +48,74 @@ import numpy as np
 from wmr_ocp import load_scenario
 from wmr_ocp.hilare.mpc import run_mpc, run_summary
 from wmr_ocp.switched.backends import solver_config
+from wmr_ocp.switched.loop import make_policy
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def loop(sc, mode: str, start: str) -> dict:
-    stamps = []
+def loop(sc, policy: str, delay: str, start: str) -> dict:
+    """One closed loop of scenario ``sc``: its figures."""
+    solver = solver_config("ipopt", warm_start=True, local_files=False)
+    made = make_policy(policy, solver)
     t0 = time.perf_counter()
-    run = run_mpc(
-        sc,
-        solver_config("ipopt", warm_start=True, local_files=False),
-        policy=mode,
-        start=start,
-        on_step=lambda row: stamps.append(time.perf_counter()),
-    )
+    run = run_mpc(sc, solver, policy=made, start=start, delay=delay)
     s = run_summary(run, sc)
-    solve = np.array([r["solve_time_s"] for r in run.steps])
-    after_first = stamps[-1] - stamps[0]  # steps 1 .. N-1, everything included
+    after = np.array([r["solve_time_s"] for r in run.steps[1:]])
+    prep = np.array(made.prepare_s[1:] or [0.0])
     return {
         "wall": time.perf_counter() - t0,
-        "after_first": after_first,
-        "motion": (len(stamps) - 1) * sc.h,
-        "median": float(np.median(solve[1:])),
-        "p95": float(np.percentile(solve[1:], 95)),
+        "max": float(after.max()),
+        "p95": float(np.percentile(after, 95)),
+        "median": float(np.median(after)),
+        "prep_max": float(prep.max()),
+        "prep_median": float(np.median(prep)),
         "initial": run.initial_plan_s,
         "cost": s["closed_loop_cost"],
         "position_error": s["position_error"],
-        "final_error": s["final_error"],
-        "fallbacks": s["failed_steps"],
+        "failed": s["failed_steps"],
         "rescued": s["rescued_steps"],
         "replanned": s["replanned_steps"],
+        "late": s["late_steps"],
     }
+
+
+def line(name: str, r: dict) -> str:
+    return (
+        f"  {name:22s} max {1e3 * r['max']:6.1f}  p95 {1e3 * r['p95']:6.1f}  median "
+        f"{1e3 * r['median']:6.1f} ms  prep max {1e3 * r['prep_max']:5.1f} median "
+        f"{1e3 * r['prep_median']:5.1f} ms  cost {r['cost']:8.1f}  position error "
+        f"{r['position_error']:.4f}  failed {r['failed']} rescued {r['rescued']} replanned "
+        f"{r['replanned']} late {r['late']}  (first plan {r['initial']:.1f} s)"
+    )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--cases", action="store_true", help="also cases 2 and 3")
+    ap.add_argument("--cases", nargs="*", default=["case1", "case2", "case3"])
+    ap.add_argument("--N", nargs="*", type=int, default=[], help="case 1 real-time at these N")
+    ap.add_argument("--policy", default="rti")
     ap.add_argument("--start", default="multistart:8")
     a = ap.parse_args()
-    cases = ["case1", "case2", "case3"] if a.cases else ["case1"]
-    for case in cases:
+    print(f"load average at the start: {os.getloadavg()}")
+    for case in a.cases:
         sc = load_scenario(ROOT / f"models/{case}.toml")
-        res = {mode: loop(sc, mode, a.start) for mode in ("converged", "rti", "budget")}
-        print(f"{case}: 80 steps, first plan with {a.start}")
-        for mode, r in res.items():
-            print(
-                f"  {mode:9s}: steps 1-79 {r['after_first']:.2f} s for {r['motion']:.1f} s of "
-                f"motion, ratio {r['after_first'] / r['motion']:.2f} (target <= 1.0); step "
-                f"solve median {1e3 * r['median']:.0f} ms, p95 {1e3 * r['p95']:.0f} ms (target "
-                f"<= 100); initial_plan_s {r['initial']:.1f}; closed-loop cost {r['cost']:.1f}; "
-                f"position error {r['position_error']:.4f}; final error {r['final_error']:.4f}; "
-                f"{r['fallbacks']} fallbacks, {r['rescued']} rescued and {r['replanned']} "
-                "replanned steps"
-            )
-        c = res["converged"]
-        for mode in ("rti", "budget"):
-            q = res[mode]
-            print(
-                f"  {mode} / converged: cost {q['cost'] / c['cost']:.3f}, position error "
-                f"{q['position_error'] / c['position_error']:.3f} (target: within 10 %)"
-            )
+        ideal = loop(sc, "converged", "none", a.start)
+        rt = loop(sc, a.policy, "measured", a.start)
+        print(f"{case}: N = {sc.N}, first plan with {a.start}; load {os.getloadavg()[0]:.1f}")
+        print(line("converged, delay none", ideal))
+        print(line(f"{a.policy}, delay measured", rt))
+        print(
+            f"  {a.policy} / converged: cost {rt['cost'] / ideal['cost']:.3f} (target <= 1.02), "
+            f"position error {rt['position_error'] / ideal['position_error']:.3f} (target <= "
+            f"1.15); max step {1e3 * rt['max']:.1f} ms (target <= 25), {rt['late']} late "
+            "(target 0)",
+            flush=True,
+        )
+    sc1 = load_scenario(ROOT / "models/case1.toml")
+    for n in a.N:
+        rt = loop(sc1.with_(N=n), a.policy, "measured", a.start)
+        print(f"case1 at N = {n}; load {os.getloadavg()[0]:.1f}")
+        print(line(f"{a.policy}, delay measured", rt), flush=True)
 
 
 if __name__ == "__main__":

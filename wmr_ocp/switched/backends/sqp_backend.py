@@ -36,7 +36,11 @@ import pyomo.environ as pyo
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.backends.casadi_backend import CasadiBackend, Structure
-from wmr_ocp.switched.backends.casadi_plugins import budgeted_step
+from wmr_ocp.switched.backends.casadi_plugins import (
+    MAX_VIOLATION,
+    budgeted_step,
+    constraint_violation,
+)
 from wmr_ocp.switched.backends.protocol import Multipliers
 from wmr_ocp.switched.backends.qp_step import Linearization, Step, StepFunctions, StepOptions
 from wmr_ocp.switched.backends.result import SolveResult
@@ -299,6 +303,14 @@ class StructuredSqpBackend(CasadiBackend):
             normalized, message = budgeted_step(
                 entry, args, {"x": x}, args["lbg"], args["ubg"], g0, self.step_violation
             )
+        elif normalized == "optimal":  # checked against its point, as every backend's
+            viol = constraint_violation(entry, args, {"x": x})
+            if viol > MAX_VIOLATION:
+                normalized = "infeasible"
+                message = (
+                    f"the SQP converged by its tolerances, but its point violates the "
+                    f"constraints by {viol:.3g} (more than {MAX_VIOLATION:g}); check tol_pr"
+                )
         return SolveResult(
             solver=self.name,
             status=status,

@@ -54,13 +54,27 @@ whole-Hessian ``regularize``, not the registry's ``row-shift``, which made the l
 where a plant leaves the plan (benchmarks/README.md)."""
 
 RTI_QP = {
-    "hpipm": {"qpsol": "hpipm", "hpipm_mode": "robust", "qp_max_iter": 50, "max_iter_ls": 0},
+    "hpipm": {
+        "qpsol": "hpipm",
+        "hpipm_mode": "robust",
+        "qp_tol": 1e-6,
+        "qp_max_iter": 100,
+        "max_iter_ls": 0,
+        "convexify_strategy": "project-reduced",
+        "convexify_margin": 1e-4,
+    },
     "osqp": {"qpsol": "osqp"},
 }
 """The ``rti`` policy's QP solvers (``rti:NAME``; ``rti`` alone is ``rti:hpipm``) and their
 ``sqp`` options beside :data:`RTI_OPTIONS`: HPIPM with preparation and feedback phases
 (:mod:`~wmr_ocp.switched.backends.sqp_backend`), or CasADi's ``sqpmethod`` with OSQP, one
-shot per step. benchmarks/README.md has the measured choice of solver and preset."""
+shot per step. With HPIPM the Hessian is convexified stage by stage on the condensed QP
+(``project-reduced``), not by CasADi's whole-Hessian shift: that shift grows with the
+largest curvature anywhere (the regularized friction laws' near zero slip, times their
+multipliers), so the QP's multipliers grew about tenfold per step in the loop, the QPs
+needed ever more iterations and every 6-10 steps one failed (case 1); stage by stage
+they stay at their converged size and each QP takes about 7 iterations.
+benchmarks/README.md has the measured choice of solver and preset."""
 
 STEP_SOLVES = ("converged", "real_time", "rescued", "replanned")
 """How a step was solved (the ``solve`` column of ``steps.csv``)."""
