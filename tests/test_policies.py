@@ -92,8 +92,8 @@ class FakePlant:
         return pd.DataFrame({"t": [0.0] + [p[2] for p in self.pieces], "z": 0.0})
 
 
-def _model(N: int = 6):
-    ocp = SwitchedOCP(
+def _ocp() -> SwitchedOCP:
+    return SwitchedOCP(
         states=("z",),
         modes=(Mode("a", {"u": (-1.0, 1.0)}), Mode("b")),
         vector_field=lambda m, k, t, z, u: [u["u"]] if k == "a" else [-z["z"]],
@@ -102,7 +102,10 @@ def _model(N: int = 6):
         z0=(1.0,),
         T=1.0,
     )
-    m = build_model(ocp)
+
+
+def _model(N: int = 6):
+    m = build_model(_ocp())
     discretize(m, N)
     initialize_linear(m)
     return m
@@ -277,6 +280,50 @@ def test_the_one_step_delay_applies_each_plan_one_sample_later():
     # at step 1): the plan of step j shows at j + 1.
     assert u[0] == pytest.approx(0.0) and u[1] == pytest.approx(0.0)
     assert u[2:] == pytest.approx([0.1, 0.2, 0.3, 0.4])
+
+
+class ModeABackend(SlowBackend):
+    """A slow fake whose plans are mode a with u = 0.1 j (dz/dt = u: the plant's slope
+    tells which plan drives it)."""
+
+    def solve(self, model) -> SolveResult:
+        res = super().solve(model)
+        for k, t in model.alpha:
+            if model.alpha[k, t].lb != model.alpha[k, t].ub:
+                model.alpha[k, t].set_value(1.0 if k == "a" else 0.0)
+        return res
+
+
+def test_the_measured_delay_shows_in_the_plants_trajectory():
+    """On a plant that integrates dz/dt = u: during step j's compute time the slope is
+    step j - 1's control, after it step j's own; a step that misses its deadline leaves
+    the slope of the plan before it over the whole interval."""
+    from wmr_ocp.switched.loop import VectorFieldPlant
+
+    clock = Clock()
+    fast = ModeABackend("fast", clock, {2: 0.05, 3: 0.07, 4: 0.5})
+    policy = StepPolicy("budget", FakeBackend("first", clock), fast, real_time=True)
+    loop = ClosedLoop(
+        _model(), VectorFieldPlant(_ocp()), policy, start="linear", before_step=clock.hook,
+        delay="measured",
+    )  # fmt: skip
+    loop.run_steps()
+    df = loop.plant.frame()
+    h = 1 / 6
+
+    def z(t):
+        i = int(np.argmin(np.abs(df["t"].to_numpy() - t)))
+        assert df["t"][i] == pytest.approx(t, abs=1e-12)  # a piece's end: recorded
+        return float(df["z"][i])
+
+    for j, d in ((2, 0.05), (3, 0.07)):
+        t0 = j * h
+        assert loop.run.steps[j]["delay_s"] == pytest.approx(d)
+        assert (z(t0 + d) - z(t0)) / d == pytest.approx(0.1 * (j - 1), abs=1e-7)
+        assert (z(t0 + h) - z(t0 + d)) / (h - d) == pytest.approx(0.1 * j, abs=1e-7)
+    late = loop.run.steps[4]
+    assert late["late"] and late["delay_s"] == 0.0
+    assert (z(5 * h) - z(4 * h)) / h == pytest.approx(0.3, abs=1e-7)  # step 3's plan
 
 
 def test_bad_delay_and_deadline_are_refused():
