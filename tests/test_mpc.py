@@ -214,3 +214,39 @@ def test_cli_run_is_real_time_by_default(tmp_path):
     assert s["mode"] == "budget" and s["failed_steps"] == 0
     assert main([*argv, "--out", str(out), "--quiet", "--no-plot", "--mode", "converged"]) == 0
     assert json.loads((out / "summary.json").read_text())["mode"] == "converged"
+
+
+def test_rti_replans_an_event_in_real_time():
+    """After an environment event (case 3's patch detected, here at step 2) the rti
+    policy's step is one real-time iteration on the changed model, not a converged solve;
+    the preparation after it iterates on the changed model (REPLAN_ITERATIONS)."""
+    from wmr_ocp import load_scenario
+    from wmr_ocp.hilare.controller import build_wmr_model, detection_slot
+    from wmr_ocp.switched.loop import REPLAN_ITERATIONS, run_closed_loop
+
+    sc = load_scenario(MODELS / "case3.toml").with_(N=12, T=1.2)
+    d = sc.controller.detections[0]
+
+    def detect(j, plant, m):
+        if j != 2:
+            return []
+        m.patch_active[detection_slot(d)].set_value(1.0)
+        return [(plant.t, "detected", d.patch)]
+
+    run = run_closed_loop(
+        build_wmr_model(sc),
+        solver_config("ipopt", warm_start=True),
+        ExactPlant(sc),
+        policy="rti",
+        steps=5,
+        start="linear",
+        before_step=detect,
+        formulation=sc.formulation,
+        penalty_weights=sc.c4,
+    )
+    rows = run.steps
+    assert [r["solve"] for r in rows] == [
+        "converged", "real_time", "replanned", "real_time", "real_time"
+    ]  # fmt: skip
+    assert all(r["iterations"] == 1 and r["normalized"] == "acceptable" for r in rows[1:])
+    assert run.summary()["replanned_steps"] == 1 and REPLAN_ITERATIONS >= 1

@@ -165,11 +165,19 @@ class StructuredSqpBackend(CasadiBackend):
             return np.zeros(n), np.zeros(m)
         return entry.lam_x, entry.lam_g
 
-    def prepare_step(self, model: pyo.Block) -> float:
+    def prepare_step(self, model: pyo.Block, iterations: int = 0) -> float:
         """The preparation phase of the next solve: the QP's matrices at the model's
         current point (with its Params and multipliers), kept for the next
-        :meth:`solve`. Returns the seconds it took."""
+        :meth:`solve`. Returns the seconds it took.
+
+        ``iterations`` SQP iterations on the model as it is (its Params, bounds and
+        measured state) come first, their result loaded into the model (a replan after
+        the model changed, finished before the next measurement); one whose QP fails
+        leaves the model where it was.
+        """
         t0 = time.perf_counter()
+        if iterations > 0:
+            self._iterate(model, iterations, iterations)
         entry, _, _ = self._prepare(model)
         args = self._arguments(entry.tr)
         lin = entry.solver.linearize(args["x0"], args["p"], *self._multipliers_of(entry))
@@ -205,6 +213,9 @@ class StructuredSqpBackend(CasadiBackend):
         Rows without a free variable are checked first, as by every CasADi backend (a
         violated one makes the result ``infeasible`` without a solve).
         """
+        return self._iterate(model, self.max_iter, self.min_iter)
+
+    def _iterate(self, model: pyo.Block, max_iter: int, min_iter: int) -> SolveResult:
         t_start = time.perf_counter()
         entry, translate_s, compile_s = self._prepare(model)
         tr = entry.tr
@@ -236,13 +247,13 @@ class StructuredSqpBackend(CasadiBackend):
         point = {**args, "g0": g0}
         steps: list[Step] = []
         status = "Maximum_Iterations_Exceeded"
-        for it in range(self.max_iter + 1):
+        for it in range(max_iter + 1):
             if lin is None:
                 lin = fun.linearize(point["x0"], point["p"], *self._multipliers_of(entry))
-            if it >= self.min_iter and self._converged(lin, point):
+            if it >= min_iter and self._converged(lin, point):
                 status = "Solve_Succeeded"
                 break
-            if it == self.max_iter:
+            if it == max_iter:
                 break
             same = np.array_equal(lin.x, point["x0"]) and np.array_equal(lin.p, point["p"])
             if it == 0 and same:
@@ -255,7 +266,7 @@ class StructuredSqpBackend(CasadiBackend):
             entry.lam_x, entry.lam_g = step.lam_x, step.lam_g
             point = {**point, "x0": step.x, "g0": step.g, "f0": step.f}
             lin = None
-            if it + 1 == self.max_iter:  # the last step: no linearization after it
+            if it + 1 == max_iter:  # the last step: no linearization after it
                 break
         return self._result(model, entry, args, g0, steps, status, t_start, times, prepared,
                             prepare_s)  # fmt: skip

@@ -21,6 +21,7 @@ from wmr_ocp.switched.loop.plants import Plant, VectorFieldPlant
 from wmr_ocp.switched.loop.policies import (
     BUDGET_OPTIONS,
     POLICIES,
+    REPLAN_ITERATIONS,
     RTI_OPTIONS,
     STEP_SOLVES,
     WARM_STEP_OPTIONS,
@@ -37,6 +38,7 @@ __all__ = [
     "DELAYS",
     "POLICIES",
     "REALIZATIONS",
+    "REPLAN_ITERATIONS",
     "RTI_OPTIONS",
     "STEP_SOLVES",
     "WARM_STEP_OPTIONS",

@@ -15,7 +15,8 @@ off by a Param). The model is built and translated once; :meth:`ClosedLoop.step`
    budget or real-time iteration, with rescue and replanning);
 4. applies the first active interval to the plant, its mode weights realized by the duty
    cycle (one sub-interval per mode, ``alpha_k h`` long) or by sum-up rounding carried
-   over the steps.
+   over the steps;
+5. lets the policy prepare the next step (a real-time iteration's preparation phase).
 
 A failed, limited or non-finite solve does not end the run: the step falls back to the
 last good plan's interval and is flagged. An interrupt ends it: the interrupted solve is
@@ -362,6 +363,10 @@ class ClosedLoop:
             ]
         self.plant.apply(pieces)
         self._last_piece = pieces[-1]
+        if j + 1 < self.disc.N:
+            # After the control went out, as in real time while the plant runs: the
+            # policy's preparation of the next step (a real-time iteration's).
+            self.policy.prepare_next(m)
         row = {
             "step": j,
             "t": t_j,

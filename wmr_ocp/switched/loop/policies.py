@@ -19,10 +19,11 @@ A budget or real-time step that ends at its cap is judged by its step (the backe
 with ``capped_step``): it must bring the constraint violation down. A step that fails is
 *rescued*: the model and the multipliers are put back, and the first backend solves the
 step from there to convergence. After an environment event (the model changed, so the
-last linearization is of another problem) a real-time step is *replanned*: solved to
-convergence. The policy keeps track of which of its backends holds the latest multipliers
-and hands them to the next one that solves (acados' ``SQP_RTI`` is an option of the same
-solver in the same way).
+last linearization is of another problem) a real-time step is *replanned*: by ``budget``
+solved to convergence; by ``rti`` in real time, one iteration on the changed model in the
+step and :data:`REPLAN_ITERATIONS` more in the preparation after it. The policy keeps
+track of which of its backends holds the latest multipliers and hands them to the next
+one that solves (acados' ``SQP_RTI`` is an option of the same solver in the same way).
 """
 
 from __future__ import annotations
@@ -75,6 +76,12 @@ multipliers), so the QP's multipliers grew about tenfold per step in the loop, t
 needed ever more iterations and every 6-10 steps one failed (case 1); stage by stage
 they stay at their converged size and each QP takes about 7 iterations.
 benchmarks/README.md has the measured choice of solver and preset."""
+
+REPLAN_ITERATIONS = 3
+"""After an environment event, the ``rti`` policy's step is a real-time iteration on the
+changed model (labelled ``replanned``), and the preparation after it runs this many SQP
+iterations on the changed model before it linearizes: the replan is finished while the
+plant runs the interval, so that no step waits for a converged solve."""
 
 STEP_SOLVES = ("converged", "real_time", "rescued", "replanned")
 """How a step was solved (the ``solve`` column of ``steps.csv``)."""
@@ -139,6 +146,7 @@ class StepPolicy:
         self.step_options = step_options
         self._holder: Backend | None = None  # whose multipliers are the latest
         self.prepare_s: list[float] = []  # the preparation phases' times (rti)
+        self._replan_left = 0  # preparations that still iterate after an event
 
     @property
     def translations(self) -> int:
@@ -174,40 +182,54 @@ class StepPolicy:
         be = self._for_step(self.backend, j)
         outcome = solve(m, be, strategy, formulation=formulation, penalty_weights=penalty_weights)
         self._holder = be
-        if outcome.result.success:
-            self._prepare_next(m)
         return outcome
 
     def step(self, m, j: int, event: bool) -> StepSolve:
         """Solve step ``j`` (after a plan exists); ``event``: the model changed since the
-        last step (an environment event). Then the next step's preparation phase, if the
-        step backend has one."""
-        solved = self._step(m, j, event)
-        self._prepare_next(m)
-        return solved
+        last step (an environment event)."""
+        return self._step(m, j, event)
 
-    def _prepare_next(self, m) -> None:
-        """The preparation phase of the next step (a step backend with ``prepare_step``,
-        as :class:`~wmr_ocp.switched.backends.sqp_backend.StructuredSqpBackend`): at the
-        iterate this step left, with the latest multipliers. In real time it runs while
-        the plant runs this step's interval, before the next measurement: it is not part
-        of a step's ``solve_time_s``; :attr:`prepare_s` keeps its times."""
-        be = self.step_backend
-        prepare = getattr(be, "prepare_step", None)
-        if prepare is None:
+    @property
+    def phased(self) -> bool:
+        """Whether the step backend has a preparation phase (``prepare_step``, as
+        :class:`~wmr_ocp.switched.backends.sqp_backend.StructuredSqpBackend`)."""
+        return callable(getattr(self.step_backend, "prepare_step", None))
+
+    def prepare_next(self, m) -> None:
+        """The preparation phase of the next step, if the step backend has one: at the
+        iterate the last step left, with the latest multipliers. The closed loop calls it
+        after a step's control went to the plant: in real time it runs while the plant
+        runs the interval, before the next measurement, so it is not part of a step's
+        ``solve_time_s``; :attr:`prepare_s` keeps its times. After an environment event
+        it first runs :data:`REPLAN_ITERATIONS` SQP iterations on the changed model (the
+        replan, finished here over the next steps, not in one step's time)."""
+        if not self.phased or self._holder is None:
             return
+        be = self.step_backend
         self._hand_over(m, be)
-        self.prepare_s.append(prepare(m))
+        extra, self._replan_left = (REPLAN_ITERATIONS, 0) if self._replan_left else (0, 0)
+        self.prepare_s.append(be.prepare_step(m, iterations=extra))
 
     def _step(self, m, j: int, event: bool) -> StepSolve:
         if self.step_backend is None:
             be = self._for_step(self.backend, j)
             self._hand_over(m, be)
             return StepSolve(be.solve(m), "converged")
+        if event and self.real_time and self.phased:
+            # A real-time replan: the feedback linearizes the changed model itself (the
+            # preparation was of the old one), and the next preparation iterates on it.
+            self._replan_left = 1
+            solved = self._real_time(m, j)
+            how = "replanned" if solved.how == "real_time" else solved.how
+            return StepSolve(solved.result, how)
         if event and self.real_time:  # the last linearization belongs to the old model
             be = self._for_step(self.backend, j)
             self._hand_over(m, be)
             return StepSolve(be.solve(m), "replanned")
+        return self._real_time(m, j)
+
+    def _real_time(self, m, j: int) -> StepSolve:
+        """A step by the step backend, rescued by the first one if it fails."""
         fast = self._for_step(self.step_backend, j)
         self._hand_over(m, fast)
         keep, lam = snapshot(m), fast.multipliers(m)
