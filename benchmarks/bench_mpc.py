@@ -57,6 +57,16 @@ def loop(sc, policy: str, delay: str, start: str) -> dict:
     """One closed loop of scenario ``sc``: its figures."""
     solver = solver_config("ipopt", warm_start=True, local_files=False)
     made = make_policy(policy, solver)
+    notes = []  # the steps that were not real-time iterations, and why
+    plain_step = made.step
+
+    def step(m, j, event):
+        solved = plain_step(m, j, event)
+        if solved.how not in ("real_time", "converged"):
+            notes.append(f"step {j} {solved.how}: {solved.result.message}")
+        return solved
+
+    made.step = step
     t0 = time.perf_counter()
     run = run_mpc(sc, solver, policy=made, start=start, delay=delay)
     s = run_summary(run, sc)
@@ -76,6 +86,8 @@ def loop(sc, policy: str, delay: str, start: str) -> dict:
         "rescued": s["rescued_steps"],
         "replanned": s["replanned_steps"],
         "late": s["late_steps"],
+        "late_at": [r["step"] for r in run.steps if r["late"]],
+        "notes": notes,
     }
 
 
@@ -104,6 +116,9 @@ def main() -> None:
         print(f"{case}: N = {sc.N}, first plan with {a.start}; load {os.getloadavg()[0]:.1f}")
         print(line("converged, delay none", ideal))
         print(line(f"{a.policy}, delay measured", rt))
+        for note in rt["notes"]:
+            print(f"    {note[:200]}")
+        print(f"    late steps: {rt['late_at']}")
         print(
             f"  {a.policy} / converged: cost {rt['cost'] / ideal['cost']:.3f} (target <= 1.02), "
             f"position error {rt['position_error'] / ideal['position_error']:.3f} (target <= "
@@ -116,6 +131,8 @@ def main() -> None:
         rt = loop(sc1.with_(N=n), a.policy, "measured", a.start)
         print(f"case1 at N = {n}; load {os.getloadavg()[0]:.1f}")
         print(line(f"{a.policy}, delay measured", rt), flush=True)
+        for note in rt["notes"]:
+            print(f"    {note[:200]}")
 
 
 if __name__ == "__main__":
