@@ -16,8 +16,9 @@ A solve from a prepared point uses the preparation when the structure is the sam
 free variables are where the preparation left them and the Params that moved touch only
 what the bounds hold fixed (:meth:`~wmr_ocp.switched.backends.qp_step.StepFunctions.stale`);
 otherwise it linearizes again, inside the solve. Its result's ``metrics`` say which
-(``prepared``) and what each part took (``prepare_s``, the preparation it used, not part
-of ``wall_time_s``; ``qp_s``, ``qp_iterations``, ``step_length``).
+(``prepared``), what each part took (``prepare_s``, the preparation it used, not part
+of ``wall_time_s``; ``qp_s``, ``qp_iterations``, ``step_length``) and the largest row
+violation before and after (``violation_before``, ``violation_after``).
 
 Multipliers are kept in the stage-ordered form and handed in and out in the plain one
 (:meth:`~StructuredSqpBackend.multipliers`), so that the closed loop's policies pass them
@@ -49,6 +50,11 @@ from wmr_ocp.switched.backends.translate import Translation, structure_signature
 
 if TYPE_CHECKING:
     from wmr_ocp.switched.backends.registry import SolverConfig
+
+
+def max_violation(g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> float:
+    """The largest amount by which the rows ``g`` lie outside their bounds."""
+    return float(np.max(np.maximum(lbg - g, 0.0) + np.maximum(g - ubg, 0.0), initial=0.0))
 
 
 def step_options(options: dict) -> StepOptions:
@@ -306,6 +312,9 @@ class StructuredSqpBackend(CasadiBackend):
             )
         x = last.x if last is not None else args["x0"]
         f = last.f if last is not None else entry.solver.values(x, args["p"])[0]
+        lbg, ubg = args["lbg"], args["ubg"]
+        metrics["violation_before"] = max_violation(g0, lbg, ubg)
+        metrics["violation_after"] = max_violation(last.g, lbg, ubg) if last else None
         tr.load(x)
         self._load_duals(model, tr, entry.lam_g if entry.lam_g is not None else None)
         normalized = {"Solve_Succeeded": "optimal"}.get(status, "iteration_limit")

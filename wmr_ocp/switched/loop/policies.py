@@ -234,6 +234,8 @@ class StepPolicy:
         self._hand_over(m, fast)
         keep, lam = snapshot(m), fast.multipliers(m)
         res = fast.solve(m)
+        if not res.success and self.phased and res.status != "QP_Failed":
+            res = self._second_iteration(m, fast, res)
         if res.success:
             return StepSolve(res, "real_time" if self.real_time else "converged")
         # Rescue: left to itself, the next step would start from the same stale point
@@ -250,7 +252,29 @@ class StepPolicy:
             self._holder = fast
         what = "real-time step" if self.real_time else "step"
         rescue.message = f"{what} failed ({res.message}); rescued: {rescue.message}".strip()
+        rescue.wall_time_s += res.wall_time_s  # the step took both
         return StepSolve(rescue, "rescued")
+
+    @staticmethod
+    def _second_iteration(m, fast: Backend, first: SolveResult) -> SolveResult:
+        """A second SQP iteration from where a real-time step's first left the rows (its
+        QP solved, but the full step made the violation worse, as where the measured
+        state jumped: the first step after a plan by other starts, a plant entering an
+        unknown patch): linearized there, in the same step's time. The two are a good
+        step if the second is one and together they took the violation down from where
+        the first started, as :func:`~wmr_ocp.switched.backends.casadi_plugins.budgeted_step`
+        asks of one."""
+        second = fast.solve(m)
+        second.wall_time_s += first.wall_time_s
+        second.iterations = (second.iterations or 0) + (first.iterations or 0)
+        before = first.metrics.get("violation_before")
+        after = second.metrics.get("violation_after")
+        down = before is not None and after is not None and after <= max(0.9 * before, 1e-4)
+        if second.success and down:
+            second.message = f"two SQP iterations (the first: {first.message}); {second.message}"
+            return second
+        first.wall_time_s = second.wall_time_s  # the step took both
+        return first
 
 
 def _step_config(solver: SolverConfig, extra: dict, capped: bool = False) -> SolverConfig:
