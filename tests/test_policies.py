@@ -183,6 +183,70 @@ def test_an_environment_event_is_replanned_to_convergence():
     assert run.summary()["replanned_steps"] == 1
 
 
+class PhasedBackend(FakeBackend):
+    """A fake with a preparation phase (as the structured SQP backend): each solve is one
+    iteration of 0.01 s whose violations are scripted per step, ``{j: [(before, after),
+    ...]}`` one pair per solve of the step (default: 0.1 -> 0.01)."""
+
+    def __init__(self, name, clock, violations: dict) -> None:
+        super().__init__(name, clock)
+        self.violations = {j: list(v) for j, v in violations.items()}
+        self.prepared: list[tuple[int, int]] = []  # (step, iterations)
+
+    def prepare_step(self, model, iterations: int = 0) -> float:
+        self.prepared.append((self.clock.j, iterations))
+        return 0.001
+
+    def solve(self, model) -> SolveResult:
+        res = super().solve(model)
+        before, after = (self.violations.get(self.clock.j) or [(0.1, 0.01)]).pop(0)
+        res.wall_time_s, res.iterations = 0.01, 1
+        res.metrics = {"violation_before": before, "violation_after": after}
+        if after > 0.9 * before:
+            res.status, res.normalized = "Maximum_Iterations_Exceeded", "error"
+        else:
+            res.status, res.normalized = "Maximum_Iterations_Exceeded", "acceptable"
+        return res
+
+
+def _phased_loop(violations=(), events_at=()):
+    clock = Clock(events_at)
+    first, fast = FakeBackend("first", clock), PhasedBackend("fast", clock, dict(violations))
+    policy = StepPolicy("rti", first, fast, real_time=True)
+    loop = ClosedLoop(_model(), FakePlant(), policy, start="linear", before_step=clock.hook)
+    return loop, first, fast
+
+
+def test_a_real_time_step_that_made_the_violation_worse_takes_a_second_iteration():
+    """Step 2: the first iteration goes 0.1 -> 0.2, the second 0.2 -> 0.05 (below 0.9
+    of where the step started): a real-time step of 2 iterations and both their times.
+    Step 4: the second leaves 0.095 (not below 0.09): rescued, in the time of all three."""
+    loop, first, fast = _phased_loop({2: [(0.1, 0.2), (0.2, 0.05)], 4: [(0.1, 0.2), (0.2, 0.095)]})
+    rows = loop.run_steps().steps
+    assert rows[2]["solve"] == "real_time" and rows[2]["iterations"] == 2
+    assert rows[2]["solve_time_s"] == pytest.approx(0.02)
+    assert rows[4]["solve"] == "rescued" and first.solved_at == [0, 4]
+    assert rows[4]["solve_time_s"] == pytest.approx(0.02)  # the fake rescue takes 0 s
+    assert fast.solved_at == [1, 2, 2, 3, 4, 4, 5]
+    # Prepared after each step but the last, while the plant runs its interval.
+    assert [j for j, _ in fast.prepared] == [0, 1, 2, 3, 4]
+
+
+def test_an_event_is_replanned_in_real_time_by_a_phased_policy():
+    """With a preparation phase the event's step is a real-time iteration on the changed
+    model, and the preparation after it iterates on the changed model."""
+    from wmr_ocp.switched.loop import REPLAN_ITERATIONS
+
+    loop, first, fast = _phased_loop(events_at={3})
+    rows = loop.run_steps().steps
+    assert [r["solve"] for r in rows] == ["converged"] + ["real_time"] * 2 + [
+        "replanned"
+    ] + ["real_time"] * 2  # fmt: skip
+    assert first.solved_at == [0] and 3 in fast.solved_at
+    assert fast.prepared == [(0, 0), (1, 0), (2, 0), (3, REPLAN_ITERATIONS), (4, 0)]
+    assert loop.run.summary()["replanned_steps"] == 1
+
+
 def test_a_converged_policy_does_not_replan():
     loop, _first, fast = _loop(events_at={3}, real_time=False)
     run = loop.run_steps()
