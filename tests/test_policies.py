@@ -224,9 +224,9 @@ def test_a_real_time_step_that_made_the_violation_worse_takes_a_second_iteration
     loop, first, fast = _phased_loop({2: [(0.1, 0.2), (0.2, 0.05)], 4: [(0.1, 0.2), (0.2, 0.095)]})
     rows = loop.run_steps().steps
     assert rows[2]["solve"] == "real_time" and rows[2]["iterations"] == 2
-    assert rows[2]["solve_time_s"] == pytest.approx(0.02)
+    assert rows[2]["solve_time_s"] == pytest.approx(0.02, abs=5e-3)  # and the hand-over
     assert rows[4]["solve"] == "rescued" and first.solved_at == [0, 4]
-    assert rows[4]["solve_time_s"] == pytest.approx(0.02)  # the fake rescue takes 0 s
+    assert rows[4]["solve_time_s"] == pytest.approx(0.02, abs=5e-3)  # the rescue: 0 s
     assert fast.solved_at == [1, 2, 2, 3, 4, 4, 5]
     # Prepared after each step but the last, while the plant runs its interval.
     assert [j for j, _ in fast.prepared] == [0, 1, 2, 3, 4]
@@ -318,18 +318,21 @@ def test_a_step_that_misses_its_deadline_applies_the_previous_plan():
     assert rows[4]["u_a"] == pytest.approx(0.4)  # back on time: its own
     assert not rows[3]["fallback"]  # the solve succeeded, it was only late
     s = loop.run.summary()
-    assert s["late_steps"] == 1 and s["max_step_after_first_s"] == pytest.approx(0.5)
+    # (the policy's own part of a step, its hand-over and copies, is in the step's time)
+    assert s["late_steps"] == 1 and s["max_step_after_first_s"] == pytest.approx(0.5, abs=5e-3)
 
 
 def test_the_measured_delay_holds_the_previous_control_for_the_compute_time():
     loop = _timed_loop({2: 0.05}, delay="measured")
     loop.run_steps()
     rows = loop.run.steps
-    assert rows[2]["delay_s"] == pytest.approx(0.05) and rows[0]["delay_s"] == 0.0
+    d = rows[2]["delay_s"]  # the scripted 0.05 s and the policy's own part of the step
+    assert d == pytest.approx(0.05, abs=5e-3) and d == rows[2]["solve_time_s"]
+    assert rows[0]["delay_s"] == 0.0
     h = 1 / 6
-    # Step 2's pieces: the control of step 1's last piece until 2 h + 0.05, then its own.
+    # Step 2's pieces: the control of step 1's last piece until 2 h + d, then its own.
     mine = [p for p in loop.plant.pieces if 2 * h - 1e-12 <= p[1] < 3 * h - 1e-12]
-    assert mine[0][1] == pytest.approx(2 * h) and mine[0][2] == pytest.approx(2 * h + 0.05)
+    assert mine[0][1] == pytest.approx(2 * h) and mine[0][2] == pytest.approx(2 * h + d)
     held = [p for p in loop.plant.pieces if p[2] == pytest.approx(2 * h)][-1]
     assert mine[0][0] == held[0] and mine[0][3] == held[3]
     assert mine[-1][2] == pytest.approx(3 * h)
@@ -380,9 +383,9 @@ def test_the_measured_delay_shows_in_the_plants_trajectory():
         assert df["t"][i] == pytest.approx(t, abs=1e-12)  # a piece's end: recorded
         return float(df["z"][i])
 
-    for j, d in ((2, 0.05), (3, 0.07)):
-        t0 = j * h
-        assert loop.run.steps[j]["delay_s"] == pytest.approx(d)
+    for j, scripted in ((2, 0.05), (3, 0.07)):
+        t0, d = j * h, loop.run.steps[j]["delay_s"]
+        assert d == pytest.approx(scripted, abs=5e-3)  # and the policy's own part
         assert (z(t0 + d) - z(t0)) / d == pytest.approx(0.1 * (j - 1), abs=1e-7)
         assert (z(t0 + h) - z(t0 + d)) / (h - d) == pytest.approx(0.1 * j, abs=1e-7)
     late = loop.run.steps[4]

@@ -28,6 +28,7 @@ one that solves (acados' ``SQP_RTI`` is an option of the same solver in the same
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
@@ -229,13 +230,18 @@ class StepPolicy:
         return self._real_time(m, j)
 
     def _real_time(self, m, j: int) -> StepSolve:
-        """A step by the step backend, rescued by the first one if it fails."""
+        """A step by the step backend, rescued by the first one if it fails. Its time
+        (``wall_time_s``) is the whole step's: the hand-over and the copy of the point and
+        multipliers a rescue would start from are part of the latency too."""
+        t0 = time.perf_counter()
         fast = self._for_step(self.step_backend, j)
         self._hand_over(m, fast)
         keep, lam = snapshot(m), fast.multipliers(m)
+        overhead = time.perf_counter() - t0
         res = fast.solve(m)
         if not res.success and self.phased and res.status != "QP_Failed":
             res = self._second_iteration(m, fast, res)
+        res.wall_time_s += overhead
         if res.success:
             return StepSolve(res, "real_time" if self.real_time else "converged")
         # Rescue: left to itself, the next step would start from the same stale point
