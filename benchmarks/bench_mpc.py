@@ -27,7 +27,9 @@ Printed per case and loop: the step times after the first (max, p95, median; the
 targets of issue 20: max <= 25 ms at N = 80, 0 late steps), the preparation times, the
 closed-loop cost (20)-(21) of what the plant did, the position error at T, failed,
 rescued, replanned and late steps, and the real-time loop's ratios to the converged
-loop (cost within 2 %, position error within 15 %). With ``--N 160 400`` the real-time
+loop (cost within 2 %, position error within 15 %). Beside the wall times, each step's
+processor time (``time.process_time``): what the step needs when no other work competes
+for the cores. With ``--N 160 400`` the real-time
 loop of case 1 runs at those N too (target at 160: max <= 50 ms, 0 late). The machine's
 load (``os.getloadavg``) is printed with the figures: the times are noisy, the ratios
 less so.
@@ -58,10 +60,13 @@ def loop(sc, policy: str, delay: str, start: str) -> dict:
     solver = solver_config("ipopt", warm_start=True, local_files=False)
     made = make_policy(policy, solver)
     notes = []  # the steps that were not real-time iterations, and why
+    cpu = []  # each step's processor time: what it needs without the other work here
     plain_step = made.step
 
     def step(m, j, event):
+        c0 = time.process_time()
         solved = plain_step(m, j, event)
+        cpu.append(time.process_time() - c0)
         if solved.how not in ("real_time", "converged"):
             notes.append(f"step {j} {solved.how}: {solved.result.message}")
         return solved
@@ -71,12 +76,15 @@ def loop(sc, policy: str, delay: str, start: str) -> dict:
     run = run_mpc(sc, solver, policy=made, start=start, delay=delay)
     s = run_summary(run, sc)
     after = np.array([r["solve_time_s"] for r in run.steps[1:]])
-    prep = np.array(made.prepare_s[1:] or [0.0])
+    prep = np.array(made.prepare_s or [0.0])
     return {
         "wall": time.perf_counter() - t0,
         "max": float(after.max()),
         "p95": float(np.percentile(after, 95)),
         "median": float(np.median(after)),
+        "cpu_max": float(max(cpu)),
+        "cpu_p95": float(np.percentile(cpu, 95)),
+        "cpu_median": float(np.median(cpu)),
         "prep_max": float(prep.max()),
         "prep_median": float(np.median(prep)),
         "initial": run.initial_plan_s,
@@ -94,7 +102,9 @@ def loop(sc, policy: str, delay: str, start: str) -> dict:
 def line(name: str, r: dict) -> str:
     return (
         f"  {name:22s} max {1e3 * r['max']:6.1f}  p95 {1e3 * r['p95']:6.1f}  median "
-        f"{1e3 * r['median']:6.1f} ms  prep max {1e3 * r['prep_max']:5.1f} median "
+        f"{1e3 * r['median']:6.1f} ms (processor time max {1e3 * r['cpu_max']:6.1f} p95 "
+        f"{1e3 * r['cpu_p95']:6.1f} median {1e3 * r['cpu_median']:6.1f} ms)\n"
+        f"  {'':22s} prep max {1e3 * r['prep_max']:5.1f} median "
         f"{1e3 * r['prep_median']:5.1f} ms  cost {r['cost']:8.1f}  position error "
         f"{r['position_error']:.4f}  failed {r['failed']} rescued {r['rescued']} replanned "
         f"{r['replanned']} late {r['late']}  (first plan {r['initial']:.1f} s)"
