@@ -26,6 +26,7 @@ from wmr_ocp import load_scenario
 from wmr_ocp.hilare.controller import build_wmr_model
 from wmr_ocp.hilare.mpc import ExactPlant
 from wmr_ocp.switched.backends import qp_forms, solver_config
+from wmr_ocp.switched.backends.output import captured_output
 from wmr_ocp.switched.loop import ClosedLoop, make_policy
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,19 +89,30 @@ def main() -> None:
     a = ap.parse_args()
     qps, H, A, layout = captured_qps(a.steps)
     N, nx, nu, ng = layout
-    ref_opts = {"N": N, "nx": nx, "nu": nu, "ng": ng, "inf": 1e5}
-    ref_opts["hpipm"] = {"mode": "robust", "iter_max": 300} | residuals(1e-11)
-    ref = ca.conic("ref", "hpipm", {"h": H, "a": A}, ref_opts | {"error_on_fail": False})
-    refs = [np.array(ref(**kw)["x"]).ravel() for kw in qps]
+    ref_opts = {"N": N, "nx": nx, "nu": nu, "ng": ng, "inf": 1e5, "error_on_fail": False}
+    ref_opts["hpipm"] = {"mode": "robust", "iter_max": 1000} | residuals(1e-10)
+    ref = ca.conic("ref", "hpipm", {"h": H, "a": A}, ref_opts)
+    # Where HPIPM does not meet 1e-10, PIQP at 1e-10 is the reference.
+    piqp_opts = {"piqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10}}
+    piqp = ca.conic("ref2", "piqp", {"h": H, "a": A}, piqp_opts | {"error_on_fail": False})
+    refs, by_piqp = [], 0
+    for kw in qps:
+        with captured_output():
+            x = ref(**kw)["x"]
+            if ref.stats()["return_status"] != 0:
+                x, by_piqp = piqp(**kw)["x"], by_piqp + 1
+        refs.append(np.array(x).ravel())
+    print(f"references: HPIPM at 1e-10, PIQP at 1e-10 for {by_piqp} of them")
     print(f"{len(qps)} QPs of {H.size1()} unknowns; load {os.getloadavg()}")
     for name, (plugin, opts) in plugins(layout, a.all).items():
         opts = opts | {"error_on_fail": False}
         solver = ca.conic(name.split()[0], plugin, {"h": H, "a": A}, opts)
         times, errs, iters, fails = [], [], [], 0
         for kw, r in zip(qps, refs, strict=True):
-            t0 = time.perf_counter()
-            out = solver(**kw)
-            times.append(time.perf_counter() - t0)
+            with captured_output():  # Fatrop and PIQP print whatever they are told
+                t0 = time.perf_counter()
+                out = solver(**kw)
+                times.append(time.perf_counter() - t0)
             st = solver.stats()
             fails += not (st.get("success") and (plugin != "hpipm" or st["return_status"] == 0))
             iters.append(st.get("iter_count", -1))
