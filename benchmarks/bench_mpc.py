@@ -35,7 +35,7 @@ load (``os.getloadavg``) is printed with the figures: the times are noisy, the r
 less so.
 
 Run: python benchmarks/bench_mpc.py [--cases case1 case2 case3] [--N 160 400]
-     [--policy rti] [--start multistart:8]
+     [--policy rti] [--start multistart:8] [--start-n linear]
 """
 
 from __future__ import annotations
@@ -117,6 +117,7 @@ def main() -> None:
     ap.add_argument("--N", nargs="*", type=int, default=[], help="case 1 real-time at these N")
     ap.add_argument("--policy", default="rti")
     ap.add_argument("--start", default="multistart:8")
+    ap.add_argument("--start-n", default="linear", help="first plan of the --N runs")
     a = ap.parse_args()
     print(f"load average at the start: {os.getloadavg()}")
     for case in a.cases:
@@ -138,8 +139,8 @@ def main() -> None:
         )
     sc1 = load_scenario(ROOT / "models/case1.toml")
     for n in a.N:
-        rt = loop(sc1.with_(N=n), a.policy, "measured", a.start)
-        print(f"case1 at N = {n}; load {os.getloadavg()[0]:.1f}")
+        rt = loop(sc1.with_(N=n), a.policy, "measured", a.start_n)
+        print(f"case1 at N = {n}, first plan with {a.start_n}; load {os.getloadavg()[0]:.1f}")
         print(line(f"{a.policy}, delay measured", rt), flush=True)
         for note in rt["notes"]:
             print(f"    {note[:200]}")
