@@ -108,3 +108,14 @@ def test_feedback_from_the_preparation_equals_the_step_made_at_once():
         assert res.metrics["prepared"] is prepared
         out[prepared] = np.array([v.value for v in be._entry(m).tr.variables])
     np.testing.assert_allclose(out[True], out[False], rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("convexify", ["regularize", "project-reduced"])
+def test_sqp_with_hpipm_converges_to_the_known_optimum(convexify):
+    """Not only one step: sqp with qpsol = hpipm iterates to sqpmethod's convergence test
+    (both convexifications), to the optimum 1/3 - h^2/12 of the test problem."""
+    opts = {"qpsol": "hpipm", "convexify_strategy": convexify, "convexify_margin": 1e-4}
+    res, _ = solve_formulation(_one_third(20), solver_config("sqp", opts).backend())
+    assert res.normalized == "optimal", (res.status, res.message)
+    assert res.metrics["violation_after"] < 1e-6
+    assert res.objective == pytest.approx(1 / 3 - 1 / 4800, rel=1e-4)
