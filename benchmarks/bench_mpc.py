@@ -63,9 +63,9 @@ def loop(sc, policy: str, delay: str, start: str) -> dict:
     cpu = []  # each step's processor time: what it needs without the other work here
     plain_step = made.step
 
-    def step(m, j, event):
+    def step(m, j, event, **kw):
         c0 = time.process_time()
-        solved = plain_step(m, j, event)
+        solved = plain_step(m, j, event, **kw)
         cpu.append(time.process_time() - c0)
         if solved.how not in ("real_time", "converged"):
             notes.append(f"step {j} {solved.how}: {solved.result.message}")

@@ -220,14 +220,18 @@ def _phased_loop(violations=(), events_at=()):
 def test_a_real_time_step_that_made_the_violation_worse_takes_a_second_iteration():
     """Step 2: the first iteration goes 0.1 -> 0.2, the second 0.2 -> 0.05 (below 0.9
     of where the step started): a real-time step of 2 iterations and both their times.
-    Step 4: the second leaves 0.095 (not below 0.09): rescued, in the time of all three."""
-    loop, first, fast = _phased_loop({2: [(0.1, 0.2), (0.2, 0.05)], 4: [(0.1, 0.2), (0.2, 0.095)]})
+    Step 4: the next ones leave 0.095 (not below 0.09): it iterates while another one
+    fits in half the sample (1/12 s: 8 of 0.01 s), then it is rescued, in the time of
+    all of them."""
+    loop, first, fast = _phased_loop(
+        {2: [(0.1, 0.2), (0.2, 0.05)], 4: [(0.1, 0.2)] + [(0.2, 0.095)] * 20}
+    )
     rows = loop.run_steps().steps
     assert rows[2]["solve"] == "real_time" and rows[2]["iterations"] == 2
     assert rows[2]["solve_time_s"] == pytest.approx(0.02, abs=5e-3)  # and the hand-over
     assert rows[4]["solve"] == "rescued" and first.solved_at == [0, 4]
-    assert rows[4]["solve_time_s"] == pytest.approx(0.02, abs=5e-3)  # the rescue: 0 s
-    assert fast.solved_at == [1, 2, 2, 3, 4, 4, 5]
+    assert rows[4]["solve_time_s"] == pytest.approx(0.08, abs=5e-3)  # the rescue: 0 s
+    assert fast.solved_at == [1, 2, 2, 3] + [4] * 8 + [5]
     # Prepared after each step but the last, while the plant runs its interval.
     assert [j for j, _ in fast.prepared] == [0, 1, 2, 3, 4]
 

@@ -20,6 +20,7 @@ from wmr_ocp.switched.loop.logs import BASE_COLUMNS, RunLog, step_columns, step_
 from wmr_ocp.switched.loop.plants import Plant, VectorFieldPlant
 from wmr_ocp.switched.loop.policies import (
     BUDGET_OPTIONS,
+    ITERATION_BUDGET_S,
     POLICIES,
     REPLAN_ITERATIONS,
     RTI_OPTIONS,
@@ -36,6 +37,7 @@ __all__ = [
     "BASE_COLUMNS",
     "BUDGET_OPTIONS",
     "DELAYS",
+    "ITERATION_BUDGET_S",
     "POLICIES",
     "REALIZATIONS",
     "REPLAN_ITERATIONS",

@@ -304,8 +304,13 @@ class ClosedLoop:
                 self.run.start_strategy = str(self.strategy)
                 self.run.starts = outcome.records
             return outcome.result, "converged"
-        solved = self.policy.step(self.m, j, bool(events))
+        limit = self._limit(j)
+        solved = self.policy.step(self.m, j, bool(events), budget_s=0.5 * limit)
         return solved.result, solved.how
+
+    def _limit(self, j: int) -> float:
+        """Step ``j``'s deadline: the sample, or the ``deadline`` option."""
+        return (self.times[j + 1] - self.times[j]) if self.deadline is None else self.deadline
 
     def step(self) -> dict:
         """Run the next step; returns its row (the columns of ``steps.csv``)."""
@@ -325,7 +330,7 @@ class ClosedLoop:
         # A step after the first must be ready by its deadline; the first plan is made
         # before the plant starts. A late step's plan is not applied (it came too late
         # for this interval), but it is the plan of the steps after it.
-        limit = (t_next - t_j) if self.deadline is None else self.deadline
+        limit = self._limit(j)
         late = j > 0 and res.wall_time_s > limit
         ready = self._last_good if ok and not late else before
         if self.delay == "one-step" and j > 0:

@@ -78,6 +78,16 @@ needed ever more iterations and every 6-10 steps one failed (case 1); stage by s
 they stay at their converged size and each QP takes about 7 iterations.
 benchmarks/README.md has the measured choice of solver and preset."""
 
+ITERATION_BUDGET_S = 0.05
+"""The time a phased real-time step may go on iterating when its first iteration made the
+violation worse (:meth:`StepPolicy.step`; the closed loop gives half its deadline): on
+the robot entering an unknown patch the full Newton steps took the violation 0.34 -> 0.52
+-> 0.72 -> 0.25 -> 0.43 -> 0.027 -> 2e-4, six iterations of about 10 ms, where a
+converged rescue took 0.14-1.3 s and made the step late."""
+
+MAX_STEP_ITERATIONS = 20
+"""At most this many SQP iterations in one such step, whatever the budget."""
+
 REPLAN_ITERATIONS = 3
 """After an environment event, the ``rti`` policy's step is a real-time iteration on the
 changed model (labelled ``replanned``), and the preparation after it runs this many SQP
@@ -148,6 +158,7 @@ class StepPolicy:
         self._holder: Backend | None = None  # whose multipliers are the latest
         self.prepare_s: list[float] = []  # the preparation phases' times (rti)
         self._replan_left = 0  # preparations that still iterate after an event
+        self._budget_s = ITERATION_BUDGET_S
 
     @property
     def translations(self) -> int:
@@ -185,9 +196,12 @@ class StepPolicy:
         self._holder = be
         return outcome
 
-    def step(self, m, j: int, event: bool) -> StepSolve:
+    def step(self, m, j: int, event: bool, budget_s: float | None = None) -> StepSolve:
         """Solve step ``j`` (after a plan exists); ``event``: the model changed since the
-        last step (an environment event)."""
+        last step (an environment event); ``budget_s``: the time a phased real-time step
+        may go on iterating when its first iteration made the violation worse (None:
+        :data:`ITERATION_BUDGET_S`; the closed loop gives half its deadline)."""
+        self._budget_s = ITERATION_BUDGET_S if budget_s is None else budget_s
         return self._step(m, j, event)
 
     @property
@@ -240,7 +254,7 @@ class StepPolicy:
         overhead = time.perf_counter() - t0
         res = fast.solve(m)
         if not res.success and self.phased and res.status != "QP_Failed":
-            res = self._second_iteration(m, fast, res)
+            res = self._more_iterations(m, fast, res, self._budget_s - overhead)
         res.wall_time_s += overhead
         if res.success:
             return StepSolve(res, "real_time" if self.real_time else "converged")
@@ -262,24 +276,35 @@ class StepPolicy:
         return StepSolve(rescue, "rescued")
 
     @staticmethod
-    def _second_iteration(m, fast: Backend, first: SolveResult) -> SolveResult:
-        """A second SQP iteration from where a real-time step's first left the rows (its
-        QP solved, but the full step made the violation worse, as where the measured
-        state jumped: the first step after a plan by other starts, a plant entering an
-        unknown patch): linearized there, in the same step's time. The two are a good
-        step if the second is one and together they took the violation down from where
-        the first started, as :func:`~wmr_ocp.switched.backends.casadi_plugins.budgeted_step`
-        asks of one."""
-        second = fast.solve(m)
-        second.wall_time_s += first.wall_time_s
-        second.iterations = (second.iterations or 0) + (first.iterations or 0)
+    def _more_iterations(m, fast: Backend, first: SolveResult, budget_s: float) -> SolveResult:
+        """More SQP iterations where a real-time step's first left the rows (its QP
+        solved, but the full step made the violation worse, as where the measured state
+        jumped: the first step after a plan by other starts, a plant entering an unknown
+        patch), each linearized where the last ended, in the same step, while another
+        one fits in ``budget_s`` (one at least). They are a good step once one is good
+        and together they took the violation down from where the first started, as
+        :func:`~wmr_ocp.switched.backends.casadi_plugins.budgeted_step` asks of one."""
         before = first.metrics.get("violation_before")
-        after = second.metrics.get("violation_after")
-        down = before is not None and after is not None and after <= max(0.9 * before, 1e-4)
-        if second.success and down:
-            second.message = f"two SQP iterations (the first: {first.message}); {second.message}"
-            return second
-        first.wall_time_s = second.wall_time_s  # the step took both
+        spent, iterations, last = first.wall_time_s, first.iterations or 0, first
+        while True:
+            res = fast.solve(m)
+            spent += res.wall_time_s
+            iterations += res.iterations or 0
+            after = res.metrics.get("violation_after")
+            down = before is not None and after is not None and after <= max(0.9 * before, 1e-4)
+            if res.success and down:
+                res.wall_time_s, res.iterations = spent, iterations
+                res.message = (
+                    f"{iterations} SQP iterations (the first: {first.message}); {res.message}"
+                )
+                return res
+            if res.status == "QP_Failed" or spent + res.wall_time_s > budget_s:
+                break
+            if iterations >= MAX_STEP_ITERATIONS:  # (a budget without end)
+                break
+            last = res
+        first.wall_time_s = spent  # the step took them all
+        first.message = f"{first.message}; {iterations} SQP iterations: {last.message}"
         return first
 
 
