@@ -4,7 +4,7 @@ For each case (1-3, N = 80 by default) two loops run from the same first plan (t
 strategy, computed before the robot moves: ``initial_plan_s``, counted apart):
 
 * **converged, delay none**: every step IPOPT to convergence, warm-started, applied at
-  ``t_j`` as if it took no time (the ideal loop, the reference);
+  ``t_j`` as if it took no time, and without a deadline (the ideal loop, the reference);
 * **the real-time loop, delay measured** (``--policy``, ``rti`` by default): the plant
   goes on with the previous control for each step's measured compute time. ``rti`` is
   one SQP iteration per step whose QP HPIPM solves on the stage-ordered NLP with the
@@ -41,6 +41,7 @@ Run: python benchmarks/bench_mpc.py [--cases case1 case2 case3] [--N 160 400]
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import time
 from pathlib import Path
@@ -55,7 +56,7 @@ from wmr_ocp.switched.loop import make_policy
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def loop(sc, policy: str, delay: str, start: str) -> dict:
+def loop(sc, policy: str, delay: str, start: str, deadline: float | None = None) -> dict:
     """One closed loop of scenario ``sc``: its figures."""
     solver = solver_config("ipopt", warm_start=True, local_files=False)
     made = make_policy(policy, solver)
@@ -73,7 +74,7 @@ def loop(sc, policy: str, delay: str, start: str) -> dict:
 
     made.step = step
     t0 = time.perf_counter()
-    run = run_mpc(sc, solver, policy=made, start=start, delay=delay)
+    run = run_mpc(sc, solver, policy=made, start=start, delay=delay, deadline=deadline)
     s = run_summary(run, sc)
     after = np.array([r["solve_time_s"] for r in run.steps[1:]])
     prep = np.array(made.prepare_s or [0.0])
@@ -122,7 +123,9 @@ def main() -> None:
     print(f"load average at the start: {os.getloadavg()}")
     for case in a.cases:
         sc = load_scenario(ROOT / f"models/{case}.toml")
-        ideal = loop(sc, "converged", "none", a.start)
+        # The ideal loop has no deadline either: a late step would apply the plan before
+        # it, and its result would depend on the machine's load.
+        ideal = loop(sc, "converged", "none", a.start, deadline=math.inf)
         rt = loop(sc, a.policy, "measured", a.start)
         print(f"{case}: N = {sc.N}, first plan with {a.start}; load {os.getloadavg()[0]:.1f}")
         print(line("converged, delay none", ideal))
