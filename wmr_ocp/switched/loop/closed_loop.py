@@ -186,7 +186,9 @@ class ClosedLoop:
         The longest compute time of a step after the first [s] (None: the interval's
         length, the sample). A step that misses it is *late*: the previous plan's
         interval is applied instead of its own (its result still serves the next step).
-        ``math.inf``: no deadline.
+        ``math.inf``: no deadline. Half of it is the time a real-time step with a
+        preparation phase may go on iterating (:meth:`StepPolicy.step
+        <wmr_ocp.switched.loop.policies.StepPolicy.step>`).
     """
 
     def __init__(
