@@ -14,14 +14,16 @@ strategy, computed before the robot moves: ``initial_plan_s``, counted apart):
   the feedback (the measurement into the bounds, the QP, the step). A step that misses
   its deadline (the sample, 0.1 s) applies the previous plan and is counted ``late``.
 
-Why HPIPM on the condensed stages: measured on the QPs of case 1's real-time steps
-(N = 80, 12 steps, see benchmarks/README.md for the figures), HPIPM on the condensed
-stages (nx = 8, nu = 8 per stage) takes about half the time of HPIPM on the
-stage-ordered QP as it is (nx = 8, nu = 16, the midpoint copies kept), OSQP 27-32 ms
-and qrqp 0.8 s for the same step; its ``robust`` preset with residual limits of 1e-6
-needed no more than 61 iterations and never failed, where ``speed_abs`` failed 2 of 12
-QPs (minimum step length) and ``speed`` / ``balance`` needed more iterations. Its step
-equals qrqp's to 1e-8 (tests/test_qp_step.py).
+Why HPIPM on the condensed stages, with its ``robust`` preset and the Hessian clipped
+stage by stage (measured, benchmarks/bench_qp.py and benchmarks/README.md): on the QPs
+of case 1's real-time steps it took 7.5 ms (7-8 iterations, never failing, within 2e-4
+of a 1e-10 solution) where PIQP, the best solver without the stage structure, took 11.3
+ms, OSQP 20 ms (and 7e-2 away), Fatrop's QP 69 ms (and far away), qrqp failed;
+``speed`` needed up to 18 iterations and failed 9 of 20 on another run's QPs,
+``speed_abs`` ended 3e-2 away. The condensed form is what allows the stage-wise
+clipping of the Hessian (``project-reduced``): with CasADi's whole-Hessian shift the
+multipliers grew tenfold per step and the QPs ever harder. Its step equals qrqp's to
+1e-8 (tests/test_qp_step.py).
 
 Printed per case and loop: the step times after the first (max, p95, median; the
 targets of issue 20: max <= 25 ms at N = 80, 0 late steps), the preparation times, the
