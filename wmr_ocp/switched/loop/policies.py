@@ -82,8 +82,8 @@ ITERATION_BUDGET_S = 0.05
 """The time a phased real-time step may go on iterating when its first iteration made the
 violation worse (:meth:`StepPolicy.step`; the closed loop gives half its deadline): on
 the robot entering an unknown patch the full Newton steps took the violation 0.34 -> 0.52
--> 0.72 -> 0.25 -> 0.43 -> 0.027 -> 2e-4, six iterations of about 10 ms, where a
-converged rescue took 0.14-1.3 s and made the step late."""
+-> 0.72 -> 0.25 -> 0.43 -> 0.027 -> 2e-4, six iterations of 10-25 ms (with the machine's
+load), where a converged rescue took 0.14-1.3 s and made the step late."""
 
 MAX_STEP_ITERATIONS = 20
 """At most this many SQP iterations in one such step, whatever the budget."""
@@ -363,12 +363,12 @@ def check_policy(name: str, solver: SolverConfig) -> None:
         For an unknown policy, or ``budget`` with another solver than ``ipopt`` or
         ``sqp``.
     """
-    _parse(name)
+    base = _parse(name)[0]
     # Uno's cap is max_iterations, Fatrop counts one more, the .nl solvers cannot take
     # multipliers: the budget mode is for the solvers whose cap and status are IPOPT's,
     # and the real-time iteration hands multipliers to and from the first plan's solver.
-    if name in ("budget", "rti") and REGISTRY[solver.name].plugin not in ("ipopt", "sqpmethod"):
-        raise WmrOcpError(f"the {name} mode needs ipopt or sqp as the solver, got {solver.name!r}")
+    if base in ("budget", "rti") and REGISTRY[solver.name].plugin not in ("ipopt", "sqpmethod"):
+        raise WmrOcpError(f"the {base} mode needs ipopt or sqp as the solver, got {solver.name!r}")
 
 
 def _parse(name: str) -> tuple[str, str]:
