@@ -236,11 +236,14 @@ def test_a_real_time_step_that_made_the_violation_worse_takes_a_second_iteration
     assert [j for j, _ in fast.prepared] == [0, 1, 2, 3, 4]
 
 
-def test_an_event_is_replanned_in_real_time_by_a_phased_policy():
+def test_an_event_is_replanned_in_real_time_by_a_phased_policy(monkeypatch):
     """With a preparation phase the event's step is a real-time iteration on the changed
-    model, and the preparation after it iterates on the changed model."""
-    from wmr_ocp.switched.loop import REPLAN_ITERATIONS
+    model, and the preparation after it runs REPLAN_ITERATIONS iterations first (here 2;
+    none by default)."""
+    from wmr_ocp.switched.loop import policies
 
+    monkeypatch.setattr(policies, "REPLAN_ITERATIONS", 2)
+    REPLAN_ITERATIONS = 2
     loop, first, fast = _phased_loop(events_at={3})
     rows = loop.run_steps().steps
     assert [r["solve"] for r in rows] == ["converged"] + ["real_time"] * 2 + [

@@ -21,7 +21,7 @@ with ``capped_step``): it must bring the constraint violation down. A step that 
 step from there to convergence. After an environment event (the model changed, so the
 last linearization is of another problem) a real-time step is *replanned*: by ``budget``
 solved to convergence; by ``rti`` in real time, one iteration on the changed model in the
-step and :data:`REPLAN_ITERATIONS` more in the preparation after it. The policy keeps
+step (:data:`REPLAN_ITERATIONS`). The policy keeps
 track of which of its backends holds the latest multipliers and hands them to the next
 one that solves (acados' ``SQP_RTI`` is an option of the same solver in the same way).
 """
@@ -88,11 +88,15 @@ load), where a converged rescue took 0.14-1.3 s and made the step late."""
 MAX_STEP_ITERATIONS = 20
 """At most this many SQP iterations in one such step, whatever the budget."""
 
-REPLAN_ITERATIONS = 3
+REPLAN_ITERATIONS = 0
 """After an environment event, the ``rti`` policy's step is a real-time iteration on the
-changed model (labelled ``replanned``), and the preparation after it runs this many SQP
-iterations on the changed model before it linearizes: the replan is finished while the
-plant runs the interval, so that no step waits for a converged solve."""
+changed model (labelled ``replanned``; its feedback linearizes the changed model, and it
+iterates on within its budget as any real-time step does), and the preparation after it
+may run this many SQP iterations on the changed model before it linearizes. Measured on
+case 3 (benchmarks/README.md): 3 such iterations made the closed-loop cost 1.33 times
+the ideal loop's, none 1.13 times (a converged replan 1.13 times): they re-plan the
+interval whose control has already gone to the plant, so the next measurement is further
+from their prediction."""
 
 STEP_SOLVES = ("converged", "real_time", "rescued", "replanned")
 """How a step was solved (the ``solve`` column of ``steps.csv``)."""
@@ -216,8 +220,7 @@ class StepPolicy:
         after a step's control went to the plant: in real time it runs while the plant
         runs the interval, before the next measurement, so it is not part of a step's
         ``solve_time_s``; :attr:`prepare_s` keeps its times. After an environment event
-        it first runs :data:`REPLAN_ITERATIONS` SQP iterations on the changed model (the
-        replan, finished here over the next steps, not in one step's time)."""
+        it first runs :data:`REPLAN_ITERATIONS` SQP iterations on the changed model."""
         if not self.phased or self._holder is None:
             return
         be = self.step_backend
