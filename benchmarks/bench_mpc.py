@@ -5,6 +5,8 @@ strategy, computed before the robot moves: ``initial_plan_s``, counted apart):
 
 * **converged, delay none**: every step IPOPT to convergence, warm-started, applied at
   ``t_j`` as if it took no time, and without a deadline (the ideal loop, the reference);
+* **the real-time loop without delay or deadline**: what its one QP per step costs
+  against the converged steps, apart from what the delay costs;
 * **the real-time loop, delay measured** (``--policy``, ``rti`` by default): the plant
   goes on with the previous control for each step's measured compute time. ``rti`` is
   one SQP iteration per step whose QP HPIPM solves on the stage-ordered NLP with the
@@ -129,8 +131,12 @@ def main() -> None:
         # it, and its result would depend on the machine's load.
         ideal = loop(sc, "converged", "none", a.start, deadline=math.inf)
         rt = loop(sc, a.policy, "measured", a.start)
+        # The same real-time loop without the delay: what the one QP per step costs,
+        # apart from what the delay costs.
+        undelayed = loop(sc, a.policy, "none", a.start, deadline=math.inf)
         print(f"{case}: N = {sc.N}, first plan with {a.start}; load {os.getloadavg()[0]:.1f}")
         print(line("converged, delay none", ideal))
+        print(line(f"{a.policy}, delay none", undelayed))
         print(line(f"{a.policy}, delay measured", rt))
         for note in rt["notes"]:
             print(f"    {note[:200]}")
@@ -140,6 +146,12 @@ def main() -> None:
             f"position error {rt['position_error'] / ideal['position_error']:.3f} (target <= "
             f"1.15); max step {1e3 * rt['max']:.1f} ms (target <= 25), {rt['late']} late "
             "(target 0)",
+            flush=True,
+        )
+        print(
+            f"  {a.policy} without the delay / converged: cost "
+            f"{undelayed['cost'] / ideal['cost']:.4f}, position error "
+            f"{undelayed['position_error'] / ideal['position_error']:.3f}",
             flush=True,
         )
     sc1 = load_scenario(ROOT / "models/case1.toml")
