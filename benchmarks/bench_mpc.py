@@ -1,6 +1,6 @@
 """Hard real time in the closed loop: the converged loop beside the real-time loop.
 
-For each case (1-3, N = 80 by default) two loops run from the same first plan (the start
+For each case (1-3, N = 80 by default) three loops run from the same first plan (the start
 strategy, computed before the robot moves: ``initial_plan_s``, counted apart):
 
 * **converged, delay none**: every step IPOPT to convergence, warm-started, applied at
