@@ -92,8 +92,8 @@ class FakePlant:
         return pd.DataFrame({"t": [0.0] + [p[2] for p in self.pieces], "z": 0.0})
 
 
-def _model(N: int = 6):
-    ocp = SwitchedOCP(
+def _ocp() -> SwitchedOCP:
+    return SwitchedOCP(
         states=("z",),
         modes=(Mode("a", {"u": (-1.0, 1.0)}), Mode("b")),
         vector_field=lambda m, k, t, z, u: [u["u"]] if k == "a" else [-z["z"]],
@@ -102,7 +102,10 @@ def _model(N: int = 6):
         z0=(1.0,),
         T=1.0,
     )
-    m = build_model(ocp)
+
+
+def _model(N: int = 6):
+    m = build_model(_ocp())
     discretize(m, N)
     initialize_linear(m)
     return m
@@ -180,6 +183,77 @@ def test_an_environment_event_is_replanned_to_convergence():
     assert run.summary()["replanned_steps"] == 1
 
 
+class PhasedBackend(FakeBackend):
+    """A fake with a preparation phase (as the structured SQP backend): each solve is one
+    iteration of 0.01 s whose violations are scripted per step, ``{j: [(before, after),
+    ...]}`` one pair per solve of the step (default: 0.1 -> 0.01)."""
+
+    def __init__(self, name, clock, violations: dict) -> None:
+        super().__init__(name, clock)
+        self.violations = {j: list(v) for j, v in violations.items()}
+        self.prepared: list[tuple[int, int]] = []  # (step, iterations)
+
+    def prepare_step(self, model, iterations: int = 0) -> float:
+        self.prepared.append((self.clock.j, iterations))
+        return 0.001
+
+    def solve(self, model) -> SolveResult:
+        res = super().solve(model)
+        before, after = (self.violations.get(self.clock.j) or [(0.1, 0.01)]).pop(0)
+        res.wall_time_s, res.iterations = 0.01, 1
+        res.metrics = {"violation_before": before, "violation_after": after}
+        if after > 0.9 * before:
+            res.status, res.normalized = "Maximum_Iterations_Exceeded", "error"
+        else:
+            res.status, res.normalized = "Maximum_Iterations_Exceeded", "acceptable"
+        return res
+
+
+def _phased_loop(violations=(), events_at=()):
+    clock = Clock(events_at)
+    first, fast = FakeBackend("first", clock), PhasedBackend("fast", clock, dict(violations))
+    policy = StepPolicy("rti", first, fast, real_time=True)
+    loop = ClosedLoop(_model(), FakePlant(), policy, start="linear", before_step=clock.hook)
+    return loop, first, fast
+
+
+def test_a_real_time_step_that_made_the_violation_worse_takes_a_second_iteration():
+    """Step 2: the first iteration goes 0.1 -> 0.2, the second 0.2 -> 0.05 (below 0.9
+    of where the step started): a real-time step of 2 iterations and both their times.
+    Step 4: the next ones leave 0.095 (not below 0.09): it iterates while another one
+    fits in half the sample (1/12 s: 8 of 0.01 s), then it is rescued, in the time of
+    all of them."""
+    loop, first, fast = _phased_loop(
+        {2: [(0.1, 0.2), (0.2, 0.05)], 4: [(0.1, 0.2)] + [(0.2, 0.095)] * 20}
+    )
+    rows = loop.run_steps().steps
+    assert rows[2]["solve"] == "real_time" and rows[2]["iterations"] == 2
+    assert rows[2]["solve_time_s"] == pytest.approx(0.02, abs=5e-3)  # and the hand-over
+    assert rows[4]["solve"] == "rescued" and first.solved_at == [0, 4]
+    assert rows[4]["solve_time_s"] == pytest.approx(0.08, abs=5e-3)  # the rescue: 0 s
+    assert fast.solved_at == [1, 2, 2, 3] + [4] * 8 + [5]
+    # Prepared after each step but the last, while the plant runs its interval.
+    assert [j for j, _ in fast.prepared] == [0, 1, 2, 3, 4]
+
+
+def test_an_event_is_replanned_in_real_time_by_a_phased_policy(monkeypatch):
+    """With a preparation phase the event's step is a real-time iteration on the changed
+    model, and the preparation after it runs REPLAN_ITERATIONS iterations first (here 2;
+    none by default)."""
+    from wmr_ocp.switched.loop import policies
+
+    monkeypatch.setattr(policies, "REPLAN_ITERATIONS", 2)
+    REPLAN_ITERATIONS = 2
+    loop, first, fast = _phased_loop(events_at={3})
+    rows = loop.run_steps().steps
+    assert [r["solve"] for r in rows] == ["converged"] + ["real_time"] * 2 + [
+        "replanned"
+    ] + ["real_time"] * 2  # fmt: skip
+    assert first.solved_at == [0] and 3 in fast.solved_at
+    assert fast.prepared == [(0, 0), (1, 0), (2, 0), (3, REPLAN_ITERATIONS), (4, 0)]
+    assert loop.run.summary()["replanned_steps"] == 1
+
+
 def test_a_converged_policy_does_not_replan():
     loop, _first, fast = _loop(events_at={3}, real_time=False)
     run = loop.run_steps()
@@ -251,18 +325,21 @@ def test_a_step_that_misses_its_deadline_applies_the_previous_plan():
     assert rows[4]["u_a"] == pytest.approx(0.4)  # back on time: its own
     assert not rows[3]["fallback"]  # the solve succeeded, it was only late
     s = loop.run.summary()
-    assert s["late_steps"] == 1 and s["max_step_after_first_s"] == pytest.approx(0.5)
+    # (the policy's own part of a step, its hand-over and copies, is in the step's time)
+    assert s["late_steps"] == 1 and s["max_step_after_first_s"] == pytest.approx(0.5, abs=5e-3)
 
 
 def test_the_measured_delay_holds_the_previous_control_for_the_compute_time():
     loop = _timed_loop({2: 0.05}, delay="measured")
     loop.run_steps()
     rows = loop.run.steps
-    assert rows[2]["delay_s"] == pytest.approx(0.05) and rows[0]["delay_s"] == 0.0
+    d = rows[2]["delay_s"]  # the scripted 0.05 s and the policy's own part of the step
+    assert d == pytest.approx(0.05, abs=5e-3) and d == rows[2]["solve_time_s"]
+    assert rows[0]["delay_s"] == 0.0
     h = 1 / 6
-    # Step 2's pieces: the control of step 1's last piece until 2 h + 0.05, then its own.
+    # Step 2's pieces: the control of step 1's last piece until 2 h + d, then its own.
     mine = [p for p in loop.plant.pieces if 2 * h - 1e-12 <= p[1] < 3 * h - 1e-12]
-    assert mine[0][1] == pytest.approx(2 * h) and mine[0][2] == pytest.approx(2 * h + 0.05)
+    assert mine[0][1] == pytest.approx(2 * h) and mine[0][2] == pytest.approx(2 * h + d)
     held = [p for p in loop.plant.pieces if p[2] == pytest.approx(2 * h)][-1]
     assert mine[0][0] == held[0] and mine[0][3] == held[3]
     assert mine[-1][2] == pytest.approx(3 * h)
@@ -277,6 +354,50 @@ def test_the_one_step_delay_applies_each_plan_one_sample_later():
     # at step 1): the plan of step j shows at j + 1.
     assert u[0] == pytest.approx(0.0) and u[1] == pytest.approx(0.0)
     assert u[2:] == pytest.approx([0.1, 0.2, 0.3, 0.4])
+
+
+class ModeABackend(SlowBackend):
+    """A slow fake whose plans are mode a with u = 0.1 j (dz/dt = u: the plant's slope
+    tells which plan drives it)."""
+
+    def solve(self, model) -> SolveResult:
+        res = super().solve(model)
+        for k, t in model.alpha:
+            if model.alpha[k, t].lb != model.alpha[k, t].ub:
+                model.alpha[k, t].set_value(1.0 if k == "a" else 0.0)
+        return res
+
+
+def test_the_measured_delay_shows_in_the_plants_trajectory():
+    """On a plant that integrates dz/dt = u: during step j's compute time the slope is
+    step j - 1's control, after it step j's own; a step that misses its deadline leaves
+    the slope of the plan before it over the whole interval."""
+    from wmr_ocp.switched.loop import VectorFieldPlant
+
+    clock = Clock()
+    fast = ModeABackend("fast", clock, {2: 0.05, 3: 0.07, 4: 0.5})
+    policy = StepPolicy("budget", FakeBackend("first", clock), fast, real_time=True)
+    loop = ClosedLoop(
+        _model(), VectorFieldPlant(_ocp()), policy, start="linear", before_step=clock.hook,
+        delay="measured",
+    )  # fmt: skip
+    loop.run_steps()
+    df = loop.plant.frame()
+    h = 1 / 6
+
+    def z(t):
+        i = int(np.argmin(np.abs(df["t"].to_numpy() - t)))
+        assert df["t"][i] == pytest.approx(t, abs=1e-12)  # a piece's end: recorded
+        return float(df["z"][i])
+
+    for j, scripted in ((2, 0.05), (3, 0.07)):
+        t0, d = j * h, loop.run.steps[j]["delay_s"]
+        assert d == pytest.approx(scripted, abs=5e-3)  # and the policy's own part
+        assert (z(t0 + d) - z(t0)) / d == pytest.approx(0.1 * (j - 1), abs=1e-7)
+        assert (z(t0 + h) - z(t0 + d)) / (h - d) == pytest.approx(0.1 * j, abs=1e-7)
+    late = loop.run.steps[4]
+    assert late["late"] and late["delay_s"] == 0.0
+    assert (z(5 * h) - z(4 * h)) / h == pytest.approx(0.3, abs=1e-7)  # step 3's plan
 
 
 def test_bad_delay_and_deadline_are_refused():

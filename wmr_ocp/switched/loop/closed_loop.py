@@ -16,7 +16,8 @@ off by a Param). The model is built and translated once; :meth:`ClosedLoop.step`
 4. applies the first active interval to the plant, its mode weights realized by the duty
    cycle (one sub-interval per mode, ``alpha_k h`` long), by sum-up rounding carried
    over the steps, or by CIA carried over the steps with a budget of switches for the
-   run (:class:`~wmr_ocp.switched.solving.cia.RunningCIA`).
+   run (:class:`~wmr_ocp.switched.solving.cia.RunningCIA`);
+5. lets the policy prepare the next step (a real-time iteration's preparation phase).
 
 A failed, limited or non-finite solve does not end the run: the step falls back to the
 last good plan's interval and is flagged. An interrupt ends it: the interrupted solve is
@@ -237,7 +238,9 @@ class ClosedLoop:
         The longest compute time of a step after the first [s] (None: the interval's
         length, the sample). A step that misses it is *late*: the previous plan's
         interval is applied instead of its own (its result still serves the next step).
-        ``math.inf``: no deadline.
+        ``math.inf``: no deadline. Half of it is the time a real-time step with a
+        preparation phase may go on iterating (:meth:`StepPolicy.step
+        <wmr_ocp.switched.loop.policies.StepPolicy.step>`).
     plan_cache
         One of :data:`PLAN_CACHE`: ``"off"`` (the default), ``"use"`` (the first plan
         is taken from the plan cache when it holds one of the same model, data,
@@ -403,8 +406,13 @@ class ClosedLoop:
                 self.run.start_strategy = str(self.strategy)
                 self.run.starts = outcome.records
             return outcome.result, "converged"
-        solved = self.policy.step(self.m, j, bool(events))
+        limit = self._limit(j)
+        solved = self.policy.step(self.m, j, bool(events), budget_s=0.5 * limit)
         return solved.result, solved.how
+
+    def _limit(self, j: int) -> float:
+        """Step ``j``'s deadline: the sample, or the ``deadline`` option."""
+        return (self.times[j + 1] - self.times[j]) if self.deadline is None else self.deadline
 
     def step(self) -> dict:
         """Run the next step; returns its row (the columns of ``steps.csv``)."""
@@ -424,7 +432,7 @@ class ClosedLoop:
         # A step after the first must be ready by its deadline; the first plan is made
         # before the plant starts. A late step's plan is not applied (it came too late
         # for this interval), but it is the plan of the steps after it.
-        limit = (t_next - t_j) if self.deadline is None else self.deadline
+        limit = self._limit(j)
         late = j > 0 and res.wall_time_s > limit
         ready = self._last_good if ok and not late else before
         if self.delay == "one-step" and j > 0:
@@ -470,6 +478,10 @@ class ClosedLoop:
                 self.run.applied_switches += 1
             self._applied_mode = mode
         self._last_piece = pieces[-1]
+        if j + 1 < self.disc.N:
+            # After the control went out, as in real time while the plant runs: the
+            # policy's preparation of the next step (a real-time iteration's).
+            self.policy.prepare_next(m)
         row = {
             "step": j,
             "t": t_j,

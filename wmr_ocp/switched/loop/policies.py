@@ -10,20 +10,26 @@ the steps after it, warm-started from the previous primal-dual solution, follow 
 * ``budget``: at most :data:`BUDGET_OPTIONS` ``["max_iter"]`` iterations of the solver per
   step (``ipopt`` or ``sqp``);
 * ``rti``: the real-time iteration, one SQP iteration (one QP) per step
-  (:data:`RTI_OPTIONS`).
+  (:data:`RTI_OPTIONS`), its QP solved by HPIPM on the stage-ordered NLP in two phases:
+  the *preparation* (linearize at the iterate the step left) is made right after each
+  step, while the plant runs its interval, and the next step is only the *feedback*
+  (the measurement into the QP's bounds, the QP, the step); ``rti:osqp`` is the former
+  one-shot step, CasADi's ``sqpmethod`` with OSQP (:data:`RTI_QP`).
 
 A budget or real-time step that ends at its cap is judged by its step (the backend is made
 with ``capped_step``): it must bring the constraint violation down. A step that fails is
 *rescued*: the model and the multipliers are put back, and the first backend solves the
 step from there to convergence. After an environment event (the model changed, so the
-last linearization is of another problem) a real-time step is *replanned*: solved to
-convergence. The policy keeps track of which of its backends holds the latest multipliers
-and hands them to the next one that solves (acados' ``SQP_RTI`` is an option of the same
-solver in the same way).
+last linearization is of another problem) a real-time step is *replanned*: by ``budget``
+solved to convergence; by ``rti`` in real time, one iteration on the changed model in the
+step (:data:`REPLAN_ITERATIONS`). The policy keeps
+track of which of its backends holds the latest multipliers and hands them to the next
+one that solves (acados' ``SQP_RTI`` is an option of the same solver in the same way).
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
@@ -49,6 +55,49 @@ RTI_OPTIONS = {"max_iter": 1, "min_iter": 1, "convexify_strategy": "regularize"}
 """The ``sqp`` solver's options in the ``rti`` mode: exactly one QP per step. CasADi's
 whole-Hessian ``regularize``, not the registry's ``row-shift``, which made the loop worse
 where a plant leaves the plan (benchmarks/README.md)."""
+
+RTI_QP = {
+    "hpipm": {
+        "qpsol": "hpipm",
+        "hpipm_mode": "robust",
+        "qp_tol": 1e-6,
+        "qp_max_iter": 100,
+        "max_iter_ls": 0,
+        "convexify_strategy": "project-reduced",
+        "convexify_margin": 1e-4,
+    },
+    "osqp": {"qpsol": "osqp"},
+}
+"""The ``rti`` policy's QP solvers (``rti:NAME``; ``rti`` alone is ``rti:hpipm``) and their
+``sqp`` options beside :data:`RTI_OPTIONS`: HPIPM with preparation and feedback phases
+(:mod:`~wmr_ocp.switched.backends.sqp_backend`), or CasADi's ``sqpmethod`` with OSQP, one
+shot per step. With HPIPM the Hessian is convexified stage by stage on the condensed QP
+(``project-reduced``), not by CasADi's whole-Hessian shift: that shift grows with the
+largest curvature anywhere (the regularized friction laws' near zero slip, times their
+multipliers), so the QP's multipliers grew about tenfold per step in the loop, the QPs
+needed ever more iterations and every 6-10 steps one failed (case 1); stage by stage
+they stay at their converged size and each QP takes about 7 iterations.
+benchmarks/README.md has the measured choice of solver and preset."""
+
+ITERATION_BUDGET_S = 0.05
+"""The time a phased real-time step may go on iterating when its first iteration made the
+violation worse (:meth:`StepPolicy.step`; the closed loop gives half its deadline): on
+the robot entering an unknown patch the full Newton steps took the violation 0.34 -> 0.52
+-> 0.72 -> 0.25 -> 0.43 -> 0.027 -> 2e-4, six iterations of 10-25 ms (with the machine's
+load), where a converged rescue took 0.14-1.3 s and made the step late."""
+
+MAX_STEP_ITERATIONS = 20
+"""At most this many SQP iterations in one such step, whatever the budget."""
+
+REPLAN_ITERATIONS = 0
+"""After an environment event, the ``rti`` policy's step is a real-time iteration on the
+changed model (labelled ``replanned``; its feedback linearizes the changed model, and it
+iterates on within its budget as any real-time step does), and the preparation after it
+may run this many SQP iterations on the changed model before it linearizes. Measured on
+case 3 (benchmarks/README.md): 3 such iterations made the closed-loop cost 1.33 times
+the ideal loop's, none 1.13 times (a converged replan 1.13 times): they re-plan the
+interval whose control has already gone to the plant, so the next measurement is further
+from their prediction."""
 
 STEP_SOLVES = ("converged", "real_time", "rescued", "replanned")
 """How a step was solved (the ``solve`` column of ``steps.csv``)."""
@@ -108,8 +157,7 @@ class StepPolicy:
         step_options: Callable[[int], dict] | None = None,
         planner: Backend | None = None,
     ) -> None:
-        if name not in POLICIES:
-            raise WmrOcpError(f"the policy must be one of {', '.join(POLICIES)}, got {name!r}")
+        _parse(name)
         self.name = name
         self.backend = backend
         self.planner = backend if planner is None else planner
@@ -118,6 +166,9 @@ class StepPolicy:
         self.step_options = step_options
         self._holder: Backend | None = None  # whose multipliers are the latest
         self._stored = None  # a stored plan's multipliers, until a backend takes them
+        self.prepare_s: list[float] = []  # the preparation phases' times (rti)
+        self._replan_left = 0  # preparations that still iterate after an event
+        self._budget_s = ITERATION_BUDGET_S
 
     @property
     def translations(self) -> int:
@@ -179,21 +230,65 @@ class StepPolicy:
         self._holder = None
         self._stored = multipliers
 
-    def step(self, m, j: int, event: bool) -> StepSolve:
+    def step(self, m, j: int, event: bool, budget_s: float | None = None) -> StepSolve:
         """Solve step ``j`` (after a plan exists); ``event``: the model changed since the
-        last step (an environment event)."""
+        last step (an environment event); ``budget_s``: the time a phased real-time step
+        may go on iterating when its first iteration made the violation worse (None:
+        :data:`ITERATION_BUDGET_S`; the closed loop gives half its deadline)."""
+        self._budget_s = ITERATION_BUDGET_S if budget_s is None else budget_s
+        return self._step(m, j, event)
+
+    @property
+    def phased(self) -> bool:
+        """Whether the step backend has a preparation phase (``prepare_step``, as
+        :class:`~wmr_ocp.switched.backends.sqp_backend.StructuredSqpBackend`)."""
+        return callable(getattr(self.step_backend, "prepare_step", None))
+
+    def prepare_next(self, m) -> None:
+        """The preparation phase of the next step, if the step backend has one: at the
+        iterate the last step left, with the latest multipliers. The closed loop calls it
+        after a step's control went to the plant: in real time it runs while the plant
+        runs the interval, before the next measurement, so it is not part of a step's
+        ``solve_time_s``; :attr:`prepare_s` keeps its times. After an environment event
+        it first runs :data:`REPLAN_ITERATIONS` SQP iterations on the changed model."""
+        if not self.phased or self._holder is None:
+            return
+        be = self.step_backend
+        self._hand_over(m, be)
+        extra, self._replan_left = (REPLAN_ITERATIONS, 0) if self._replan_left else (0, 0)
+        self.prepare_s.append(be.prepare_step(m, iterations=extra))
+
+    def _step(self, m, j: int, event: bool) -> StepSolve:
         if self.step_backend is None:
             be = self._for_step(self.backend, j)
             self._hand_over(m, be)
             return StepSolve(be.solve(m), "converged")
+        if event and self.real_time and self.phased:
+            # A real-time replan: the feedback linearizes the changed model itself (the
+            # preparation was of the old one), and the next preparation iterates on it.
+            self._replan_left = 1
+            solved = self._real_time(m, j)
+            how = "replanned" if solved.how == "real_time" else solved.how
+            return StepSolve(solved.result, how)
         if event and self.real_time:  # the last linearization belongs to the old model
             be = self._for_step(self.backend, j)
             self._hand_over(m, be)
             return StepSolve(be.solve(m), "replanned")
+        return self._real_time(m, j)
+
+    def _real_time(self, m, j: int) -> StepSolve:
+        """A step by the step backend, rescued by the first one if it fails. Its time
+        (``wall_time_s``) is the whole step's: the hand-over and the copy of the point and
+        multipliers a rescue would start from are part of the latency too."""
+        t0 = time.perf_counter()
         fast = self._for_step(self.step_backend, j)
         self._hand_over(m, fast)
         keep, lam = snapshot(m), fast.multipliers(m)
+        overhead = time.perf_counter() - t0
         res = fast.solve(m)
+        if not res.success and self.phased and res.status != "QP_Failed":
+            res = self._more_iterations(m, fast, res, self._budget_s - overhead)
+        res.wall_time_s += overhead
         if res.success:
             return StepSolve(res, "real_time" if self.real_time else "converged")
         # Rescue: left to itself, the next step would start from the same stale point
@@ -210,7 +305,40 @@ class StepPolicy:
             self._holder = fast
         what = "real-time step" if self.real_time else "step"
         rescue.message = f"{what} failed ({res.message}); rescued: {rescue.message}".strip()
+        rescue.wall_time_s += res.wall_time_s  # the step took both
         return StepSolve(rescue, "rescued")
+
+    @staticmethod
+    def _more_iterations(m, fast: Backend, first: SolveResult, budget_s: float) -> SolveResult:
+        """More SQP iterations where a real-time step's first left the rows (its QP
+        solved, but the full step made the violation worse, as where the measured state
+        jumped: the first step after a plan by other starts, a plant entering an unknown
+        patch), each linearized where the last ended, in the same step, while another
+        one fits in ``budget_s`` (one at least). They are a good step once one is good
+        and together they took the violation down from where the first started, as
+        :func:`~wmr_ocp.switched.backends.casadi_plugins.budgeted_step` asks of one."""
+        before = first.metrics.get("violation_before")
+        spent, iterations, last = first.wall_time_s, first.iterations or 0, first
+        while True:
+            res = fast.solve(m)
+            spent += res.wall_time_s
+            iterations += res.iterations or 0
+            after = res.metrics.get("violation_after")
+            down = before is not None and after is not None and after <= max(0.9 * before, 1e-4)
+            if res.success and down:
+                res.wall_time_s, res.iterations = spent, iterations
+                res.message = (
+                    f"{iterations} SQP iterations (the first: {first.message}); {res.message}"
+                )
+                return res
+            if res.status == "QP_Failed" or spent + res.wall_time_s > budget_s:
+                break
+            if iterations >= MAX_STEP_ITERATIONS:  # (a budget without end)
+                break
+            last = res
+        first.wall_time_s = spent  # the step took them all
+        first.message = f"{first.message}; {iterations} SQP iterations: {last.message}"
+        return first
 
 
 def _step_config(solver: SolverConfig, extra: dict, capped: bool = False) -> SolverConfig:
@@ -251,8 +379,9 @@ def make_policy(
     cold = plugin == "ipopt" and solver.warm_start
     kw = {"step_options": step_options}
     kw["planner"] = replace(solver, warm_start=False).backend() if cold else None
-    if name == "rti":
-        rti = solver_config("sqp", RTI_OPTIONS, warm_start=True, local_files=False)
+    if name.startswith("rti"):
+        qp = RTI_QP[_parse(name)[1] or "hpipm"]
+        rti = solver_config("sqp", RTI_OPTIONS | qp, warm_start=True, local_files=False)
         step = replace(rti, capped_step=True).backend()
         return StepPolicy(name, backend, step, real_time=True, **kw)
     if name == "budget":
@@ -273,13 +402,29 @@ def check_policy(name: str, solver: SolverConfig) -> None:
         For an unknown policy, or ``budget`` with another solver than ``ipopt`` or
         ``sqp``.
     """
-    if name not in POLICIES:
-        raise WmrOcpError(f"the policy must be one of {', '.join(POLICIES)}, got {name!r}")
+    base = _parse(name)[0]
     # Uno's cap is max_iterations, Fatrop counts one more, the .nl solvers cannot take
     # multipliers: the budget mode is for the solvers whose cap and status are IPOPT's,
     # and the real-time iteration hands multipliers to and from the first plan's solver.
-    if name in ("budget", "rti") and REGISTRY[solver.name].plugin not in ("ipopt", "sqpmethod"):
-        raise WmrOcpError(f"the {name} mode needs ipopt or sqp as the solver, got {solver.name!r}")
+    if base in ("budget", "rti") and REGISTRY[solver.name].plugin not in ("ipopt", "sqpmethod"):
+        raise WmrOcpError(f"the {base} mode needs ipopt or sqp as the solver, got {solver.name!r}")
+
+
+def _parse(name: str) -> tuple[str, str]:
+    """A policy's name and its variant (``rti:osqp``: ``("rti", "osqp")``).
+
+    Raises
+    ------
+    WmrOcpError
+        For an unknown policy or variant.
+    """
+    base, _, variant = str(name).partition(":")
+    if base not in POLICIES or (variant and (base != "rti" or variant not in RTI_QP)):
+        raise WmrOcpError(
+            f"the policy must be one of {', '.join(POLICIES)} (or rti:QP, QP one of "
+            f"{', '.join(RTI_QP)}), got {name!r}"
+        )
+    return base, variant
 
 
 def default_policy(solver: SolverConfig) -> str:
