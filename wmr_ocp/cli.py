@@ -37,8 +37,13 @@ def main(argv: list[str] | None = None) -> int:
     if problem is not None:
         print(f"wmr-ocp: error: {problem}", file=sys.stderr)
         return 1
-    from wmr_ocp.hilare.cli import main as run_command
-
+    try:
+        # The imports take seconds (Pyomo, CasADi, pandas); a Ctrl-C in them is an
+        # interrupt like any other, not a traceback.
+        from wmr_ocp.hilare.cli import main as run_command
+    except KeyboardInterrupt:
+        print("wmr-ocp: interrupted; nothing was written", file=sys.stderr)
+        return 130
     return run_command(argv, process_ends=True)
 
 

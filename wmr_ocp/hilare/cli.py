@@ -245,7 +245,9 @@ def _run_into(args, sc, cfg, start, out) -> int:
         sc,
         cfg,
         out_dir=out,
-        steps=args.steps,
+        # "stop after this many steps": more than N intervals runs them all, as for a
+        # problem file (and as the bar counts).
+        steps=args.steps if args.steps is None else min(args.steps, sc.N),
         on_step=progress,
         window=args.window,
         realization=args.realization,

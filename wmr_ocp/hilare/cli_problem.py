@@ -5,6 +5,7 @@ file (:mod:`wmr_ocp.switched.files.problemfile`; the work is in
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 from pathlib import Path
 
@@ -21,8 +22,11 @@ from wmr_ocp.outdir import output_folder
 from wmr_ocp.switched.files.problemfile import load_problem
 
 
-def _num(x) -> str:
-    return "failed" if x is None else f"{x:.6g}"
+def _num(x, status=None) -> str:
+    # A failed solve is said with the solver's own status.
+    if x is not None:
+        return f"{x:.6g}"
+    return "failed" if status is None else f"failed ({status})"
 
 
 def solve_problem_file(args: argparse.Namespace, strategy) -> int:
@@ -50,6 +54,7 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
             max_switches=args.max_switches,
             min_dwell=args.min_dwell,
             switch_times=args.switch_times,
+            on_saved=functools.partial(setattr, args, "kept"),
         )
     pub = s["published"]["integer" if args.integer else "relaxed"]
     said = f"{status_text(s)}: objective {s['objective']}"
@@ -60,11 +65,11 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
         limit = "" if r["max_switches"] is None else f" (at most {r['max_switches']})"
         said += (
             f"; {'sum-up rounded' if r['method'] == 'sur' else 'CIA'}{limit}: "
-            f"{_num(r['resolved_objective'])}, {r['switches']} switches, deviation "
-            f"{r['deviation']:.3g}"
+            f"{_num(r['resolved_objective'], r['resolved_status'])}, {r['switches']} "
+            f"switches, deviation {r['deviation']:.3g}"
         )
         if r["sto_objective"] is not None or r["sto_status"] is not None:
-            said += f"; switching times optimized: {_num(r['sto_objective'])}"
+            said += f"; switching times optimized: {_num(r['sto_objective'], r['sto_status'])}"
     print(f"{said}; wrote {out}/")
     return 0 if s["success"] else 1
 

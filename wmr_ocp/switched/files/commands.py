@@ -102,13 +102,16 @@ def solve_problem(
     max_switches: int | None = None,
     min_dwell: float | None = None,
     switch_times: bool = False,
+    on_saved: Callable[[str], None] | None = None,
 ) -> dict:
     """Solve a problem file and write ``summary.json``, ``solution.csv`` and ``plan.png``.
 
     A relaxed solution is then rounded to a switched schedule (``rounding``: ``sur``, or
     ``cia`` with ``max_switches`` and ``min_dwell``), costed, and with ``switch_times``
     its switching times optimized (:func:`~wmr_ocp.switched.solving.schedules.switched_schedule`;
-    ``summary.json``'s ``rounding``).
+    ``summary.json``'s ``rounding``). ``summary.json`` is first written without them, so
+    that an interrupt (or a failure) of the rounding loses nothing of the solve;
+    ``on_saved`` is then told what is on disk.
 
     Returns
     -------
@@ -146,6 +149,11 @@ def solve_problem(
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "solution.csv", sol.to_dataframe())
     if not integer and res.success:
+        # The relaxed solve is safe on disk before the rounding, which may take long
+        # (CIA, the switching times) and may be interrupted.
+        write_text(out / "summary.json", dumps_json(summary) + "\n")
+        if on_saved is not None:
+            on_saved(f"kept {out}/solution.csv and {out}/summary.json (the relaxed solve)")
         # A switched schedule from the relaxed solution: rounded, then costed (the rest
         # solved again: a simulation when the problem has no continuous controls).
         # (``switches`` stays the relaxed solution's, as in every other summary.)

@@ -27,6 +27,7 @@ stopped. :func:`run_closed_loop` makes the policy and the log and runs every ste
 
 from __future__ import annotations
 
+import inspect
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -45,7 +46,7 @@ from wmr_ocp.switched.loop.policies import StepPolicy, make_policy
 from wmr_ocp.switched.model import discretization, set_formulation
 from wmr_ocp.switched.model.points import clip_to_bounds
 from wmr_ocp.switched.solving.cia.running import RunningCIA
-from wmr_ocp.switched.solving.continuation import DEFAULT_PENALTY_WEIGHTS
+from wmr_ocp.switched.solving.continuation import DEFAULT_PENALTY_WEIGHTS, check_penalty_weights
 from wmr_ocp.switched.solving.rounding import RunningRounding, duty_cycle_pieces
 from wmr_ocp.switched.solving.starts import DEFAULT_START, StartRecord, parse_start
 
@@ -155,7 +156,11 @@ class ClosedLoopRun:
                 sum(r["solve"] == "replanned" and not r["fallback"] for r in rows)
             ),
             "wall_time_s": self.wall_time_s,
-            "median_step_s": float(np.median(times)) if len(times) else None,
+            # Of the steps after the first, as the p95 and the max (the first plan may
+            # take long before the plant starts; with it the median could exceed the p95).
+            "median_step_s": float(np.median(times[1:] if len(times) > 1 else times))
+            if len(times)
+            else None,
             "max_step_s": float(np.max(times)) if len(times) else None,
             "p95_step_s": float(np.percentile(times[1:], 95)) if len(times) > 1 else None,
             "max_step_after_first_s": float(np.max(times[1:])) if len(times) > 1 else None,
@@ -253,7 +258,9 @@ class ClosedLoop:
             raise WmrOcpError(
                 f"max_switches is the budget of the realization 'cia', not of {realization!r}"
             )
-        if window is not None and (not isinstance(window, int) or window < 1):
+        if window is not None and (
+            isinstance(window, bool) or not isinstance(window, int) or window < 1
+        ):
             raise WmrOcpError(f"window must be an integer >= 1 (intervals), got {window!r}")
         if not isinstance(plant, Plant):
             raise WmrOcpError(
@@ -262,8 +269,16 @@ class ClosedLoop:
             )
         if delay not in DELAYS:
             raise WmrOcpError(f"delay must be one of {', '.join(DELAYS)}, got {delay!r}")
-        if deadline is not None and not (isinstance(deadline, int | float) and deadline > 0):
+        if deadline is not None and (
+            isinstance(deadline, bool) or not (isinstance(deadline, int | float) and deadline > 0)
+        ):
             raise WmrOcpError(f"deadline must be a number of seconds > 0, got {deadline!r}")
+        if not isinstance(policy, StepPolicy):
+            raise WmrOcpError(
+                "policy must be a StepPolicy (make_policy(name, solver)), got "
+                f"{type(policy).__name__}"
+            )
+        penalty_weights = check_penalty_weights(formulation, penalty_weights)
         disc = discretization(m)
         if not disc.switchable:
             raise WmrOcpError(
@@ -502,6 +517,14 @@ class ClosedLoop:
         return self.run
 
 
+LOOP_OPTIONS = tuple(
+    p
+    for p in inspect.signature(ClosedLoop.__init__).parameters
+    if p not in ("self", "m", "plant", "policy")
+)
+"""The keyword options of :class:`ClosedLoop` that :func:`run_closed_loop` passes on."""
+
+
 def run_closed_loop(
     m: pyo.Block,
     solver: SolverConfig | Backend,
@@ -542,6 +565,15 @@ def run_closed_loop(
         ``penalty_weights``, ``window``, ``realization``, ``max_switches``,
         ``before_step``, ``pin_past``, ``delay``, ``deadline``).
     """
+    if not isinstance(solver, SolverConfig | Backend):
+        raise WmrOcpError(
+            "solver must be a SolverConfig (solver_config('ipopt')) or a backend, got "
+            f"{type(solver).__name__}"
+        )
+    if unknown := sorted(set(options) - set(LOOP_OPTIONS)):
+        raise WmrOcpError(
+            f"run_closed_loop: unknown option {unknown[0]!r}; allowed: {', '.join(LOOP_OPTIONS)}"
+        )
     config = solver if isinstance(solver, SolverConfig) else solver.config
     if isinstance(policy, str):
         policy = make_policy(policy, config, step_options)

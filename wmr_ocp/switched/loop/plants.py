@@ -100,6 +100,14 @@ class VectorFieldPlant:
         atol: float = 1e-10,
         sample_dt: float | None = None,
     ) -> None:
+        if not isinstance(ocp, SwitchedOCP):
+            raise WmrOcpError(
+                f"VectorFieldPlant needs a SwitchedOCP (the declaration), got {type(ocp).__name__}"
+            )
+        for name, tol in (("rtol", rtol), ("atol", atol)):
+            # scipy would warn and clip a tolerance <= 0, and a NaN one integrates for ever.
+            if isinstance(tol, bool) or not (isinstance(tol, int | float) and 0 < tol < math.inf):
+                raise WmrOcpError(f"{name} must be a finite number > 0, got {tol!r}")
         T = float(ocp.T)
         if sample_dt is None:
             sample_dt = T / SAMPLES_PER_HORIZON
@@ -117,9 +125,17 @@ class VectorFieldPlant:
         self.modes = tuple(k.name for k in ocp.modes)
         self.rtol, self.atol, self.sample_dt = rtol, atol, sample_dt
         self.t = 0.0
-        self.z = np.array(ocp.z0 if z0 is None else z0, dtype=float)
+        try:
+            self.z = np.array(ocp.z0 if z0 is None else z0, dtype=float)
+        except (TypeError, ValueError):
+            raise WmrOcpError(
+                f"z0 needs {len(self.states)} numbers (the states {', '.join(self.states)}), "
+                f"got {z0!r}"
+            ) from None
         if self.z.shape != (len(self.states),):
             raise WmrOcpError(f"z0 needs {len(self.states)} entries, got {self.z.shape}")
+        if not np.all(np.isfinite(self.z)):
+            raise WmrOcpError(f"z0 must be finite numbers, got {self.z.tolist()}")
         self._t = [0.0]
         self._z = [self.z.copy()]
         self._mode: list[str | None] = [None]
@@ -143,6 +159,11 @@ class VectorFieldPlant:
             For a piece that is not ``(mode, t0, t1, controls)`` with a known mode,
             numbers ``t0 < t1`` starting where the plant is, and a dict of controls.
         """
+        if not isinstance(pieces, list | tuple):
+            raise WmrOcpError(
+                f"pieces must be a list of (mode, t0, t1, {{control: value}}), got "
+                f"{type(pieces).__name__}"
+            )
         for piece in pieces:
             if not (isinstance(piece, tuple | list) and len(piece) == 4):
                 raise WmrOcpError(
@@ -150,7 +171,8 @@ class VectorFieldPlant:
                 )
             mode, t0, t1, controls = piece
             if not isinstance(controls, dict) or not all(
-                isinstance(x, int | float) for x in (t0, t1)
+                isinstance(x, int | float | np.floating | np.integer) and not isinstance(x, bool)
+                for x in (t0, t1)
             ):
                 raise WmrOcpError(
                     f"a piece must be (mode, t0, t1, {{control: value}}) with numbers t0 "
@@ -162,7 +184,21 @@ class VectorFieldPlant:
             # ended; the tolerance is relative to the piece (horizons of any scale).
             if not t1 > t0 or abs(t0 - self.t) > 1e-9 * (t1 - t0):
                 raise WmrOcpError(f"piece [{t0}, {t1}] does not start at the plant's t = {self.t}")
-            u = np.array([controls.get(c, 0.0) for c in self._controls[mode]], dtype=float)
+            # A control of another name (a typo) would silently run at 0.
+            if unknown := sorted(set(controls) - set(self._controls[mode]), key=str):
+                allowed = ", ".join(self._controls[mode]) or "none"
+                raise WmrOcpError(
+                    f"mode {mode} has no control {unknown[0]!r}; its controls: {allowed}"
+                )
+            try:
+                u = np.array([controls.get(c, 0.0) for c in self._controls[mode]], dtype=float)
+            except (TypeError, ValueError):
+                u = np.array([math.nan])
+            if not np.all(np.isfinite(u)):
+                raise WmrOcpError(
+                    f"piece [{t0}, {t1}] of mode {mode}: the controls must be finite numbers, "
+                    f"got {controls!r}"
+                )
             if problem := samples_problem(t1 - t0, self.sample_dt):
                 raise WmrOcpError(f"piece [{t0}, {t1}] of mode {mode}: {problem}")
             n = max(1, int(np.ceil((t1 - t0) / self.sample_dt)))

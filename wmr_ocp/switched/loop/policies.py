@@ -106,6 +106,11 @@ class StepPolicy:
     ) -> None:
         if name not in POLICIES:
             raise WmrOcpError(f"the policy must be one of {', '.join(POLICIES)}, got {name!r}")
+        if step_options is not None and not callable(step_options):
+            raise WmrOcpError(
+                f"step_options must be a function j -> options or None, got "
+                f"{type(step_options).__name__}"
+            )
         self.name = name
         self.backend = backend
         self.step_backend = step_backend
@@ -239,6 +244,11 @@ def check_policy(name: str, solver: SolverConfig) -> None:
     """
     if name not in POLICIES:
         raise WmrOcpError(f"the policy must be one of {', '.join(POLICIES)}, got {name!r}")
+    if not isinstance(solver, SolverConfig):
+        raise WmrOcpError(
+            "the solver must be a SolverConfig (solver_config('ipopt')), got "
+            f"{type(solver).__name__}"
+        )
     # Uno's cap is max_iterations, Fatrop counts one more, the .nl solvers cannot take
     # multipliers: the budget mode is for the solvers whose cap and status are IPOPT's,
     # and the real-time iteration hands multipliers to and from the first plan's solver.

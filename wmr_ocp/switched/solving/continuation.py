@@ -3,16 +3,44 @@ the quadratic penalty continuation (26)-(27)."""
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Callable, Sequence
 
 import pyomo.environ as pyo
 
+from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.backends.protocol import Backend
 from wmr_ocp.switched.backends.result import SolveResult
 from wmr_ocp.switched.model import set_formulation
 
 DEFAULT_PENALTY_WEIGHTS: tuple[float, ...] = (1.0, 10.0, 100.0, 1000.0, 10000.0)
 """The penalty weights ``c4`` of the continuation (26)-(27), one solve each, in order."""
+
+
+def check_penalty_weights(formulation: str, penalty_weights) -> tuple[float, ...]:
+    """The continuation's weights as a tuple of numbers.
+
+    Raises
+    ------
+    WmrOcpError
+        For the penalty formulation with no weight, or a weight that is not a finite
+        number > 0 (the continuation would have no stage to return).
+    """
+    try:
+        weights = tuple(penalty_weights)
+    except TypeError:
+        weights = None
+    ok = weights is not None and all(
+        isinstance(w, numbers.Real) and not isinstance(w, bool) and 0 < w < math.inf
+        for w in weights
+    )
+    if not ok or (formulation == "penalty" and not weights):
+        raise WmrOcpError(
+            "penalty_weights must be a non-empty sequence of finite numbers > 0 (one "
+            f"continuation stage each), got {penalty_weights!r}"
+        )
+    return weights
 
 
 def solve_formulation(
@@ -37,7 +65,11 @@ def solve_formulation(
         stages) and every stage's own result.
     """
     set_formulation(m, formulation)
-    schedule = [None] if formulation == "hard" else list(penalty_weights)
+    schedule = (
+        [None]
+        if formulation == "hard"
+        else list(check_penalty_weights(formulation, penalty_weights))
+    )
     stages: list[SolveResult] = []
     for k, weight in enumerate(schedule):
         if weight is not None:

@@ -16,6 +16,8 @@ limits and dwell times, is :mod:`wmr_ocp.switched.solving.cia`.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from wmr_ocp.errors import WmrOcpError
@@ -32,9 +34,22 @@ def sum_up_rounding(alpha: np.ndarray, h: float | np.ndarray = 1.0) -> np.ndarra
     -------
     ndarray of the shape of ``alpha`` with one 1 per row.
     """
-    alpha = np.asarray(alpha, dtype=float)
+    try:
+        alpha = np.asarray(alpha, dtype=float)
+        h_arr = np.asarray(h, dtype=float)
+    except (TypeError, ValueError):
+        raise WmrOcpError("alpha and h must be numbers (an (N, K) array and lengths)") from None
+    if alpha.ndim != 2 or alpha.shape[1] < 1:
+        raise WmrOcpError(f"alpha must be an (N, K) array of mode weights, got shape {alpha.shape}")
     n, _ = alpha.shape
-    hs = np.broadcast_to(np.asarray(h, dtype=float), (n,))
+    if not np.all(np.isfinite(alpha)):
+        # argmax of a NaN row picks a mode as if it had weight (a silent schedule).
+        raise WmrOcpError("alpha has entries that are not finite numbers")
+    if h_arr.shape not in ((), (n,)) or not np.all(np.isfinite(h_arr) & (h_arr > 0)):
+        raise WmrOcpError(
+            f"h must be one interval length > 0 or one per row of alpha ({n}), got {h!r}"
+        )
+    hs = np.broadcast_to(h_arr, (n,))
     rounder = RunningRounding(alpha.shape[1])
     return np.array([rounder.step(alpha[j], hs[j]) for j in range(n)]).reshape(alpha.shape)
 
@@ -73,9 +88,18 @@ def duty_cycle_pieces(
     Raises
     ------
     WmrOcpError
-        If every weight is below ``min_weight``.
+        If every weight is below ``min_weight``, a weight is not a finite number, or the
+        interval is not ``t0 < t1`` (finite).
     """
-    a = np.clip(np.asarray(alpha, dtype=float), 0.0, 1.0)
+    a = np.asarray(alpha, dtype=float)
+    if a.ndim != 1 or not np.all(np.isfinite(a)):
+        # (A NaN weight would count as 0 and the others fill its time.)
+        raise WmrOcpError(
+            f"interval [{t0}, {t1}]: the mode weights must be finite numbers, got {alpha!r}"
+        )
+    if not (math.isfinite(t0) and math.isfinite(t1) and t0 < t1):
+        raise WmrOcpError(f"an interval [t0, t1] needs finite t0 < t1, got [{t0}, {t1}]")
+    a = np.clip(a, 0.0, 1.0)
     a = np.where(a >= min_weight, a, 0.0)
     if a.sum() <= 0:
         raise WmrOcpError(f"interval [{t0}, {t1}]: all mode weights are below {min_weight}")

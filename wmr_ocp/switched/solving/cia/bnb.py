@@ -12,6 +12,7 @@ from wmr_ocp.switched.solving.cia.heuristic import heuristic_indices
 from wmr_ocp.switched.solving.cia.model import (
     CIAConstraints,
     CIAResult,
+    check_time_limit,
     check_weights,
     deviation_of_indices,
     make_result,
@@ -73,6 +74,7 @@ def cia_bnb(
     """
     t0 = time.perf_counter()
     alpha, h = check_weights(alpha, h)
+    time_limit = check_time_limit(time_limit)
     N, K = alpha.shape
     R = make_rules(constraints, h, K)
     deadline = t0 + time_limit

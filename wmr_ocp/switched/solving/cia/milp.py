@@ -11,6 +11,7 @@ from wmr_ocp.switched.solving.cia.heuristic import heuristic_indices
 from wmr_ocp.switched.solving.cia.model import (
     CIAConstraints,
     CIAResult,
+    check_time_limit,
     check_weights,
     make_result,
     one_hot,
@@ -72,6 +73,7 @@ def cia_milp(
 
     t0 = time.perf_counter()
     alpha, h = check_weights(alpha, h)
+    time_limit = check_time_limit(time_limit)
     N, K = alpha.shape
     R = make_rules(constraints, h, K)
     inc = heuristic_indices(alpha, h, R, t0 + 0.1 * time_limit) if warm_start else None

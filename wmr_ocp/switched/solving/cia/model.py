@@ -111,9 +111,27 @@ class CIAResult:
 # Input and schedules
 
 
+def _numbers(name: str, x) -> np.ndarray:
+    """``x`` as a float array; a string or other non-numbers is said by name (numpy would
+    read ``"1"`` as 1.0, or fail with its own message)."""
+    if isinstance(x, str | bytes):
+        raise WmrOcpError(f"{name} must be numbers, got the string {x!r}")
+    try:
+        return np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise WmrOcpError(f"{name} must be numbers, got {x!r}") from None
+
+
+def check_time_limit(time_limit) -> float:
+    """A checked time limit [s] of a CIA solve (``math.inf``: none)."""
+    if isinstance(time_limit, bool) or not (isinstance(time_limit, int | float) and time_limit > 0):
+        raise WmrOcpError(f"time_limit must be a number of seconds > 0, got {time_limit!r}")
+    return float(time_limit)
+
+
 def check_weights(alpha, h) -> tuple[np.ndarray, np.ndarray]:
     """Checked ``alpha`` (N, K) and ``h`` (N,)."""
-    alpha = np.asarray(alpha, dtype=float)
+    alpha = _numbers("alpha", alpha)
     if alpha.ndim != 2 or alpha.shape[0] < 1 or alpha.shape[1] < 1:
         raise WmrOcpError(f"alpha must be an (N, K) array of mode weights, got shape {alpha.shape}")
     if not np.all(np.isfinite(alpha)):
@@ -128,7 +146,7 @@ def check_weights(alpha, h) -> tuple[np.ndarray, np.ndarray]:
         i = int(np.argmax(rows))
         raise WmrOcpError(f"each row of alpha must sum to 1; row {i} sums to {alpha[i].sum():.8g}")
     n = alpha.shape[0]
-    h_arr = np.asarray(h, dtype=float)
+    h_arr = _numbers("h", h)
     if h_arr.ndim == 0:
         h_arr = np.full(n, float(h_arr))
     if h_arr.shape != (n,):

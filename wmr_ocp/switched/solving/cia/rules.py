@@ -37,6 +37,8 @@ class Rules:
 
 def make_rules(c: CIAConstraints | None, h: np.ndarray, K: int) -> Rules:
     """Check ``c`` against the problem's size and bring it into array form."""
+    if c is not None and not isinstance(c, CIAConstraints):
+        raise WmrOcpError(f"constraints must be a CIAConstraints or None, got {type(c).__name__}")
     c = c or CIAConstraints()
     N = len(h)
     big = N + 2  # more switches than N intervals can have
@@ -71,7 +73,11 @@ def make_rules(c: CIAConstraints | None, h: np.ndarray, K: int) -> Rules:
             )
     forbid = np.zeros((K, K), dtype=bool)
     for pair in c.forbidden:
-        if len(pair) != 2 or not all(isinstance(x, int | np.integer) for x in pair):
+        if (
+            not isinstance(pair, tuple | list)
+            or len(pair) != 2
+            or not all(isinstance(x, int | np.integer) for x in pair)
+        ):
             raise WmrOcpError(f"CIAConstraints.forbidden: pairs of mode indices, got {pair!r}")
         a, b = (int(x) for x in pair)
         if not (0 <= a < K and 0 <= b < K) or a == b:
@@ -141,7 +147,13 @@ def schedule_violations(w, h, constraints: CIAConstraints | None) -> list[str]:
         The constraints.
     """
     w = np.asarray(w)
+    if constraints is not None and not isinstance(constraints, CIAConstraints):
+        raise WmrOcpError(
+            f"constraints must be a CIAConstraints or None, got {type(constraints).__name__}"
+        )
     c = constraints or CIAConstraints()
+    if w.size == 0:
+        raise WmrOcpError(f"a schedule needs at least one interval, got shape {w.shape}")
     if w.ndim == 2:
         K = w.shape[1]
     elif c.allowed is not None:
@@ -154,7 +166,12 @@ def schedule_violations(w, h, constraints: CIAConstraints | None) -> list[str]:
         K = int(w.max()) + 1
         K = max([K, *(max(p) + 1 for p in c.forbidden), (c.initial_mode or 0) + 1])
     idx = as_indices(w, K)
-    h = np.broadcast_to(np.asarray(h, dtype=float), idx.shape)
+    h_arr = np.asarray(h, dtype=float)
+    if h_arr.shape not in ((), idx.shape) or not np.all(np.isfinite(h_arr) & (h_arr > 0)):
+        raise WmrOcpError(
+            f"h must be one interval length > 0 or one per interval ({idx.size}), got {h!r}"
+        )
+    h = np.broadcast_to(h_arr, idx.shape)
     R = make_rules(c, np.asarray(h, dtype=float), K)
     out = []
     bad = np.flatnonzero(~R.allowed[np.arange(R.N), idx])

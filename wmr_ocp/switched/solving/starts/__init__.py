@@ -42,11 +42,12 @@ from collections.abc import Callable, Sequence
 
 import pyomo.environ as pyo
 
+from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.backends.protocol import Backend
 from wmr_ocp.switched.backends.registry import SolverConfig
 from wmr_ocp.switched.backends.result import SolveResult
-from wmr_ocp.switched.model import set_formulation
-from wmr_ocp.switched.solving.continuation import DEFAULT_PENALTY_WEIGHTS
+from wmr_ocp.switched.model import discretization, set_formulation
+from wmr_ocp.switched.solving.continuation import DEFAULT_PENALTY_WEIGHTS, check_penalty_weights
 from wmr_ocp.switched.solving.starts.grid import run_grid
 from wmr_ocp.switched.solving.starts.parallel import run_parallel
 from wmr_ocp.switched.solving.starts.plan import (
@@ -117,9 +118,17 @@ def solve(
         The chosen result (its ``wall_time_s`` covers every start), the stages of its
         final solve, and every start's record.
     """
+    if not isinstance(solver, SolverConfig | Backend):
+        raise WmrOcpError(
+            "solver must be a SolverConfig (solver_config('ipopt')) or a backend, got "
+            f"{type(solver).__name__}"
+        )
+    discretization(m)  # a model that is not discretized (or not a model) is said here
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise WmrOcpError(f"workers must be an integer >= 1 (processes), got {workers!r}")
     backend = solver.backend() if isinstance(solver, SolverConfig) else solver
     strategy = parse_start(strategy)
-    weights = tuple(penalty_weights)
+    weights = check_penalty_weights(formulation, penalty_weights)
     t0 = time.perf_counter()
     if strategy.kind == "grid":
         res, stages, records = run_grid(
