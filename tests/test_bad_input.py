@@ -2114,3 +2114,318 @@ def test_study_of_a_broken_problem_file_is_the_users(tmp_path, capsys):
         "raised ValueError: boom",
         f"(at {tmp_path / 'p.py'}:{where['FIELD']})",
     )
+
+
+# --------------------------------------------------------------------------------------
+# Sweep 3: the Python front door (wmr_ocp.switched) misused, and what the new command-line
+# surfaces (run --realization cia, solve --rounding/--switch-times) must not lose.
+
+LOTKA = str(ROOT / "examples" / "lotka_volterra_fishing.py")
+
+
+@pytest.fixture(scope="module")
+def lotka():
+    from wmr_ocp.switched import load_problem
+
+    return load_problem(LOTKA)
+
+
+def _plant(ocp, **kw):
+    from wmr_ocp.switched import VectorFieldPlant
+
+    return VectorFieldPlant(ocp, **kw)
+
+
+def _loop(pf, **kw):
+    from wmr_ocp.switched import ClosedLoop, make_policy, solver_config
+
+    policy = kw.pop("policy", None) or make_policy("converged", solver_config("ipopt"))
+    kw.setdefault("start", "linear")
+    return ClosedLoop(pf.build(4), _plant(pf.declaration()), policy, **kw)
+
+
+def _solve(pf, solver="cfg", model="m", **kw):
+    from wmr_ocp.switched import solve, solver_config
+
+    m = {"m": lambda: pf.build(4), "none": lambda: None, "ocp": pf.declaration}[model]()
+    cfg = solver_config("ipopt") if solver == "cfg" else solver
+    return solve(m, cfg, kw.pop("start", "linear"), **kw)
+
+
+def _cia(*args, **kw):
+    from wmr_ocp.switched import cia
+
+    return cia(*args, **kw)
+
+
+def _cia_c(**c):
+    from wmr_ocp.switched import CIAConstraints
+
+    return CIAConstraints(**c)
+
+
+def _violations(*args):
+    from wmr_ocp.switched.solving.cia import schedule_violations
+
+    return schedule_violations(*args)
+
+
+def _sur(*args):
+    from wmr_ocp.switched import sum_up_rounding
+
+    return sum_up_rounding(*args)
+
+
+def _pieces(*args):
+    from wmr_ocp.switched import duty_cycle_pieces
+
+    return duty_cycle_pieces(*args)
+
+
+def _policy(*args, **kw):
+    from wmr_ocp.switched import make_policy
+
+    return make_policy(*args, **kw)
+
+
+def _run_loop(pf, solver, **kw):
+    from wmr_ocp.switched import run_closed_loop
+
+    return run_closed_loop(pf.build(4), solver, _plant(pf.declaration()), steps=1, **kw)
+
+
+def _cfg():
+    from wmr_ocp.switched import solver_config
+
+    return solver_config("ipopt")
+
+
+A6 = [[0.3, 0.7], [0.5, 0.5], [1.0, 0.0], [0.3, 0.7], [0.5, 0.5], [1.0, 0.0]]
+NAN = float("nan")
+
+# (id, call(pf) -> raises, fragments of the message). Each was a traceback (AttributeError,
+# TypeError, ValueError from numpy or scipy) or silently accepted nonsense before sweep 3.
+API_CASES = [
+    ("plant-ocp-none", lambda pf: _plant(None), ("SwitchedOCP", "NoneType")),
+    ("plant-ocp-path", lambda pf: _plant(LOTKA), ("SwitchedOCP", "str")),
+    ("plant-z0-nan", lambda pf: _plant(pf.declaration(), z0=[NAN, 1.0]), ("z0", "finite")),
+    ("plant-z0-text", lambda pf: _plant(pf.declaration(), z0="ab"), ("z0", "numbers")),
+    ("plant-rtol-negative", lambda pf: _plant(pf.declaration(), rtol=-1.0), ("rtol", "> 0")),
+    ("plant-rtol-nan", lambda pf: _plant(pf.declaration(), rtol=NAN), ("rtol", "finite")),
+    ("plant-atol-bool", lambda pf: _plant(pf.declaration(), atol=True), ("atol",)),
+    (
+        "plant-pieces-not-a-list",
+        lambda pf: _plant(pf.declaration()).apply(5),
+        ("in a list of pieces", "got int"),
+    ),
+    (
+        "plant-piece-bool-times",
+        lambda pf: _plant(pf.declaration()).apply([("idle", False, True, {})]),
+        ("numbers t0", "t1"),
+    ),
+    (
+        "plant-unknown-control",
+        lambda pf: _plant(pf.declaration()).apply([("idle", 0.0, 1.0, {"u": 1.0})]),
+        ("mode idle has no control 'u'", "none"),
+    ),
+    ("policy-solver-name", lambda pf: _policy("budget", "ipopt"), ("SolverConfig", "str")),
+    ("policy-solver-none", lambda pf: _policy("converged", None), ("SolverConfig", "NoneType")),
+    (
+        "policy-step-options-dict",
+        lambda pf: _policy("converged", _cfg(), step_options={"max_iter": 3}),
+        ("step_options", "function", "dict"),
+    ),
+    (
+        "loop-policy-name",
+        lambda pf: _loop(pf, policy="converged"),
+        ("StepPolicy", "make_policy", "str"),
+    ),
+    ("loop-window-bool", lambda pf: _loop(pf, window=True), ("window", ">= 1")),
+    ("loop-deadline-bool", lambda pf: _loop(pf, deadline=True), ("deadline", "> 0")),
+    (
+        "loop-penalty-no-weights",
+        lambda pf: _loop(pf, formulation="penalty", penalty_weights=[]),
+        ("penalty_weights", "non-empty"),
+    ),
+    ("run-loop-solver-name", lambda pf: _run_loop(pf, "ipopt"), ("SolverConfig", "str")),
+    ("run-loop-solver-none", lambda pf: _run_loop(pf, None), ("SolverConfig", "NoneType")),
+    (
+        "run-loop-unknown-option",
+        lambda pf: _run_loop(pf, _cfg(), windw=3),
+        ("unknown option 'windw'", "window"),
+    ),
+    ("solve-model-none", lambda pf: _solve(pf, model="none"), ("not discretized",)),
+    ("solve-declaration", lambda pf: _solve(pf, model="ocp"), ("not discretized",)),
+    ("solve-solver-name", lambda pf: _solve(pf, solver="ipopt"), ("SolverConfig", "str")),
+    (
+        "solve-workers-zero",
+        lambda pf: _solve(pf, start="multistart:2", workers=0),
+        ("workers", ">= 1", "0"),
+    ),
+    ("solve-workers-text", lambda pf: _solve(pf, workers="2"), ("workers", "'2'")),
+    (
+        "solve-penalty-no-weights",
+        lambda pf: _solve(pf, formulation="penalty", penalty_weights=()),
+        ("penalty_weights", "non-empty"),
+    ),
+    ("cia-alpha-text", lambda pf: _cia("ab", 1.0), ("alpha must be numbers",)),
+    ("cia-h-text", lambda pf: _cia(A6, "1"), ("h must be numbers", "string")),
+    (
+        "cia-constraints-dict",
+        lambda pf: _cia(A6, 1.0, {"max_switches": 1}),
+        ("CIAConstraints", "dict"),
+    ),
+    ("cia-time-limit-zero", lambda pf: _cia(A6, 1.0, time_limit=0), ("time_limit", "> 0")),
+    ("cia-time-limit-nan", lambda pf: _cia(A6, 1.0, time_limit=NAN), ("time_limit", "nan")),
+    (
+        "cia-milp-time-limit-negative",
+        lambda pf: _cia(A6, 1.0, method="milp", time_limit=-1.0),
+        ("time_limit", "> 0"),
+    ),
+    (
+        "cia-forbidden-not-a-pair",
+        lambda pf: _cia(A6, 1.0, _cia_c(forbidden=[0])),
+        ("forbidden", "pairs of mode indices"),
+    ),
+    ("violations-empty", lambda pf: _violations([], 1.0, None), ("at least one interval",)),
+    (
+        "violations-h-nan",
+        lambda pf: _violations([0, 1, 0], NAN, _cia_c(min_dwell=1.0)),
+        ("h must be", "> 0"),
+    ),
+    ("sur-nan", lambda pf: _sur([[NAN, 1.0], [0.5, 0.5]]), ("not finite",)),
+    ("sur-one-row", lambda pf: _sur([0.5, 0.5]), ("(N, K)", "(2,)")),
+    ("sur-text", lambda pf: _sur("ab"), ("must be numbers",)),
+    ("sur-h-negative", lambda pf: _sur(A6, -1.0), ("h must be", "> 0")),
+    ("sur-h-wrong-size", lambda pf: _sur(A6, [1.0, 2.0]), ("one per row of alpha (6)",)),
+    ("duty-cycle-nan", lambda pf: _pieces([NAN, 1.0], 0.0, 1.0), ("finite numbers",)),
+    ("duty-cycle-reversed", lambda pf: _pieces([0.5, 0.5], 1.0, 0.0), ("t0 < t1",)),
+]
+
+
+@pytest.mark.parametrize(("call", "words"), [pytest.param(c, w, id=i) for i, c, w in API_CASES])
+def test_front_door_misuse_is_a_clear_error(call, words, lotka):
+    from wmr_ocp.errors import WmrOcpError
+
+    with pytest.raises(WmrOcpError) as info:
+        call(lotka)
+    for w in words:
+        assert w in str(info.value), (w, str(info.value))
+
+
+def test_run_steps_above_N_run_them_all_for_a_scenario(tree, monkeypatch, capsys):
+    """``--steps`` stops after that many steps: above N it runs all N, for a scenario as for
+    a problem file (it was an error naming ``steps``, not the flag, after the model was
+    built)."""
+    import wmr_ocp.hilare.mpc
+
+    seen = {}
+
+    def record(sc, cfg, **kw):
+        seen["steps"] = kw["steps"]
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(wmr_ocp.hilare.mpc, "run_mpc", record)
+    code = run_main(["run", CASE1, "--N", "2", "--steps", "3", "--quiet", "--no-plot"])
+    assert code == 130 and seen == {"steps": 2}
+
+
+def test_interrupted_rounding_keeps_the_relaxed_solve(tmp_path, monkeypatch, capsys):
+    """A Ctrl-C during the rounding or the switching times (``--rounding cia
+    --switch-times``, which may take long) keeps the relaxed solve's ``summary.json`` and
+    says so (it said "nothing was written" beside solution.csv, and lost the summary)."""
+    import json
+
+    from wmr_ocp.switched.files import commands
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(commands, "switched_schedule", interrupted)
+    out = tmp_path / "out"
+    argv = ["solve", LOTKA, "--N", "4", "--start", "linear", "--no-plot", "--out", str(out)]
+    code = run_main([*argv, "--rounding", "cia", "--max-switches", "1", "--switch-times"])
+    _, err = capsys.readouterr()
+    assert code == 130 and "Traceback" not in err
+    assert err == (
+        f"wmr-ocp: interrupted; kept {out}/solution.csv and {out}/summary.json (the relaxed "
+        "solve)\n"
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["success"] and "rounding" not in summary
+
+
+def test_a_failed_resolve_says_its_status():
+    from wmr_ocp.hilare.cli_problem import _num
+
+    assert _num(None, "internalSolverError") == "failed (internalSolverError)"
+    assert _num(None) == "failed" and _num(1.5, "x") == "1.5"
+
+
+def test_median_step_is_of_the_steps_after_the_first():
+    """The real-time figures are the steps after the first (a cold first plan): the median
+    with it could exceed the p95 without it (``median 0.315 s, p95 0.302 s``)."""
+    from wmr_ocp.switched import ClosedLoopRun
+
+    rows = [
+        {"solve_time_s": t, "fallback": False, "solve": "step", "late": False}
+        for t in (5.0, 0.1, 0.2, 0.3)
+    ]
+    s = ClosedLoopRun(plant=None, steps=rows).summary()
+    assert s["median_step_s"] == pytest.approx(0.2)
+    assert s["median_step_s"] <= s["p95_step_s"] <= s["max_step_after_first_s"]
+    one = ClosedLoopRun(plant=None, steps=rows[:1]).summary()
+    assert one["median_step_s"] == 5.0
+
+
+def test_ctrl_c_during_the_imports_is_an_interrupt(monkeypatch, capsys):
+    """The command's imports take seconds: a Ctrl-C in them ends in the interrupt's one
+    line and 130, not a KeyboardInterrupt traceback."""
+    import importlib.abc
+
+    import wmr_ocp.cli
+
+    class Interrupted(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name == "wmr_ocp.hilare.cli":
+                raise KeyboardInterrupt
+            return None
+
+    monkeypatch.delitem(sys.modules, "wmr_ocp.hilare.cli")
+    monkeypatch.setattr(sys, "meta_path", [Interrupted(), *sys.meta_path])
+    assert wmr_ocp.cli.main(["solve", CASE1]) == 130
+    assert capsys.readouterr().err == "wmr-ocp: interrupted; nothing was written\n"
+
+
+def test_a_missing_step_time_is_not_printed_as_zero():
+    """A one-step run has no steps after the first: its line says so, not ``0.000 s``."""
+    from wmr_ocp.hilare.cli_args import seconds_text
+
+    assert seconds_text(None) == "none" and seconds_text(0.0125) == "0.013 s"
+
+
+def test_pyomo_error_lines_of_an_interrupt_are_dropped():
+    """An interrupt inside Pyomo's ``value()`` made it log ``ERROR: evaluating object as
+    numeric value: ...`` beside the interrupt's own line; other errors stay."""
+    import logging
+
+    from wmr_ocp import interrupts
+
+    seen = []
+
+    class Keep(logging.Handler):
+        def emit(self, record):
+            seen.append(record.getMessage())
+
+    log = logging.getLogger("pyomo.common.numeric_types")
+    handler = Keep()
+    log.addHandler(handler)
+    try:
+        with interrupts.handled():
+            interrupts._pending.append(2)  # as the handler records a SIGINT
+            log.error("evaluating object as numeric value: defect[x0,4.8]")
+            interrupts._pending.clear()
+            log.error("a real error")
+    finally:
+        log.removeHandler(handler)
+    assert seen == ["a real error"]

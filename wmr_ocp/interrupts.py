@@ -24,6 +24,7 @@ Use::
 from __future__ import annotations
 
 import contextlib
+import logging
 import signal
 import threading
 
@@ -69,6 +70,17 @@ def restore(previous: dict) -> None:
         signal.signal(s, h)
 
 
+PYOMO_LOGGERS = ("pyomo.common.numeric_types", "pyomo.core")
+"""Pyomo's loggers that report an exception inside ``value()`` before re-raising it: an
+interrupt there would print ``ERROR: evaluating object as numeric value: ...`` beside the
+command's own line."""
+
+
+def _while_interrupted(record: logging.LogRecord) -> bool:
+    """A logging filter: drop the records logged while an interrupt unwinds."""
+    return not _pending
+
+
 @contextlib.contextmanager
 def handled(process_ends: bool = False):
     """:func:`install` for the duration of a block (the CLI's commands).
@@ -84,9 +96,14 @@ def handled(process_ends: bool = False):
         resets Python handlers to the default as it finalizes, but keeps ``SIG_IGN``.
     """
     previous = install()
+    quiet = [logging.getLogger(name) for name in PYOMO_LOGGERS]
+    for logger in quiet:
+        logger.addFilter(_while_interrupted)
     try:
         yield
     finally:
+        for logger in quiet:
+            logger.removeFilter(_while_interrupted)
         if process_ends and _pending and threading.current_thread() is threading.main_thread():
             for s in previous:
                 signal.signal(s, signal.SIG_IGN)

@@ -26,6 +26,7 @@ from wmr_ocp.hilare.cli_args import (
     rounding_flags,
     run_flags,
     run_solver,
+    seconds_text,
     solver_for,
     start_flags,
     start_printer,
@@ -277,9 +278,9 @@ def _run_into(args, sc, cfg, start, out) -> int:
     print(
         f"{sc.name}: final error {summary['final_error']:.4f}, position error "
         f"{summary['position_error']:.4f}, {summary['failed_steps']} failed steps, wall "
-        f"{run.wall_time_s:.1f} s (median step {summary['median_step_s']:.3f} s, p95 "
-        f"{summary['p95_step_s'] or 0:.3f} s, max after the first "
-        f"{summary['max_step_after_first_s'] or 0:.3f} s, {summary['late_steps']} late)"
+        f"{run.wall_time_s:.1f} s (median step {seconds_text(summary['median_step_s'])}, p95 "
+        f"{seconds_text(summary['p95_step_s'])}, max after the first "
+        f"{seconds_text(summary['max_step_after_first_s'])}, {summary['late_steps']} late)"
         + (
             f", {summary['rescued_steps']} rescued and {summary['replanned_steps']} replanned steps"
             if args.mode != "converged"

@@ -108,6 +108,12 @@ def run_flags(args: argparse.Namespace) -> None:
             )
 
 
+def seconds_text(x: float | None) -> str:
+    """``"0.012 s"``, or ``"none"`` for a figure a run does not have (the steps after the
+    first of a one-step run): a 0.000 would read as a measured time."""
+    return "none" if x is None else f"{x:.3f} s"
+
+
 def switch_text(summary: dict) -> str:
     """``", 3 switches applied (at most 4)"`` for a run with the realization ``cia``."""
     if summary.get("realization") != "cia":

@@ -13,6 +13,7 @@ from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.cli_args import (
     out_dir_flag,
     run_solver,
+    seconds_text,
     solver_for,
     start_printer,
     status_text,
@@ -121,8 +122,8 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
     err = "" if s["final_error"] is None else f"final error {s['final_error']:.4g}, "
     print(
         f"{pf.name} ({s['mode']} steps): {err}{s['failed_steps']} failed steps, wall "
-        f"{s['wall_time_s']:.1f} s (median step {s['median_step_s']:.3f} s, max after the "
-        f"first {s['max_step_after_first_s'] or 0:.3f} s, {s['late_steps']} late), "
+        f"{s['wall_time_s']:.1f} s (median step {seconds_text(s['median_step_s'])}, max after "
+        f"the first {seconds_text(s['max_step_after_first_s'])}, {s['late_steps']} late), "
         f"{s['rescued_steps']} rescued and {s['replanned_steps']} replanned steps"
         f"{switch_text(s)}; wrote {out}/"
     )

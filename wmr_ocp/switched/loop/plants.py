@@ -161,7 +161,7 @@ class VectorFieldPlant:
         """
         if not isinstance(pieces, list | tuple):
             raise WmrOcpError(
-                f"pieces must be a list of (mode, t0, t1, {{control: value}}), got "
+                "a piece must be (mode, t0, t1, {control: value}), in a list of pieces; got "
                 f"{type(pieces).__name__}"
             )
         for piece in pieces:
