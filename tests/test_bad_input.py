@@ -2170,6 +2170,12 @@ def _violations(*args):
     return schedule_violations(*args)
 
 
+def _running(*args):
+    from wmr_ocp.switched.solving.cia import RunningCIA
+
+    return RunningCIA(*args)
+
+
 def _sur(*args):
     from wmr_ocp.switched import sum_up_rounding
 
@@ -2287,6 +2293,14 @@ API_CASES = [
         lambda pf: _cia(A6, 1.0, _cia_c(forbidden=[0])),
         ("forbidden", "pairs of mode indices"),
     ),
+    ("cia-unknown-option", lambda pf: _cia(A6, 1.0, foo=1), ("unknown option 'foo'", "node_limit")),
+    (
+        "cia-milp-option-of-bnb",
+        lambda pf: _cia(A6, 1.0, method="milp", incumbent=None),
+        ("'incumbent'", "mip_rel_gap"),
+    ),
+    ("running-cia-no-modes", lambda pf: _running([1.0, 1.0], 0), ("n_modes", ">= 1")),
+    ("running-cia-h-nan", lambda pf: _running([1.0, NAN], 2), ("h must be",)),
     ("violations-empty", lambda pf: _violations([], 1.0, None), ("at least one interval",)),
     (
         "violations-h-nan",

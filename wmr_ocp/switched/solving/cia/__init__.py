@@ -51,6 +51,8 @@ Conventions
 
 from __future__ import annotations
 
+import inspect
+
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.solving.cia.bnb import cia_bnb
 from wmr_ocp.switched.solving.cia.heuristic import heuristic_schedule
@@ -79,11 +81,16 @@ def cia(
 ) -> CIAResult:
     """Combinatorial integral approximation with ``method`` ``"bnb"`` (:func:`cia_bnb`)
     or ``"milp"`` (:func:`cia_milp`); ``options`` go to the solver."""
-    if method == "bnb":
-        return cia_bnb(alpha, h, constraints, time_limit=time_limit, **options)
-    if method == "milp":
-        return cia_milp(alpha, h, constraints, time_limit=time_limit, **options)
-    raise WmrOcpError(f"unknown CIA method {method!r}; allowed: 'bnb', 'milp'")
+    solvers = {"bnb": cia_bnb, "milp": cia_milp}
+    if method not in solvers:
+        raise WmrOcpError(f"unknown CIA method {method!r}; allowed: 'bnb', 'milp'")
+    # An option of the other method (or a typo) is said by name, not as a TypeError.
+    known = [p for p in inspect.signature(solvers[method]).parameters][4:]
+    if unknown := sorted(set(options) - set(known)):
+        raise WmrOcpError(
+            f"cia(method={method!r}): unknown option {unknown[0]!r}; allowed: {', '.join(known)}"
+        )
+    return solvers[method](alpha, h, constraints, time_limit=time_limit, **options)
 
 
 __all__ = [

@@ -84,6 +84,10 @@ class RunningCIA:
         ):
             raise WmrOcpError(f"max_switches must be an integer >= 0 or None, got {max_switches!r}")
         self.h = np.asarray(h, dtype=float)
+        if self.h.ndim != 1 or not np.all(np.isfinite(self.h) & (self.h > 0)):
+            raise WmrOcpError(f"h must be interval lengths > 0, one per interval, got {h!r}")
+        if isinstance(n_modes, bool) or not isinstance(n_modes, int | np.integer) or n_modes < 1:
+            raise WmrOcpError(f"n_modes must be an integer >= 1, got {n_modes!r}")
         self.n_modes = int(n_modes)
         self.max_switches = max_switches
         self.time_limit = float(time_limit)
