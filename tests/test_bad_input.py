@@ -2443,3 +2443,14 @@ def test_pyomo_error_lines_of_an_interrupt_are_dropped():
     finally:
         log.removeHandler(handler)
     assert seen == ["a real error"]
+
+
+def test_switching_times_on_another_scheme_say_their_rule(tmp_path, capsys):
+    """The switching-time problem is discretized by the midpoint rule whatever --scheme:
+    beside a backward-Euler schedule its value looked like a worsening (0.32 -> 3.77)."""
+    out = tmp_path / "out"
+    argv = ["solve", LOTKA, "--N", "4", "--start", "linear", "--no-plot", "--out", str(out)]
+    code = run_main([*argv, "--scheme", "backward_euler", "--switch-times"])
+    said = capsys.readouterr().out.strip().splitlines()[-1]
+    assert code == 0 and "switching times optimized: " in said
+    assert "(midpoint rule, not backward_euler)" in said

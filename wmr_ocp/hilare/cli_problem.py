@@ -71,6 +71,11 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
         )
         if r["sto_objective"] is not None or r["sto_status"] is not None:
             said += f"; switching times optimized: {_num(r['sto_objective'], r['sto_status'])}"
+            if s["scheme"] != "midpoint":
+                # The switching-time problem always discretizes by the midpoint rule: its
+                # value is not comparable with the schedule's on another scheme (it may
+                # even look worse).
+                said += f" (midpoint rule, not {s['scheme']})"
     print(f"{said}; wrote {out}/")
     return 0 if s["success"] else 1
 
