@@ -7,6 +7,7 @@ Everything the tutorial uses comes from here::
         solver_config, solve,                                           # solve
         Solution,                                                       # read the result
         VectorFieldPlant, run_closed_loop,                              # closed loop
+        Regimes, FilippovPlant,                        # autonomous regimes, their plant
     )
 
 The package is grouped by role, and imports run one way (``tests/test_layers.py``):
@@ -30,6 +31,7 @@ from wmr_ocp.switched.loop import (
     POLICIES,
     ClosedLoop,
     ClosedLoopRun,
+    FilippovPlant,
     Plant,
     StepPolicy,
     VectorFieldPlant,
@@ -41,6 +43,7 @@ from wmr_ocp.switched.model import (
     SCHEMES,
     Discretization,
     Mode,
+    Regimes,
     SwitchedOCP,
     build_model,
     discretization,
@@ -51,6 +54,7 @@ from wmr_ocp.switched.model import (
     set_mode_domain,
 )
 from wmr_ocp.switched.results import Solution, plot_solution
+from wmr_ocp.switched.results.regimes import regime_switches, regimes_summary
 from wmr_ocp.switched.solving import (
     DEFAULT_PENALTY_WEIGHTS,
     DEFAULT_START,
@@ -81,9 +85,11 @@ __all__ = [
     "ClosedLoop",
     "ClosedLoopRun",
     "Discretization",
+    "FilippovPlant",
     "Mode",
     "Plant",
     "ProblemFile",
+    "Regimes",
     "STOResult",
     "Solution",
     "SolveResult",
@@ -106,6 +112,8 @@ __all__ = [
     "optimize_switching_times",
     "parse_start",
     "plot_solution",
+    "regime_switches",
+    "regimes_summary",
     "round_and_resolve",
     "run_closed_loop",
     "set_formulation",
