@@ -1,5 +1,6 @@
 """The ``wmr-ocp`` command (its code is the robot's: :mod:`wmr_ocp.hilare.cli`)."""
 
+import logging
 import os
 import resource
 import sys
@@ -32,7 +33,15 @@ def _address_space_problem() -> str | None:
 
 def main(argv: list[str] | None = None) -> int:
     """The console script: :func:`wmr_ocp.hilare.cli.main` in a process that ends with
-    it (after an interrupt, further signals are ignored while it ends)."""
+    it (after an interrupt, further signals are ignored while it ends).
+
+    Called without ``argv`` (the process is the command) after ``solve``, ``run`` or
+    ``simulate``, the process ends at once: the interpreter's finalization would free
+    every Pyomo and CasADi object of the model one by one (0.3-0.6 s measured on case 1
+    at N = 80), and these commands leave nothing open (their files are written
+    atomically and closed; no pool or cluster outlives them), unless a profiler or a
+    tracer (coverage) watches the process.
+    """
     problem = _address_space_problem()
     if problem is not None:
         print(f"wmr-ocp: error: {problem}", file=sys.stderr)
@@ -44,7 +53,19 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("wmr-ocp: interrupted; nothing was written", file=sys.stderr)
         return 130
-    return run_command(argv, process_ends=True)
+    code = run_command(argv, process_ends=True)
+    # Not under a profiler or a coverage tracer: they write their data at the end.
+    watched = sys.getprofile() is not None or sys.gettrace() is not None
+    if argv is None and not watched and len(sys.argv) > 1 and sys.argv[1] in FAST_EXIT:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        logging.shutdown()
+        os._exit(code)
+    return code
+
+
+FAST_EXIT = ("solve", "run", "simulate")
+"""The commands after which the console script's process ends without finalization."""
 
 
 def build_parser():

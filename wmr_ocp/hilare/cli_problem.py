@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import functools
 import os
+import sys
 from pathlib import Path
 
 from wmr_ocp.errors import WmrOcpError
@@ -21,6 +22,7 @@ from wmr_ocp.hilare.cli_args import (
 )
 from wmr_ocp.outdir import output_folder
 from wmr_ocp.switched.files.problemfile import load_problem
+from wmr_ocp.switched.solving.switching import check_switch_times
 
 
 def _num(x, status=None) -> str:
@@ -39,6 +41,8 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
             f"{args.scenario}: --regimes and --eps are for a declaration with regimes "
             "(SwitchedOCP.regimes); this one has none"
         )
+    if args.switch_times:  # before any output: it would fail after the relaxed solve
+        check_switch_times(pf.declaration())
     cfg = solver_for(args)
     out = out_dir_flag(args.out, f"out/{Path(args.scenario).stem}-solve")
     workers = args.workers or (min(2, os.cpu_count() or 1) if strategy.starts > 1 else 1)
@@ -55,7 +59,7 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
             workers=workers,
             integer=args.integer,
             plot=not args.no_plot,
-            on_start=start_printer(args.N or pf.N),
+            on_start=None if args.quiet else start_printer(args.N or pf.N),
             rounding=args.rounding,
             max_switches=args.max_switches,
             min_dwell=args.min_dwell,
@@ -84,6 +88,8 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
                 said += f" (midpoint rule, not {s['scheme']})"
     if "regimes" in s:
         said += "; " + _regimes_text(s["regimes"])
+        if "warning" in s["regimes"]:
+            print(f"wmr-ocp: warning: {s['regimes']['warning']}", file=sys.stderr, flush=True)
     print(f"{said}; wrote {out}/")
     return 0 if s["success"] else 1
 
@@ -135,6 +141,7 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
             policy=args.mode,
             delay=args.delay,
             deadline=args.deadline,
+            plan_cache="refresh" if args.fresh_plan else "use",
             max_switches=args.max_switches,
             plot=not args.no_plot,
             on_step=progress,

@@ -1,8 +1,9 @@
 """Step policies: how each step of a closed loop is solved, with the backends they own.
 
 The first plan is a cold solve with a start strategy (:func:`~wmr_ocp.switched.solving.solve`)
-by the policy's ``backend``; the steps after it, warm-started from the previous primal-dual
-solution, follow the policy (:data:`POLICIES`, the command line's ``--mode``):
+by the policy's ``planner`` (a cold sibling of a warm IPOPT backend, else ``backend``);
+the steps after it, warm-started from the previous primal-dual solution, follow the policy
+(:data:`POLICIES`, the command line's ``--mode``):
 
 * ``converged``: every step to convergence (with IPOPT, by a second backend that starts
   its barrier small, :data:`WARM_STEP_OPTIONS`; a step it fails is rescued by the first);
@@ -30,7 +31,7 @@ from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.backends.protocol import Backend
 from wmr_ocp.switched.backends.registry import REGISTRY, SolverConfig, solver_config
 from wmr_ocp.switched.backends.result import SolveResult
-from wmr_ocp.switched.model.points import restore, snapshot
+from wmr_ocp.switched.model.points import load_by_name, restore, snapshot
 from wmr_ocp.switched.solving.starts import StartOutcome, StartStrategy, solve
 
 POLICIES = ("converged", "budget", "rti")
@@ -93,6 +94,8 @@ class StepPolicy:
     step_options
         ``j -> options``: other options for the solves of step ``j`` (one-off backends;
         for example a smaller iteration limit at some steps). The tests force failures so.
+    planner
+        The backend of the first plan's cold starts; None: ``backend``.
     """
 
     def __init__(
@@ -103,6 +106,7 @@ class StepPolicy:
         *,
         real_time: bool = False,
         step_options: Callable[[int], dict] | None = None,
+        planner: Backend | None = None,
     ) -> None:
         if name not in POLICIES:
             raise WmrOcpError(f"the policy must be one of {', '.join(POLICIES)}, got {name!r}")
@@ -113,15 +117,21 @@ class StepPolicy:
             )
         self.name = name
         self.backend = backend
+        self.planner = backend if planner is None else planner
         self.step_backend = step_backend
         self.real_time = real_time
         self.step_options = step_options
         self._holder: Backend | None = None  # whose multipliers are the latest
+        self._stored = None  # a stored plan's multipliers, until a backend takes them
 
     @property
     def translations(self) -> int:
-        """Translations the first backend made (1 per structure: no rebuild per step)."""
-        return self.backend.translations
+        """Translations the first plan's backend made (1 per structure: no rebuild per
+        step); the step backend's after a stored first plan (then the first plan's
+        backend never translates)."""
+        if self.planner.translations or self.step_backend is None:
+            return self.planner.translations
+        return self.step_backend.translations
 
     def _options(self, j: int) -> dict:
         return (self.step_options(j) or {}) if self.step_options is not None else {}
@@ -136,7 +146,9 @@ class StepPolicy:
             return
         holder = self._holder or self.backend
         be.prepare(m)
-        be.set_multipliers(m, holder.multipliers(m))
+        lam = self._stored if self._holder is None and self._stored is not None else None
+        be.set_multipliers(m, lam if lam is not None else holder.multipliers(m))
+        self._stored = None
         self._holder = be
 
     def first(
@@ -149,10 +161,28 @@ class StepPolicy:
     ) -> StartOutcome:
         """A cold plan with the start strategy (the first step, and any step before which
         no plan has succeeded yet)."""
-        be = self._for_step(self.backend, j)
+        be = self._for_step(self.planner, j)
         outcome = solve(m, be, strategy, formulation=formulation, penalty_weights=penalty_weights)
         self._holder = be
         return outcome
+
+    @property
+    def latest(self) -> Backend:
+        """The backend that holds the latest multipliers."""
+        return self._holder or self.backend
+
+    def first_config(self, j: int) -> SolverConfig:
+        """The configuration :meth:`first` solves step ``j`` with (a plan's key)."""
+        return self._for_step(self.planner, j).config
+
+    def use_plan(self, m, values: dict, multipliers) -> None:
+        """Take a stored first plan instead of :meth:`first`: its point into ``m``, its
+        multipliers for the backend that solves next (the steps after it warm-start from
+        them; that backend translates then, so that the first, which may never solve
+        again, does not)."""
+        load_by_name(m, values)
+        self._holder = None
+        self._stored = multipliers
 
     def step(self, m, j: int, event: bool) -> StepSolve:
         """Solve step ``j`` (after a plan exists); ``event``: the model changed since the
@@ -220,17 +250,23 @@ def make_policy(
     check_policy(name, solver)
     plugin = REGISTRY[solver.name].plugin
     backend = solver.backend()
+    # The first plan's starts are cold: a warm IPOPT backend would compile a cold and a
+    # warm solver object per structure, and its penalty stages ended at a point whose
+    # restart took 203 iterations instead of 68 (case 1: 7.1-9.5 s against 5.0-5.5 s).
+    cold = plugin == "ipopt" and solver.warm_start
+    kw = {"step_options": step_options}
+    kw["planner"] = replace(solver, warm_start=False).backend() if cold else None
     if name == "rti":
         rti = solver_config("sqp", RTI_OPTIONS, warm_start=True, local_files=False)
         step = replace(rti, capped_step=True).backend()
-        return StepPolicy(name, backend, step, real_time=True, step_options=step_options)
+        return StepPolicy(name, backend, step, real_time=True, **kw)
     if name == "budget":
         step = _step_config(solver, BUDGET_OPTIONS, capped=True).backend()
-        return StepPolicy(name, backend, step, real_time=True, step_options=step_options)
+        return StepPolicy(name, backend, step, real_time=True, **kw)
     if plugin == "ipopt" and solver.warm_start:
         step = _step_config(solver, {}).backend()
-        return StepPolicy(name, backend, step, step_options=step_options)
-    return StepPolicy(name, backend, step_options=step_options)
+        return StepPolicy(name, backend, step, **kw)
+    return StepPolicy(name, backend, **kw)
 
 
 def check_policy(name: str, solver: SolverConfig) -> None:
