@@ -46,8 +46,13 @@ def main(argv: list[str] | None = None) -> int:
     if problem is not None:
         print(f"wmr-ocp: error: {problem}", file=sys.stderr)
         return 1
-    from wmr_ocp.hilare.cli import main as run_command
-
+    try:
+        # The imports take seconds (Pyomo, CasADi, pandas); a Ctrl-C in them is an
+        # interrupt like any other, not a traceback.
+        from wmr_ocp.hilare.cli import main as run_command
+    except KeyboardInterrupt:
+        print("wmr-ocp: interrupted; nothing was written", file=sys.stderr)
+        return 130
     code = run_command(argv, process_ends=True)
     # Not under a profiler or a coverage tracer: they write their data at the end.
     watched = sys.getprofile() is not None or sys.gettrace() is not None

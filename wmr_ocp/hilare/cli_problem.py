@@ -5,6 +5,7 @@ file (:mod:`wmr_ocp.switched.files.problemfile`; the work is in
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 from pathlib import Path
@@ -13,6 +14,7 @@ from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.cli_args import (
     out_dir_flag,
     run_solver,
+    seconds_text,
     solver_for,
     start_printer,
     status_text,
@@ -23,8 +25,11 @@ from wmr_ocp.switched.files.problemfile import load_problem
 from wmr_ocp.switched.solving.switching import check_switch_times
 
 
-def _num(x) -> str:
-    return "failed" if x is None else f"{x:.6g}"
+def _num(x, status=None) -> str:
+    # A failed solve is said with the solver's own status.
+    if x is not None:
+        return f"{x:.6g}"
+    return "failed" if status is None else f"failed ({status})"
 
 
 def solve_problem_file(args: argparse.Namespace, strategy) -> int:
@@ -59,6 +64,7 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
             max_switches=args.max_switches,
             min_dwell=args.min_dwell,
             switch_times=args.switch_times,
+            on_saved=functools.partial(setattr, args, "kept"),
             regimes=args.regime_changes,
         )
     pub = s["published"]["integer" if args.integer else "relaxed"]
@@ -70,11 +76,16 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
         limit = "" if r["max_switches"] is None else f" (at most {r['max_switches']})"
         said += (
             f"; {'sum-up rounded' if r['method'] == 'sur' else 'CIA'}{limit}: "
-            f"{_num(r['resolved_objective'])}, {r['switches']} switches, deviation "
-            f"{r['deviation']:.3g}"
+            f"{_num(r['resolved_objective'], r['resolved_status'])}, {r['switches']} "
+            f"switches, deviation {r['deviation']:.3g}"
         )
         if r["sto_objective"] is not None or r["sto_status"] is not None:
-            said += f"; switching times optimized: {_num(r['sto_objective'])}"
+            said += f"; switching times optimized: {_num(r['sto_objective'], r['sto_status'])}"
+            if s["scheme"] != "midpoint":
+                # The switching-time problem always discretizes by the midpoint rule: its
+                # value is not comparable with the schedule's on another scheme (it may
+                # even look worse).
+                said += f" (midpoint rule, not {s['scheme']})"
     if "regimes" in s:
         said += "; " + _regimes_text(s["regimes"])
         if "warning" in s["regimes"]:
@@ -141,8 +152,8 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
     err = "" if s["final_error"] is None else f"final error {s['final_error']:.4g}, "
     print(
         f"{pf.name} ({s['mode']} steps): {err}{s['failed_steps']} failed steps, wall "
-        f"{s['wall_time_s']:.1f} s (median step {s['median_step_s']:.3f} s, max after the "
-        f"first {s['max_step_after_first_s'] or 0:.3f} s, {s['late_steps']} late), "
+        f"{s['wall_time_s']:.1f} s (median step {seconds_text(s['median_step_s'])}, max after "
+        f"the first {seconds_text(s['max_step_after_first_s'])}, {s['late_steps']} late), "
         f"{s['rescued_steps']} rescued and {s['replanned_steps']} replanned steps"
         f"{switch_text(s)}"
         + (

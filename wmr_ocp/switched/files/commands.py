@@ -113,6 +113,7 @@ def solve_problem(
     max_switches: int | None = None,
     min_dwell: float | None = None,
     switch_times: bool = False,
+    on_saved: Callable[[str], None] | None = None,
     regimes: dict | None = None,
 ) -> dict:
     """Solve a problem file and write ``summary.json``, ``solution.csv`` and ``plan.png``.
@@ -122,6 +123,8 @@ def solve_problem(
     its switching times optimized (:func:`~wmr_ocp.switched.solving.schedules.switched_schedule`;
     ``summary.json``'s ``rounding``). ``regimes`` changes fields of the declaration's
     :class:`~wmr_ocp.switched.model.regimes.Regimes` (``formulation``, ``eps``).
+    ``summary.json`` is first written without the rounding, so that an interrupt (or a
+    failure) of it loses nothing of the solve; ``on_saved`` is then told what is on disk.
 
     Returns
     -------
@@ -164,6 +167,11 @@ def solve_problem(
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "solution.csv", sol.to_dataframe())
     if not integer and res.success:
+        # The relaxed solve is safe on disk before the rounding, which may take long
+        # (CIA, the switching times) and may be interrupted.
+        write_text(out / "summary.json", dumps_json(summary) + "\n")
+        if on_saved is not None:
+            on_saved(f"kept {out}/solution.csv and {out}/summary.json (the relaxed solve)")
         # A switched schedule from the relaxed solution: rounded, then costed (the rest
         # solved again: a simulation when the problem has no continuous controls).
         # (``switches`` stays the relaxed solution's, as in every other summary.)

@@ -99,6 +99,14 @@ class VectorFieldPlant:
         atol: float = 1e-10,
         sample_dt: float | None = None,
     ) -> None:
+        if not isinstance(ocp, SwitchedOCP):
+            raise WmrOcpError(
+                f"VectorFieldPlant needs a SwitchedOCP (the declaration), got {type(ocp).__name__}"
+            )
+        for name, tol in (("rtol", rtol), ("atol", atol)):
+            # scipy would warn and clip a tolerance <= 0, and a NaN one integrates for ever.
+            if isinstance(tol, bool) or not (isinstance(tol, int | float) and 0 < tol < math.inf):
+                raise WmrOcpError(f"{name} must be a finite number > 0, got {tol!r}")
         T = float(ocp.T)
         if sample_dt is None:
             sample_dt = T / SAMPLES_PER_HORIZON
@@ -116,9 +124,17 @@ class VectorFieldPlant:
         self.modes = tuple(k.name for k in ocp.modes)
         self.rtol, self.atol, self.sample_dt = rtol, atol, sample_dt
         self.t = 0.0
-        self.z = np.array(ocp.z0 if z0 is None else z0, dtype=float)
+        try:
+            self.z = np.array(ocp.z0 if z0 is None else z0, dtype=float)
+        except (TypeError, ValueError):
+            raise WmrOcpError(
+                f"z0 needs {len(self.states)} numbers (the states {', '.join(self.states)}), "
+                f"got {z0!r}"
+            ) from None
         if self.z.shape != (len(self.states),):
             raise WmrOcpError(f"z0 needs {len(self.states)} entries, got {self.z.shape}")
+        if not np.all(np.isfinite(self.z)):
+            raise WmrOcpError(f"z0 must be finite numbers, got {self.z.tolist()}")
         self._t = [0.0]
         self._z = [self.z.copy()]
         self._mode: list[str | None] = [None]
@@ -144,9 +160,10 @@ class VectorFieldPlant:
         """
         from scipy.integrate import solve_ivp  # here: importing the loop skips scipy
 
+        check_pieces(pieces)
         for piece in pieces:
             mode, t0, t1, controls = check_piece(piece, self.modes, self.t, self.sample_dt)
-            u = np.array([controls.get(c, 0.0) for c in self._controls[mode]], dtype=float)
+            u = check_controls(mode, t0, t1, controls, self._controls[mode])
             n = max(1, int(np.ceil((t1 - t0) / self.sample_dt)))
             grid = np.linspace(t0, t1, n + 1)
             f = self._f[mode]
@@ -184,6 +201,41 @@ that needs more is one whose state overflows slowly, or a horizon far longer tha
 dynamics' time scale (T = 1e9 of an oscillator of period 1)."""
 
 
+def check_pieces(pieces) -> None:
+    """Raise a WmrOcpError unless ``pieces`` is a list (or tuple) of pieces."""
+    if not isinstance(pieces, list | tuple):
+        raise WmrOcpError(
+            "a piece must be (mode, t0, t1, {control: value}), in a list of pieces; got "
+            f"{type(pieces).__name__}"
+        )
+
+
+def check_controls(mode: str, t0: float, t1: float, controls: dict, names) -> np.ndarray:
+    """A piece's controls as an array in the order of ``names`` (the mode's controls;
+    those not given are 0).
+
+    Raises
+    ------
+    WmrOcpError
+        For a control the mode does not have (a typo would silently run at 0) or a value
+        that is not a finite number.
+    """
+    if unknown := sorted(set(controls) - set(names), key=str):
+        raise WmrOcpError(
+            f"mode {mode} has no control {unknown[0]!r}; its controls: {', '.join(names) or 'none'}"
+        )
+    try:
+        u = np.array([controls.get(c, 0.0) for c in names], dtype=float)
+    except (TypeError, ValueError):
+        u = np.array([math.nan])
+    if not np.all(np.isfinite(u)):
+        raise WmrOcpError(
+            f"piece [{t0}, {t1}] of mode {mode}: the controls must be finite numbers, got "
+            f"{controls!r}"
+        )
+    return u
+
+
 def check_piece(piece, modes, t: float, sample_dt: float) -> tuple:
     """A piece ``(mode, t0, t1, {control: value})`` of a plant's schedule, checked.
 
@@ -212,7 +264,10 @@ def check_piece(piece, modes, t: float, sample_dt: float) -> tuple:
     if not (isinstance(piece, tuple | list) and len(piece) == 4):
         raise WmrOcpError(f"a piece must be (mode, t0, t1, {{control: value}}), got {piece!r}")
     mode, t0, t1, controls = piece
-    if not isinstance(controls, dict) or not all(isinstance(x, int | float) for x in (t0, t1)):
+    if not isinstance(controls, dict) or not all(
+        isinstance(x, int | float | np.floating | np.integer) and not isinstance(x, bool)
+        for x in (t0, t1)
+    ):
         raise WmrOcpError(
             f"a piece must be (mode, t0, t1, {{control: value}}) with numbers t0 "
             f"and t1, got {piece!r}"

@@ -158,6 +158,11 @@ class StepPolicy:
         planner: Backend | None = None,
     ) -> None:
         _parse(name)
+        if step_options is not None and not callable(step_options):
+            raise WmrOcpError(
+                f"step_options must be a function j -> options or None, got "
+                f"{type(step_options).__name__}"
+            )
         self.name = name
         self.backend = backend
         self.planner = backend if planner is None else planner
@@ -402,6 +407,11 @@ def check_policy(name: str, solver: SolverConfig) -> None:
         For an unknown policy, or ``budget`` with another solver than ``ipopt`` or
         ``sqp``.
     """
+    if not isinstance(solver, SolverConfig):
+        raise WmrOcpError(
+            "the solver must be a SolverConfig (solver_config('ipopt')), got "
+            f"{type(solver).__name__}"
+        )
     base = _parse(name)[0]
     # Uno's cap is max_iterations, Fatrop counts one more, the .nl solvers cannot take
     # multipliers: the budget mode is for the solvers whose cap and status are IPOPT's,
