@@ -10,7 +10,7 @@
 * :mod:`~wmr_ocp.hilare.plots` and :mod:`~wmr_ocp.hilare.cli`: figures and the command.
 """
 
-import importlib
+from wmr_ocp.lazy import lazy_exports
 
 _NAMES = {
     "MODES": "config",
@@ -36,7 +36,6 @@ that the command line starts without the solvers it may not need)."""
 __all__ = sorted(_NAMES)
 
 
-def __getattr__(name: str):
-    if name in _NAMES:
-        return getattr(importlib.import_module(f"wmr_ocp.hilare.{_NAMES[name]}"), name)
-    raise AttributeError(f"module 'wmr_ocp.hilare' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_exports(
+    __name__, {name: f"wmr_ocp.hilare.{module}" for name, module in _NAMES.items()}, __all__
+)

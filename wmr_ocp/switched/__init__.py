@@ -21,8 +21,9 @@ their commands). Nothing in it imports a particular system.
 # Lazy (PEP 562): a submodule import (``wmr_ocp.switched.model``, say) runs this file
 # first, and the command line must not pay for the solvers, the plants and the
 # figures before it needs them. ``from wmr_ocp.switched import X`` works as before.
-import importlib
 from typing import TYPE_CHECKING
+
+from wmr_ocp.lazy import lazy_exports
 
 _WHERE = {
     "MINLP_SOLVERS": "wmr_ocp.switched.backends",
@@ -185,13 +186,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    if name in _WHERE:
-        value = getattr(importlib.import_module(_WHERE[name]), name)
-        globals()[name] = value  # once
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE, __all__)

@@ -2,8 +2,9 @@
 
 # Lazy (PEP 562), as the front door wmr_ocp.switched: the controller needs the schedules
 # only, and the simulator's scipy.integrate and the results' pandas cost a solve 0.5 s.
-import importlib
 from typing import TYPE_CHECKING
+
+from wmr_ocp.lazy import lazy_exports
 
 _WHERE = {
     **dict.fromkeys(
@@ -55,13 +56,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    if name in _WHERE:
-        value = getattr(importlib.import_module(_WHERE[name]), name)
-        globals()[name] = value  # once
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE, __all__)

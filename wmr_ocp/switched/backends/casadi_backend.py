@@ -241,6 +241,21 @@ class CasadiBackend:
         lbg[pinned], ubg[pinned] = -np.inf, np.inf
         return bad, g_val
 
+    def _fixed_rows_violated(self, bad: list[str], t_start: float, times: dict) -> SolveResult:
+        """The result of a solve that cannot start: rows no variable can move are
+        violated (the measured state outside a bound, say), so no solver could meet them."""
+        return SolveResult(
+            solver=self.name,
+            status="Fixed_Constraint_Violated",
+            normalized="infeasible",
+            wall_time_s=time.perf_counter() - t_start,
+            iterations=0,
+            message=f"{len(bad)} constraints without a free variable are violated: "
+            + "; ".join(bad[:5])
+            + (" ..." if len(bad) > 5 else ""),
+            **times,
+        )
+
     def _solver_for(self, entry: Structure, args: dict):
         """The solver object, warm-started with the kept multipliers; without any yet, a
         cold solver object on the same translation (IPOPT's warm-start settings would
@@ -297,17 +312,7 @@ class CasadiBackend:
         times = {"translate_s": translate_s, "compile_s": compile_s}
         bad, g_val = self._rows_without_a_free_variable(entry, args)
         if bad:
-            return SolveResult(
-                solver=self.name,
-                status="Fixed_Constraint_Violated",
-                normalized="infeasible",
-                wall_time_s=time.perf_counter() - t_start,
-                iterations=0,
-                message=f"{len(bad)} constraints without a free variable are violated: "
-                + "; ".join(bad[:5])
-                + (" ..." if len(bad) > 5 else ""),
-                **times,
-            )
+            return self._fixed_rows_violated(bad, t_start, times)
         if tr.x.numel() == 0 or np.all(args["lbx"] == args["ubx"]):
             return self._evaluated(tr, entry, args, t_start, **times)
         solver = self._solver_for(entry, args)

@@ -230,17 +230,7 @@ class StructuredSqpBackend(CasadiBackend):
         bad, g0 = self._rows_without_a_free_variable(entry, args)
         if bad:
             self._pending.pop(model, None)
-            return SolveResult(
-                solver=self.name,
-                status="Fixed_Constraint_Violated",
-                normalized="infeasible",
-                wall_time_s=time.perf_counter() - t_start,
-                iterations=0,
-                message=f"{len(bad)} constraints without a free variable are violated: "
-                + "; ".join(bad[:5])
-                + (" ..." if len(bad) > 5 else ""),
-                **times,
-            )
+            return self._fixed_rows_violated(bad, t_start, times)
         fixed = self._fixed(tr, args["lbx"], args["ubx"])
         if tr.x.numel() == 0 or fixed.all():
             self._pending.pop(model, None)

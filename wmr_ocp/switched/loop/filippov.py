@@ -34,7 +34,7 @@ import numpy as np
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.limits import samples_problem
-from wmr_ocp.switched.loop.plants import SAMPLES_PER_HORIZON, PieceGuard, check_piece
+from wmr_ocp.switched.loop.plants import SAMPLES_PER_HORIZON, PieceGuard, PiecewisePlant
 from wmr_ocp.switched.loop.regimetranslate import translate_regimes
 from wmr_ocp.switched.model.declaration import SwitchedOCP
 from wmr_ocp.switched.model.regimes import regime_of
@@ -84,7 +84,7 @@ class _Sliding:
         return f"{self.minus}|{self.plus}"
 
 
-class FilippovPlant:
+class FilippovPlant(PiecewisePlant):
     """Integrates a declaration's regimes exactly under a schedule of modes and controls.
 
     Parameters
@@ -187,25 +187,14 @@ class FilippovPlant:
         """The signs of the current regime's region (from the values, 0 taken as +1)."""
         return np.where(self._c(z) < 0, -1.0, 1.0)
 
-    # -- the plant interface --------------------------------------------------------------
-    def state(self) -> np.ndarray:
-        """The current state, in the declaration's order."""
-        return self.z.copy()
+    # -- the plant interface (state and apply: PiecewisePlant's) ------------------------
+    def _control_names(self, mode: str) -> tuple[str, ...]:
+        return tuple(self.fns.controls[mode])
 
-    def apply(self, pieces) -> None:
-        """Run ``(mode, t0, t1, {control: value})`` pieces one after the other.
-
-        Raises
-        ------
-        WmrOcpError
-            For a piece :func:`~wmr_ocp.switched.loop.plants.check_piece` refuses; for
-            more than :data:`MAX_EVENTS` events (integration segments) in a piece, or a
-            failed integration.
-        """
-        for piece in pieces:
-            mode, _, t1, controls = check_piece(piece, self.modes, self.t, self.sample_dt)
-            u = np.array([controls.get(c, 0.0) for c in self.fns.controls[mode]], dtype=float)
-            self._run(mode, t1, u)
+    def _piece(self, mode: str, t0: float, t1: float, u: np.ndarray) -> None:
+        # More than MAX_EVENTS events (integration segments) in a piece, or a failed
+        # integration, is a WmrOcpError of _run.
+        self._run(mode, t1, u)
 
     def _run(self, mode: str, t1: float, u: np.ndarray) -> None:
         # One budget of evaluations for the piece's segments, a clear line where the

@@ -65,7 +65,41 @@ SAMPLES_PER_HORIZON = 2000
 """Samples of the default spacing over the declaration's horizon (``T / 2000``)."""
 
 
-class VectorFieldPlant:
+class PiecewisePlant:
+    """What the plants of a declaration share: the state, and pieces run one after the
+    other once :func:`check_pieces`, :func:`check_piece` and :func:`check_controls` took
+    them. A subclass has ``z``, ``t``, ``modes`` and ``sample_dt``, and runs one checked
+    piece in ``_piece(mode, t0, t1, u)`` (``u``: the mode's controls in the order of
+    ``_control_names(mode)``)."""
+
+    def state(self) -> np.ndarray:
+        """The current state, in the declaration's order."""
+        return self.z.copy()
+
+    def apply(self, pieces) -> None:
+        """Run ``(mode, t0, t1, {control: value})`` pieces one after the other.
+
+        Raises
+        ------
+        WmrOcpError
+            For a piece that is not ``(mode, t0, t1, controls)`` with a known mode,
+            numbers ``t0 < t1`` starting where the plant is, and a dict of the mode's
+            controls; for an integration that fails (the plant says why).
+        """
+        check_pieces(pieces)
+        for piece in pieces:
+            mode, t0, t1, controls = check_piece(piece, self.modes, self.t, self.sample_dt)
+            u = check_controls(mode, t0, t1, controls, self._control_names(mode))
+            self._piece(mode, t0, t1, u)
+
+    def _control_names(self, mode: str) -> tuple[str, ...]:
+        raise NotImplementedError
+
+    def _piece(self, mode: str, t0: float, t1: float, u: np.ndarray) -> None:
+        raise NotImplementedError
+
+
+class VectorFieldPlant(PiecewisePlant):
     """Integrates a declaration's vector field under a schedule of modes and controls.
 
     Parameters
@@ -145,45 +179,32 @@ class VectorFieldPlant:
             self._p[self._t_at] = t
         return self._p
 
-    def state(self) -> np.ndarray:
-        """The current state, in the declaration's order."""
-        return self.z.copy()
+    def _control_names(self, mode: str) -> tuple[str, ...]:
+        return self._controls[mode]
 
-    def apply(self, pieces) -> None:
-        """Run ``(mode, t0, t1, {control: value})`` pieces one after the other.
-
-        Raises
-        ------
-        WmrOcpError
-            For a piece that is not ``(mode, t0, t1, controls)`` with a known mode,
-            numbers ``t0 < t1`` starting where the plant is, and a dict of controls.
-        """
+    def _piece(self, mode: str, t0: float, t1: float, u: np.ndarray) -> None:
         from scipy.integrate import solve_ivp  # here: importing the loop skips scipy
 
-        check_pieces(pieces)
-        for piece in pieces:
-            mode, t0, t1, controls = check_piece(piece, self.modes, self.t, self.sample_dt)
-            u = check_controls(mode, t0, t1, controls, self._controls[mode])
-            n = max(1, int(np.ceil((t1 - t0) / self.sample_dt)))
-            grid = np.linspace(t0, t1, n + 1)
-            f = self._f[mode]
-            # An overflow ends in a clear line (PieceGuard), not in numpy's warnings.
-            rhs = PieceGuard(lambda t, y, f=f, u=u: f(y, u, self._params(t)), mode, t0, t1)
-            with np.errstate(over="ignore", invalid="ignore"):
-                sol = solve_ivp(
-                    rhs,
-                    (t0, t1),
-                    self.z,
-                    t_eval=grid,
-                    rtol=self.rtol,
-                    atol=self.atol,
-                )
-            if not sol.success:
-                raise rhs.failure(sol.message)
-            self._t += sol.t[1:].tolist()
-            self._z += [y for y in sol.y.T[1:]]
-            self._mode += [mode] * (len(sol.t) - 1)
-            self.t, self.z = float(t1), sol.y[:, -1].copy()
+        n = max(1, int(np.ceil((t1 - t0) / self.sample_dt)))
+        grid = np.linspace(t0, t1, n + 1)
+        f = self._f[mode]
+        # An overflow ends in a clear line (PieceGuard), not in numpy's warnings.
+        rhs = PieceGuard(lambda t, y, f=f, u=u: f(y, u, self._params(t)), mode, t0, t1)
+        with np.errstate(over="ignore", invalid="ignore"):
+            sol = solve_ivp(
+                rhs,
+                (t0, t1),
+                self.z,
+                t_eval=grid,
+                rtol=self.rtol,
+                atol=self.atol,
+            )
+        if not sol.success:
+            raise rhs.failure(sol.message)
+        self._t += sol.t[1:].tolist()
+        self._z += [y for y in sol.y.T[1:]]
+        self._mode += [mode] * (len(sol.t) - 1)
+        self.t, self.z = float(t1), sol.y[:, -1].copy()
 
     def frame(self):
         """The samples so far: ``t``, the states, and the mode of the piece each ends."""
