@@ -255,11 +255,18 @@ class StepPolicy:
         after a step's control went to the plant: in real time it runs while the plant
         runs the interval, before the next measurement, so it is not part of a step's
         ``solve_time_s``; :attr:`prepare_s` keeps its times. After an environment event
-        it first runs :data:`REPLAN_ITERATIONS` SQP iterations on the changed model."""
-        if not self.phased or self._holder is None:
+        it first runs :data:`REPLAN_ITERATIONS` SQP iterations on the changed model.
+
+        Every policy with a step backend also hands it the latest multipliers here (its
+        translation too, on its first use): after a first plan from the plan cache that
+        was the next step's cost (0.66-0.79 s on case 1's first real-time step, late),
+        and it needs no measurement."""
+        if self.step_backend is None or (self._holder is None and self._stored is None):
             return
         be = self.step_backend
         self._hand_over(m, be)
+        if not self.phased:
+            return
         extra, self._replan_left = (REPLAN_ITERATIONS, 0) if self._replan_left else (0, 0)
         self.prepare_s.append(be.prepare_step(m, iterations=extra))
 
