@@ -921,20 +921,18 @@ def test_real_file_size_limit(tmp_path, kib, code, words):
         assert len(_stored_rows(out)) == 2
 
 
-@pytest.mark.slow
-def test_an_address_space_limit_does_not_hang_the_solver(tmp_path):
-    """Under ``ulimit -v 700000`` CasADi's multi-threaded OpenBLAS used to spin for ever
-    inside MUMPS, deaf to SIGTERM; the console script runs it with one thread."""
+def _under_address_limit(tmp_path, kib: int, *argv: str) -> subprocess.CompletedProcess:
+    """The console script under a real RLIMIT_AS of ``kib`` KiB (``ulimit -v``), with
+    the BLAS threads it chooses itself."""
     import resource
 
     def limit():
-        resource.setrlimit(resource.RLIMIT_AS, (700_000 * 1024, 700_000 * 1024))
+        resource.setrlimit(resource.RLIMIT_AS, (kib * 1024, kib * 1024))
 
     env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
     env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1])
-    argv = ["solve", str(EXAMPLES / "lotka_volterra_fishing.py"), "--N", "40"]
-    proc = subprocess.run(
-        [sys.executable, "-m", "wmr_ocp.cli", *argv, "--start", "linear", "--no-plot"],
+    return subprocess.run(
+        [sys.executable, "-m", "wmr_ocp.cli", *argv],
         capture_output=True,
         text=True,
         cwd=tmp_path,
@@ -942,26 +940,20 @@ def test_an_address_space_limit_does_not_hang_the_solver(tmp_path):
         preexec_fn=limit,
         timeout=120,
     )
+
+
+@pytest.mark.slow
+def test_an_address_space_limit_does_not_hang_the_solver(tmp_path):
+    """Under ``ulimit -v 700000`` CasADi's multi-threaded OpenBLAS used to spin for ever
+    inside MUMPS, deaf to SIGTERM; the console script runs it with one thread."""
+    argv = ["solve", str(EXAMPLES / "lotka_volterra_fishing.py"), "--N", "40"]
+    proc = _under_address_limit(tmp_path, 700_000, *argv, "--start", "linear", "--no-plot")
     assert proc.returncode == 0, proc.stderr
 
 
 def test_a_too_small_address_space_is_one_line(tmp_path):
     """Under 576 MiB an import fails or OpenBLAS spins: refused before anything loads."""
-    import resource
-
-    def limit():
-        resource.setrlimit(resource.RLIMIT_AS, (400_000 * 1024, 400_000 * 1024))
-
-    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
-    proc = subprocess.run(
-        [sys.executable, "-m", "wmr_ocp.cli", "solve", str(MODELS / "case1.toml")],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-        env=env,
-        preexec_fn=limit,
-        timeout=60,
-    )
+    proc = _under_address_limit(tmp_path, 400_000, "solve", str(MODELS / "case1.toml"))
     assert proc.returncode == 1, proc.stderr
     assert "ulimit -v" in _one_line(proc.stderr)
 
