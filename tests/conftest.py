@@ -14,12 +14,9 @@ ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 
 
-def one_third(N: int = 20, scheme: str = "midpoint"):
-    """A second switched system with a known optimum, discretized and started from the
-    straight line: dz/dt = u (mode a, |u| <= 1) or -z (mode b), minimise the integral of
-    z^2 from z0 = 1. Driving down at full speed beats the decay: mode a with u = -1, cost
-    1/3 (1/3 - h^2/12 with the midpoint quadrature)."""
-    ocp = SwitchedOCP(
+def one_third_ocp(target: tuple | None = (None,)) -> SwitchedOCP:
+    """The declaration of :func:`one_third` (``target``: its terminal target)."""
+    return SwitchedOCP(
         states=("z",),
         modes=(Mode("a", {"u": (-1.0, 1.0)}), Mode("b")),
         vector_field=lambda m, k, t, z, u: [u["u"]] if k == "a" else [-z["z"]],
@@ -27,9 +24,16 @@ def one_third(N: int = 20, scheme: str = "midpoint"):
         path_cost=lambda m, t, z: z["z"] ** 2,
         z0=(1.0,),
         T=1.0,
-        target=(None,),
+        target=target,
     )
-    m = build_model(ocp)
+
+
+def one_third(N: int = 20, scheme: str = "midpoint"):
+    """A second switched system with a known optimum, discretized and started from the
+    straight line: dz/dt = u (mode a, |u| <= 1) or -z (mode b), minimise the integral of
+    z^2 from z0 = 1. Driving down at full speed beats the decay: mode a with u = -1, cost
+    1/3 (1/3 - h^2/12 with the midpoint quadrature)."""
+    m = build_model(one_third_ocp())
     discretize(m, N, scheme)
     initialize_linear(m, z_end={"z": 1.0})
     return m

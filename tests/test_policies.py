@@ -13,7 +13,6 @@ import pytest
 from wmr_ocp.switched import (
     Backend,
     ClosedLoop,
-    Mode,
     Plant,
     SolveResult,
     StepPolicy,
@@ -24,6 +23,8 @@ from wmr_ocp.switched import (
     solver_config,
 )
 from wmr_ocp.switched.loop import RunLog
+
+from .conftest import one_third_ocp
 
 
 class Clock:
@@ -93,15 +94,7 @@ class FakePlant:
 
 
 def _ocp() -> SwitchedOCP:
-    return SwitchedOCP(
-        states=("z",),
-        modes=(Mode("a", {"u": (-1.0, 1.0)}), Mode("b")),
-        vector_field=lambda m, k, t, z, u: [u["u"]] if k == "a" else [-z["z"]],
-        running_cost=lambda m, k, t, z, u: 0.0,
-        path_cost=lambda m, t, z: z["z"] ** 2,
-        z0=(1.0,),
-        T=1.0,
-    )
+    return one_third_ocp(target=None)  # the 1/3 problem without a terminal target
 
 
 def _model(N: int = 6):

@@ -156,11 +156,18 @@ def save(key: str, tr) -> None:
         "discrete": list(tr.discrete),
         "sense": tr.sense,
     }
+    store_quietly(folder / f"{key}.translation", data)
+
+
+def store_quietly(path: Path, data) -> None:
+    """Pickle ``data`` to ``path`` atomically (a temporary name per process, then a
+    rename: a reader in another process sees the whole entry or none), and quietly
+    nothing when the folder is not writable: a cache only ever saves time."""
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        tmp = folder / f"{key}.{os.getpid()}.tmp"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp")
         tmp.write_bytes(pickle.dumps(data))
-        os.replace(tmp, folder / f"{key}.translation")
+        os.replace(tmp, path)
     except OSError:
         return
 

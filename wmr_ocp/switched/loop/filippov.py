@@ -27,13 +27,11 @@ followed (an error says so).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from wmr_ocp.errors import WmrOcpError
-from wmr_ocp.limits import samples_problem
 from wmr_ocp.switched.loop.plants import SAMPLES_PER_HORIZON, PieceGuard, PiecewisePlant
 from wmr_ocp.switched.loop.regimetranslate import translate_regimes
 from wmr_ocp.switched.model.declaration import SwitchedOCP
@@ -126,34 +124,19 @@ class FilippovPlant(PiecewisePlant):
         atol: float = 1e-12,
         sample_dt: float | None = None,
     ) -> None:
-        T = float(ocp.T)
-        sample_dt = T / SAMPLES_PER_HORIZON if sample_dt is None else sample_dt
-        if not (isinstance(sample_dt, int | float) and 0 < sample_dt < math.inf):
-            raise WmrOcpError(f"sample_dt must be a finite number > 0 [s], got {sample_dt!r}")
-        if problem := samples_problem(T, sample_dt):
-            raise WmrOcpError(f"FilippovPlant over the horizon T: {problem}")
+        self._start(ocp, z0, rtol, atol, sample_dt)
         self.fns = translate_regimes(ocp)
         self.reg = ocp.regimes
-        self.states = tuple(ocp.states)
-        self.modes = tuple(k.name for k in ocp.modes)
-        self.rtol, self.atol, self.sample_dt = rtol, atol, sample_dt
         # The events are found by sign changes between accepted steps: a step longer than
         # this could step over a surface c crosses and crosses back (or over a leave of
         # the sliding) with low-order fields, whose steps grow without bound.
-        self.max_step = min(sample_dt, T / SAMPLES_PER_HORIZON)
-        self.t = 0.0
-        self.z = np.array(ocp.z0 if z0 is None else z0, dtype=float)
-        if self.z.shape != (len(self.states),):
-            raise WmrOcpError(f"z0 needs {len(self.states)} entries, got {self.z.shape}")
+        self.max_step = min(self.sample_dt, float(ocp.T) / SAMPLES_PER_HORIZON)
         self.events: list[RegimeEvent] = []
         c = self._c(self.z)
         self._regime: str | None = regime_of(self.reg, c)
         self._sliding: _Sliding | None = None
         self._pending = self._regime is None  # starts on a surface: decided by the fields
         self._armed: dict[int, float] = {}  # {surface just left: its new side}
-        self._t = [0.0]
-        self._z = [self.z.copy()]
-        self._mode: list[str | None] = [None]
         self._label: list[str] = [self.regime]
 
     # -- the functions ------------------------------------------------------------------

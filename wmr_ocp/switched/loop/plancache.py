@@ -22,14 +22,13 @@ after a solve. Every file is safe to delete.
 from __future__ import annotations
 
 import hashlib
-import os
 import pickle
 from dataclasses import dataclass
 from pathlib import Path
 
 import pyomo.environ as pyo
 
-from wmr_ocp.switched.backends.cache import cache_dir, cache_key
+from wmr_ocp.switched.backends.cache import cache_dir, cache_key, store_quietly
 from wmr_ocp.switched.backends.protocol import Backend
 from wmr_ocp.switched.backends.registry import SolverConfig
 from wmr_ocp.switched.model.points import values_by_name
@@ -104,10 +103,4 @@ def save_plan(key: str | None, m: pyo.Block, outcome: StartOutcome, backend: Bac
     if key is None or folder is None:
         return
     plan = StoredPlan(values_by_name(m), outcome, backend.multipliers(m))
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        tmp = folder / f"{key}.{os.getpid()}.tmp"
-        tmp.write_bytes(pickle.dumps(plan))
-        os.replace(tmp, folder / f"{key}.plan")
-    except OSError:
-        return
+    store_quietly(folder / f"{key}.plan", plan)

@@ -92,6 +92,57 @@ class PiecewisePlant:
             u = check_controls(mode, t0, t1, controls, self._control_names(mode))
             self._piece(mode, t0, t1, u)
 
+    def _start(self, ocp: SwitchedOCP, z0, rtol: float, atol: float, sample_dt) -> None:
+        """Check the settings and start at ``t = 0`` in ``z0`` (the declaration's by
+        default), with the first sample logged.
+
+        Raises
+        ------
+        WmrOcpError
+            For a declaration that is not a SwitchedOCP, a tolerance that is not a finite
+            number > 0, a bad ``sample_dt`` (or a horizon too short to sample), or a
+            ``z0`` that is not the states' finite numbers.
+        """
+        name = type(self).__name__
+        if not isinstance(ocp, SwitchedOCP):
+            raise WmrOcpError(
+                f"{name} needs a SwitchedOCP (the declaration), got {type(ocp).__name__}"
+            )
+        for what, tol in (("rtol", rtol), ("atol", atol)):
+            # scipy would warn and clip a tolerance <= 0, and a NaN one integrates for ever.
+            if isinstance(tol, bool) or not (isinstance(tol, int | float) and 0 < tol < math.inf):
+                raise WmrOcpError(f"{what} must be a finite number > 0, got {tol!r}")
+        T = float(ocp.T)
+        if sample_dt is None:
+            sample_dt = T / SAMPLES_PER_HORIZON
+            if not sample_dt > 0:  # T of a few denormals
+                raise WmrOcpError(
+                    f"a horizon of T = {T:g} is too short to sample (T / "
+                    f"{SAMPLES_PER_HORIZON} is 0 in floating point); rescale time"
+                )
+        elif not (isinstance(sample_dt, int | float) and 0 < sample_dt < math.inf):
+            raise WmrOcpError(f"sample_dt must be a finite number > 0 [s], got {sample_dt!r}")
+        if problem := samples_problem(T, sample_dt):
+            raise WmrOcpError(f"{name} over the horizon T: {problem}")
+        self.states = tuple(ocp.states)
+        self.modes = tuple(k.name for k in ocp.modes)
+        self.rtol, self.atol, self.sample_dt = rtol, atol, sample_dt
+        self.t = 0.0
+        try:
+            self.z = np.array(ocp.z0 if z0 is None else z0, dtype=float)
+        except (TypeError, ValueError):
+            raise WmrOcpError(
+                f"z0 needs {len(self.states)} numbers (the states {', '.join(self.states)}), "
+                f"got {z0!r}"
+            ) from None
+        if self.z.shape != (len(self.states),):
+            raise WmrOcpError(f"z0 needs {len(self.states)} entries, got {self.z.shape}")
+        if not np.all(np.isfinite(self.z)):
+            raise WmrOcpError(f"z0 must be finite numbers, got {self.z.tolist()}")
+        self._t = [0.0]
+        self._z = [self.z.copy()]
+        self._mode: list[str | None] = [None]
+
     def _control_names(self, mode: str) -> tuple[str, ...]:
         raise NotImplementedError
 
@@ -133,45 +184,8 @@ class VectorFieldPlant(PiecewisePlant):
         atol: float = 1e-10,
         sample_dt: float | None = None,
     ) -> None:
-        if not isinstance(ocp, SwitchedOCP):
-            raise WmrOcpError(
-                f"VectorFieldPlant needs a SwitchedOCP (the declaration), got {type(ocp).__name__}"
-            )
-        for name, tol in (("rtol", rtol), ("atol", atol)):
-            # scipy would warn and clip a tolerance <= 0, and a NaN one integrates for ever.
-            if isinstance(tol, bool) or not (isinstance(tol, int | float) and 0 < tol < math.inf):
-                raise WmrOcpError(f"{name} must be a finite number > 0, got {tol!r}")
-        T = float(ocp.T)
-        if sample_dt is None:
-            sample_dt = T / SAMPLES_PER_HORIZON
-            if not sample_dt > 0:  # T of a few denormals
-                raise WmrOcpError(
-                    f"a horizon of T = {T:g} is too short to sample (T / "
-                    f"{SAMPLES_PER_HORIZON} is 0 in floating point); rescale time"
-                )
-        elif not (isinstance(sample_dt, int | float) and 0 < sample_dt < math.inf):
-            raise WmrOcpError(f"sample_dt must be a finite number > 0 [s], got {sample_dt!r}")
-        if problem := samples_problem(T, sample_dt):
-            raise WmrOcpError(f"VectorFieldPlant over the horizon T: {problem}")
+        self._start(ocp, z0, rtol, atol, sample_dt)
         self._f, self._controls, self._p, self._t_at = _translate(ocp)
-        self.states = tuple(ocp.states)
-        self.modes = tuple(k.name for k in ocp.modes)
-        self.rtol, self.atol, self.sample_dt = rtol, atol, sample_dt
-        self.t = 0.0
-        try:
-            self.z = np.array(ocp.z0 if z0 is None else z0, dtype=float)
-        except (TypeError, ValueError):
-            raise WmrOcpError(
-                f"z0 needs {len(self.states)} numbers (the states {', '.join(self.states)}), "
-                f"got {z0!r}"
-            ) from None
-        if self.z.shape != (len(self.states),):
-            raise WmrOcpError(f"z0 needs {len(self.states)} entries, got {self.z.shape}")
-        if not np.all(np.isfinite(self.z)):
-            raise WmrOcpError(f"z0 must be finite numbers, got {self.z.tolist()}")
-        self._t = [0.0]
-        self._z = [self.z.copy()]
-        self._mode: list[str | None] = [None]
 
     def _params(self, t: float) -> np.ndarray:
         """The Params' values, with the time at ``t`` for a field that reads it."""
