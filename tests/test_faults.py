@@ -1529,3 +1529,26 @@ def test_a_success_whose_point_violates_the_constraints_is_a_failure(tmp_path, c
     assert "violates the constraints by" in s["message"]
     said = capsys.readouterr().out.strip().splitlines()[-1]
     assert said.startswith("Solve_Succeeded (infeasible: the solver said Solve_Succeeded")
+
+
+def test_an_interrupt_that_casadi_turns_into_a_system_error_is_an_interrupt():
+    """A signal handler that runs inside CasADi's Python code (DM.__array__ in the
+    plant's field) raises KeyboardInterrupt there, and SWIG hands it back as a
+    SystemError caused by it (seen once in CI): the plant still stops as interrupted."""
+    import numpy as np
+
+    from wmr_ocp.switched.loop.plants import PieceGuard
+
+    def rhs(t, y):
+        interrupts._pending.append(signal.SIGTERM)
+        try:
+            raise KeyboardInterrupt("SIGTERM")
+        except KeyboardInterrupt as ki:
+            raise SystemError("returned a result with an exception set") from ki
+
+    guard = PieceGuard(rhs, "a", 0.0, 1.0)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            guard(0.0, np.zeros(1))
+    finally:
+        interrupts._pending.clear()

@@ -410,6 +410,13 @@ def main(argv: list[str] | None = None, process_ends: bool = False) -> int:
         except KeyboardInterrupt:
             print(f"wmr-ocp: interrupted; {args.kept}", file=sys.stderr)
             return 130
+        except SystemError as exc:
+            # A KeyboardInterrupt raised by the signal handler inside a SWIG call of
+            # CasADi's comes out as a SystemError caused by it: still an interrupt.
+            if not isinstance(exc.__cause__, KeyboardInterrupt):
+                raise
+            print(f"wmr-ocp: interrupted; {args.kept}", file=sys.stderr)
+            return 130
 
 
 if __name__ == "__main__":

@@ -345,7 +345,14 @@ class PieceGuard:
                 "slowly; rescale time"
             )
         self.last = (t, float(np.max(np.abs(y), initial=0.0)))
-        dz = np.asarray(self.rhs(t, y), dtype=float).ravel()
+        try:
+            dz = np.asarray(self.rhs(t, y), dtype=float).ravel()
+        except SystemError:
+            # The signal handler ran inside CasADi's own Python code (DM.__array__), and
+            # its KeyboardInterrupt came out of SWIG as "returned a result with an
+            # exception set": still the interrupt.
+            self.interrupt.check()
+            raise
         if self.nonfinite is None and not (np.isfinite(y).all() and np.isfinite(dz).all()):
             self.nonfinite = t
         self.interrupt.check()
