@@ -213,29 +213,37 @@ def _phased_loop(violations=(), events_at=()):
 def test_a_real_time_step_that_made_the_violation_worse_takes_a_second_iteration():
     """Step 2: the first iteration goes 0.1 -> 0.2, the second 0.2 -> 0.05 (below 0.9
     of where the step started): a real-time step of 2 iterations and both their times.
-    Step 4: the next ones leave 0.095 (not below 0.09): it iterates while another one
-    fits in half the sample (1/12 s: 8 of 0.01 s), then it is rescued, in the time of
-    all of them."""
+    Steps 3 and 4 iterate while another one fits in their budget (a fifth of the 1/6 s
+    sample: 3 of 0.01 s). Step 3's leave 0.095, below where it started (0.1) but not by a
+    tenth: it is taken when the budget is spent, the next steps iterate on. Step 4's
+    leave 0.15, above: it is rescued, in the time of all of them."""
     loop, first, fast = _phased_loop(
-        {2: [(0.1, 0.2), (0.2, 0.05)], 4: [(0.1, 0.2)] + [(0.2, 0.095)] * 20}
+        {
+            2: [(0.1, 0.2), (0.2, 0.05)],
+            3: [(0.1, 0.2)] + [(0.2, 0.095)] * 20,
+            4: [(0.1, 0.2)] + [(0.2, 0.15)] * 20,
+        }
     )
     rows = loop.run_steps().steps
     assert rows[2]["solve"] == "real_time" and rows[2]["iterations"] == 2
     assert rows[2]["solve_time_s"] == pytest.approx(0.02, abs=5e-3)  # and the hand-over
+    assert rows[3]["solve"] == "real_time" and rows[3]["iterations"] == 3
+    assert rows[3]["solve_time_s"] == pytest.approx(0.03, abs=5e-3)
     assert rows[4]["solve"] == "rescued" and first.solved_at == [0, 4]
-    assert rows[4]["solve_time_s"] == pytest.approx(0.08, abs=5e-3)  # the rescue: 0 s
-    assert fast.solved_at == [1, 2, 2, 3] + [4] * 8 + [5]
+    assert rows[4]["solve_time_s"] == pytest.approx(0.03, abs=5e-3)  # the rescue: 0 s
+    assert fast.solved_at == [1, 2, 2] + [3] * 3 + [4] * 3 + [5]
     # Prepared after each step but the last, while the plant runs its interval.
     assert [j for j, _ in fast.prepared] == [0, 1, 2, 3, 4]
 
 
 def test_an_event_is_replanned_in_real_time_by_a_phased_policy(monkeypatch):
     """With a preparation phase the event's step is a real-time iteration on the changed
-    model, and the preparation after it runs REPLAN_ITERATIONS iterations first (here 2;
-    none by default)."""
+    model, and the preparations after it run REPLAN_ITERATIONS iterations first (here 2,
+    in the next REPLAN_STEPS = 1 of them)."""
     from wmr_ocp.switched.loop import policies
 
     monkeypatch.setattr(policies, "REPLAN_ITERATIONS", 2)
+    monkeypatch.setattr(policies, "REPLAN_STEPS", 1)
     REPLAN_ITERATIONS = 2
     loop, first, fast = _phased_loop(events_at={3})
     rows = loop.run_steps().steps
@@ -245,6 +253,46 @@ def test_an_event_is_replanned_in_real_time_by_a_phased_policy(monkeypatch):
     assert first.solved_at == [0] and 3 in fast.solved_at
     assert fast.prepared == [(0, 0), (1, 0), (2, 0), (3, REPLAN_ITERATIONS), (4, 0)]
     assert loop.run.summary()["replanned_steps"] == 1
+
+
+def test_the_preparations_after_an_event_pin_the_interval_sent(monkeypatch):
+    """The preparations that iterate after an event plan from what the plant was sent:
+    the interval whose control went out is pinned to it when they run (and only then)."""
+    from wmr_ocp.switched.loop import policies
+
+    monkeypatch.setattr(policies, "REPLAN_STEPS", 2)
+    loop, _first, fast = _phased_loop(events_at={2})
+    pinned = []
+    plain = fast.prepare_step
+
+    def prepare_step(model, iterations=0):
+        j = loop.j  # the step whose control just went out
+        t = loop.disc.elements[j][2][0]
+        u = model.u["a", "u", t]
+        pinned.append((j, iterations, u.lb == u.ub, u.value))
+        return plain(model, iterations)
+
+    fast.prepare_step = prepare_step
+    rows = loop.run_steps().steps
+    assert [(j, it > 0, pin) for j, it, pin, _ in pinned] == [
+        (0, False, False), (1, False, False), (2, True, True), (3, True, True),
+        (4, False, False),
+    ]  # fmt: skip
+    assert rows[2]["solve"] == "replanned"
+    for j, _, _, value in pinned[2:4]:  # pinned at the control the step sent
+        assert value == pytest.approx(rows[j]["u_a"])
+
+
+def test_a_small_violation_left_by_one_iteration_is_taken():
+    """A step whose one iteration leaves at most SMALL_VIOLATION (0.01 -> 0.03: not down
+    by a tenth) is taken as it is, in the time of that iteration."""
+    from wmr_ocp.switched.loop.policies import SMALL_VIOLATION
+
+    loop, first, fast = _phased_loop({2: [(0.01, 0.03)]})
+    rows = loop.run_steps().steps
+    assert 0.03 <= SMALL_VIOLATION
+    assert rows[2]["solve"] == "real_time" and rows[2]["iterations"] == 1
+    assert fast.solved_at.count(2) == 1 and first.solved_at == [0]
 
 
 def test_a_converged_policy_does_not_replan():

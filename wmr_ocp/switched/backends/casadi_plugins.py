@@ -154,7 +154,14 @@ def constraint_violation(entry, args, sol) -> float:
 
 
 def budgeted_step(
-    entry, args, sol, lbg, ubg, g_before, limit: float = DEFAULT_STEP_VIOLATION
+    entry,
+    args,
+    sol,
+    lbg,
+    ubg,
+    g_before,
+    limit: float = DEFAULT_STEP_VIOLATION,
+    g_after: np.ndarray | None = None,
 ) -> tuple[str, str]:
     """An SQP that used the iterations it was given (a real-time iteration): the step
     is good if it took the constraint violation down (by a tenth at least, or below
@@ -165,13 +172,15 @@ def budgeted_step(
     robot a tracking step leaves 1e-4 to 4e-3 (the new measurement puts about 0.1 into
     the rows first); a step that leaves 0.06-0.44 started from a linearization too far
     from the new solution (the robot entering an unknown patch), and its plan carries
-    those defects into the plant.
+    those defects into the plant. ``g_after``: the rows at ``sol["x"]``, where the caller
+    has them already (else they are evaluated).
     """
 
     def violation(g):
         return float(np.max(np.maximum(lbg - g, 0.0) + np.maximum(g - ubg, 0.0), initial=0.0))
 
-    g_after = np.array(entry.rows(np.array(sol["x"]).ravel(), args["p"])[0]).ravel()
+    if g_after is None:
+        g_after = np.array(entry.rows(np.array(sol["x"]).ravel(), args["p"])[0]).ravel()
     before, after = violation(g_before), violation(g_after)
     if after <= min(max(0.9 * before, 1e-4), limit):
         return "acceptable", (
@@ -184,7 +193,8 @@ def budgeted_step(
             f"({before:.2e} -> {after:.2e}): the linearization is too far from the solution"
         )
     return "error", (
-        f"the SQP step left the constraints violated ({before:.2e} -> {after:.2e}): its QP failed"
+        f"the SQP step did not take the constraint violation down by a tenth ({before:.2e} -> "
+        f"{after:.2e})"
     )
 
 

@@ -311,7 +311,7 @@ class StructuredSqpBackend(CasadiBackend):
         message = ""
         if self.budgeted and status == "Maximum_Iterations_Exceeded" and steps:
             normalized, message = budgeted_step(
-                entry, args, {"x": x}, args["lbg"], args["ubg"], g0, self.step_violation
+                entry, args, {"x": x}, lbg, ubg, g0, self.step_violation, g_after=last.g
             )
         elif normalized == "optimal":  # checked against its point, as every backend's
             viol = constraint_violation(entry, args, {"x": x})

@@ -45,7 +45,12 @@ import pyomo.dae as dae
 import pyomo.environ as pyo
 
 from wmr_ocp.errors import WmrOcpError
-from wmr_ocp.switched.backends.translate import Translation
+from wmr_ocp.switched.backends.translate import (
+    Translation,
+    load_values,
+    variable_bounds,
+    variable_values,
+)
 
 
 @dataclass(frozen=True)
@@ -104,10 +109,36 @@ class StagedTranslation(Translation):
         Sizes per stage and the map back to the plain translation.
     objective_scale : float
         The factor a backend puts on ``f`` in its NLP (1: none).
+    plain_variables : list or None
+        The plain translation's variables: the values, bounds and results are read and
+        written through them (a copy has its original's value and no bounds), a third
+        fewer Pyomo calls than through the stand-ins (the real-time step's feedback reads
+        them all).
     """
 
     layout: StageLayout | None = None
     objective_scale: float = 1.0
+    plain_variables: list | None = None
+
+    def variable_values(self) -> np.ndarray:
+        if self.layout is None or self.plain_variables is None:
+            return super().variable_values()
+        return variable_values(self.plain_variables)[self.layout.x_from]
+
+    def variable_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.layout is None or self.plain_variables is None:
+            return super().variable_bounds()
+        lb, ub = variable_bounds(self.plain_variables)
+        lb, ub = lb[self.layout.x_from], ub[self.layout.x_from]
+        lb[self.layout.is_copy], ub[self.layout.is_copy] = -np.inf, np.inf
+        return lb, ub
+
+    def load(self, x: np.ndarray) -> None:
+        if self.layout is None or self.plain_variables is None:
+            return super().load(x)
+        own = ~self.layout.is_copy
+        mine = [self.plain_variables[i] for i in self.layout.x_from[own]]
+        load_values(mine, np.asarray(x, dtype=float).ravel()[own])
 
 
 class _Copy:
@@ -117,6 +148,7 @@ class _Copy:
     def __init__(self, var) -> None:
         self.var = var
         self.lb = self.ub = None
+        self.bounds = (None, None)
         self.name = f"copy of {var.name}"
 
     @property
@@ -374,7 +406,7 @@ def stage_translation(
         is_copy=np.asarray(is_copy, dtype=bool),
         g_from=np.asarray(g_from, dtype=int),
     )
-    same = {f.name: getattr(tr, f.name) for f in fields(Translation)}
+    same = {f.name: getattr(tr, f.name) for f in fields(Translation) if f.init}
     return StagedTranslation(
         **same
         | dict(
@@ -387,4 +419,5 @@ def stage_translation(
             seconds=tr.seconds + _time.perf_counter() - t0,
         ),
         layout=layout,
+        plain_variables=list(tr.variables),
     )

@@ -25,28 +25,48 @@ the degrees of freedom and fail with ``Not_Enough_Degrees_Of_Freedom``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 import pyomo.environ as pyo
 from pyomo.common.gc_manager import PauseGC
+from pyomo.common.numeric_types import native_numeric_types
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.switched.backends.exprdag import ExprGraph
+from wmr_ocp.switched.model.points import stored_data
 
 
 def structure_signature(model: pyo.Block) -> tuple:
     """What a translation depends on besides numbers: active components, fixed and
-    discrete variables. Cheap enough to compute before every solve."""
-    cons = tuple(id(c) for c in model.component_data_objects(pyo.Constraint, active=True))
-    objs = tuple(id(o) for o in model.component_data_objects(pyo.Objective, active=True))
+    discrete variables. Cheap enough to compute before every solve (about 0.5 ms for the
+    robot at N = 80: it is on the real-time step's critical path)."""
+    cons = tuple(
+        id(c)
+        for comp in model.component_objects(pyo.Constraint, active=True, descend_into=True)
+        for c in stored_data(comp)
+        if c.active
+    )
+    objs = tuple(
+        id(o)
+        for comp in model.component_objects(pyo.Objective, active=True, descend_into=True)
+        for o in stored_data(comp)
+        if o.active
+    )
     fixed, discrete = [], []
-    for v in model.component_data_objects(pyo.Var, descend_into=True):
-        if v.fixed:
-            fixed.append(id(v))
-        elif not v.is_continuous():
-            discrete.append(id(v))
+    continuous: dict[int, bool] = {}  # per domain (a handful of them)
+    for comp in model.component_objects(pyo.Var, descend_into=True):
+        for v in stored_data(comp):
+            if v.fixed:
+                fixed.append(id(v))
+                continue
+            domain = v.domain
+            cont = continuous.get(id(domain))
+            if cont is None:
+                cont = continuous[id(domain)] = v.is_continuous()
+            if not cont:
+                discrete.append(id(v))
     return cons, objs, tuple(fixed), tuple(discrete)
 
 
@@ -93,45 +113,109 @@ class Translation:
     seconds: float = 0.0
     g_fixed: ca.SX | None = None
     fixed_constraints: list | None = None
+    # Per list of constraints: the bounds that are numbers, and those that hold Params.
+    _bounds_read: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     # -- numbers read at every solve ---------------------------------------------------
     def parameter_values(self) -> np.ndarray:
         return np.array([pyo.value(q) for q in self.parameters], dtype=float)
 
     def variable_values(self) -> np.ndarray:
-        out = np.zeros(len(self.variables))
-        for i, v in enumerate(self.variables):
-            val = v.value
-            if val is None:
-                lb, ub = v.lb, v.ub
-                val = 0.0 if lb is None or lb <= 0 <= (ub if ub is not None else 1) else lb
-                if ub is not None and val > ub:
-                    val = ub
-            out[i] = val
-        return out
+        return variable_values(self.variables)
 
     def variable_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        lb = np.array([-np.inf if v.lb is None else v.lb for v in self.variables], dtype=float)
-        ub = np.array([np.inf if v.ub is None else v.ub for v in self.variables], dtype=float)
-        return lb, ub
+        return variable_bounds(self.variables)
 
     def constraint_bounds(self, constraints: list | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper bounds of the rows of ``g`` (or of ``constraints``) as numbers."""
+        """Lower and upper bounds of the rows of ``g`` (or of ``constraints``) as numbers.
+
+        Bounds that are numbers are read once per list of constraints and kept while each
+        constraint keeps its expression (``set_value`` gives it a new one); those that
+        hold Params are evaluated at every call. Reading every bound through Pyomo cost
+        a real-time step about 1 ms of its feedback.
+        """
         cons = self.constraints if constraints is None else constraints
-        lb = np.empty(len(cons))
-        ub = np.empty(len(cons))
-        for i, c in enumerate(cons):
-            lo, up = c.lower, c.upper
-            lb[i] = -np.inf if lo is None else pyo.value(lo)
-            ub[i] = np.inf if up is None else pyo.value(up)
+        kept = self._bounds_read.get(id(cons))
+        if kept is None or kept[0] is not cons or not _same_expressions(cons, kept[1]):
+            kept = self._bounds_read[id(cons)] = (cons, *_read_bounds(cons))
+        _, _, lb, ub, moving = kept
+        lb, ub = lb.copy(), ub.copy()
+        for i, lo, up in moving:
+            if lo is not None:
+                lb[i] = pyo.value(lo)
+            if up is not None:
+                ub[i] = pyo.value(up)
         return lb, ub
 
     def load(self, x: np.ndarray) -> None:
         """Write a primal solution back into the Pyomo variables."""
-        for v, val in zip(self.variables, np.asarray(x).ravel().tolist(), strict=True):
-            if not v.is_continuous():
-                val = round(val)
-            v.set_value(val, skip_validation=True)
+        load_values(self.variables, x)
+
+
+def variable_values(variables: list) -> np.ndarray:
+    """The values of ``variables`` (an unset one: 0 or its nearest bound)."""
+    out = np.zeros(len(variables))
+    for i, v in enumerate(variables):
+        val = v.value
+        if val is None:
+            lb, ub = v.lb, v.ub
+            val = 0.0 if lb is None or lb <= 0 <= (ub if ub is not None else 1) else lb
+            if ub is not None and val > ub:
+                val = ub
+        out[i] = val
+    return out
+
+
+def variable_bounds(variables: list) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds of ``variables`` as numbers (none: an infinite one)."""
+    bounds = [v.bounds for v in variables]  # (one domain lookup per variable)
+    lb = np.array([-np.inf if b[0] is None else b[0] for b in bounds], dtype=float)
+    ub = np.array([np.inf if b[1] is None else b[1] for b in bounds], dtype=float)
+    return lb, ub
+
+
+def load_values(variables: list, x: np.ndarray) -> None:
+    """Write ``x`` into ``variables`` (rounded for the discrete ones)."""
+    for v, val in zip(variables, np.asarray(x).ravel().tolist(), strict=True):
+        if not v.is_continuous():
+            val = round(val)
+        v.set_value(val, skip_validation=True)
+
+
+def _expression(c):
+    """A row's expression (None for a stand-in row of a stage-ordered translation)."""
+    return getattr(c, "expr", None)
+
+
+def _same_expressions(cons: list, exprs: list) -> bool:
+    return len(cons) == len(exprs) and all(
+        _expression(c) is e for c, e in zip(cons, exprs, strict=True)
+    )
+
+
+def _constant(bound) -> bool:
+    """Whether a bound is None or a number that no Param or Var moves."""
+    if bound is None or bound.__class__ in native_numeric_types:
+        return True
+    return not bound.is_potentially_variable() and bound.is_constant()
+
+
+def _read_bounds(cons: list) -> tuple[list, np.ndarray, np.ndarray, list]:
+    """The expressions of ``cons``, their bounds that are numbers, and the rows whose
+    bounds hold Params, as ``(row, lower, upper)`` (a None: that bound is a number)."""
+    lb = np.full(len(cons), -np.inf)
+    ub = np.full(len(cons), np.inf)
+    moving = []
+    for i, c in enumerate(cons):
+        lo, up = c.lower, c.upper
+        lo_fixed, up_fixed = _constant(lo), _constant(up)
+        if lo is not None and lo_fixed:
+            lb[i] = pyo.value(lo)
+        if up is not None and up_fixed:
+            ub[i] = pyo.value(up)
+        if not (lo_fixed and up_fixed):
+            moving.append((i, None if lo_fixed else lo, None if up_fixed else up))
+    return [_expression(c) for c in cons], lb, ub, moving
 
 
 def translate(model: pyo.Block) -> Translation:

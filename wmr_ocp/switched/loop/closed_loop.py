@@ -44,7 +44,7 @@ from wmr_ocp.switched.backends.result import SolveResult
 from wmr_ocp.switched.loop.logs import RunLog, step_columns
 from wmr_ocp.switched.loop.plancache import load_plan, plan_key, save_plan
 from wmr_ocp.switched.loop.plants import Plant
-from wmr_ocp.switched.loop.policies import StepPolicy, make_policy
+from wmr_ocp.switched.loop.policies import BUDGET_FRACTION, StepPolicy, make_policy
 from wmr_ocp.switched.model import discretization, set_formulation
 from wmr_ocp.switched.model.points import clip_to_bounds
 from wmr_ocp.switched.solving.cia.running import RunningCIA
@@ -243,8 +243,9 @@ class ClosedLoop:
         The longest compute time of a step after the first [s] (None: the interval's
         length, the sample). A step that misses it is *late*: the previous plan's
         interval is applied instead of its own (its result still serves the next step).
-        ``math.inf``: no deadline. Half of it is the time a real-time step with a
-        preparation phase may go on iterating (:meth:`StepPolicy.step
+        ``math.inf``: no deadline. A part of it
+        (:data:`~wmr_ocp.switched.loop.policies.BUDGET_FRACTION`) is the time a real-time
+        step with a preparation phase may go on iterating (:meth:`StepPolicy.step
         <wmr_ocp.switched.loop.policies.StepPolicy.step>`).
     plan_cache
         One of :data:`PLAN_CACHE`: ``"off"`` (the default), ``"use"`` (the first plan
@@ -385,12 +386,16 @@ class ClosedLoop:
         if self.delay == "one-step" and self._pending is not None:
             # Interval j runs the control sent at the last step: fixed, the model
             # integrates the measured state to t_{j+1}, and the solve plans from there.
-            alpha, controls = self._pending
-            for t in self.disc.elements[j][2]:
-                for k, a in zip(self.modes, alpha, strict=True):
-                    _pin(m.alpha[k, t], float(a))
-                for (k, c), v in controls.items():
-                    _pin(m.u[k, c, t], v)
+            self._pin_interval(j, *self._pending)
+
+    def _pin_interval(self, j: int, alpha, controls: dict) -> None:
+        """Pin interval ``j``'s weights and controls (a control already sent)."""
+        m = self.m
+        for t in self.disc.elements[j][2]:
+            for k, a in zip(self.modes, alpha, strict=True):
+                _pin(m.alpha[k, t], float(a))
+            for (k, c), v in controls.items():
+                _pin(m.u[k, c, t], v)
 
     def _first_plan(self, j: int) -> StartOutcome:
         """The first plan: from the plan cache (step 0, when it is on and holds one), or
@@ -422,7 +427,7 @@ class ClosedLoop:
                 self.run.starts = outcome.records
             return outcome.result, "converged"
         limit = self._limit(j)
-        solved = self.policy.step(self.m, j, bool(events), budget_s=0.5 * limit)
+        solved = self.policy.step(self.m, j, bool(events), budget_s=BUDGET_FRACTION * limit)
         return solved.result, solved.how
 
     def _limit(self, j: int) -> float:
@@ -495,7 +500,10 @@ class ClosedLoop:
         self._last_piece = pieces[-1]
         if j + 1 < self.disc.N:
             # After the control went out, as in real time while the plant runs: the
-            # policy's preparation of the next step (a real-time iteration's).
+            # policy's preparation of the next step (a real-time iteration's). Iterations
+            # there plan from what the plant got in this interval, not from the plan.
+            if self.policy.iterates_next:
+                self._pin_interval(j, alpha, controls)
             self.policy.prepare_next(m)
         row = {
             "step": j,

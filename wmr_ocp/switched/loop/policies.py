@@ -29,6 +29,7 @@ one that solves (acados' ``SQP_RTI`` is an option of the same solver in the same
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
@@ -62,7 +63,7 @@ RTI_QP = {
         "hpipm_mode": "robust",
         "qp_tol": 1e-6,
         "qp_max_iter": 100,
-        "max_iter_ls": 0,
+        "max_iter_ls": 3,
         "convexify_strategy": "project-reduced",
         "convexify_margin": 1e-4,
     },
@@ -70,34 +71,70 @@ RTI_QP = {
 }
 """The ``rti`` policy's QP solvers (``rti:NAME``; ``rti`` alone is ``rti:hpipm``) and their
 ``sqp`` options beside :data:`RTI_OPTIONS`: HPIPM with preparation and feedback phases
-(:mod:`~wmr_ocp.switched.backends.sqp_backend`), or CasADi's ``sqpmethod`` with OSQP, one
-shot per step. With HPIPM the Hessian is convexified stage by stage on the condensed QP
-(``project-reduced``), not by CasADi's whole-Hessian shift: that shift grows with the
-largest curvature anywhere (the regularized friction laws' near zero slip, times their
-multipliers), so the QP's multipliers grew about tenfold per step in the loop, the QPs
-needed ever more iterations and every 6-10 steps one failed (case 1); stage by stage
-they stay at their converged size and each QP takes about 7 iterations.
+(:mod:`~wmr_ocp.switched.backends.sqp_backend`), or CasADi's ``sqpmethod`` with OSQP,
+one shot per step. With HPIPM each iteration backtracks on sqpmethod's merit function
+(up to 3 trials, one evaluation of the rows each, about 0.1 ms): with full steps the
+iterations of a hard step (the plant sliding out of the plan) took the violation up
+(0.33 -> 0.58) until a converged rescue made the step late; with the backtracking they
+bring it down within the step's budget (cases 1-3: 0 late, 0 rescued, the slowest step
+13-17 ms against 14-750 ms, the closed-loop cost the same to 0.5 %;
+benchmarks/README.md). With HPIPM the Hessian is convexified stage by stage on the
+condensed QP (``project-reduced``), not by CasADi's whole-Hessian shift: that shift
+grows with the largest curvature anywhere (the regularized friction laws' near zero
+slip, times their multipliers), so the QP's multipliers grew about tenfold per step in
+the loop, the QPs needed ever more iterations and every 6-10 steps one failed (case 1);
+stage by stage they stay at their converged size and each QP takes about 7 iterations.
 benchmarks/README.md has the measured choice of solver and preset."""
 
 ITERATION_BUDGET_S = 0.05
-"""The time a phased real-time step may go on iterating when its first iteration made the
-violation worse (:meth:`StepPolicy.step`; the closed loop gives half its deadline): on
-the robot entering an unknown patch the full Newton steps took the violation 0.34 -> 0.52
--> 0.72 -> 0.25 -> 0.43 -> 0.027 -> 2e-4, six iterations of 10-25 ms (with the machine's
-load), where a converged rescue took 0.14-1.3 s and made the step late."""
+"""The time a phased real-time step may go on iterating when its first iteration did not
+take the violation down by a tenth (:meth:`StepPolicy.step`), when the closed loop does
+not give one (it gives :data:`BUDGET_FRACTION` of the step's deadline): on the robot
+entering an unknown patch the full Newton steps took the violation 0.34 -> 0.52 -> 0.72
+-> 0.25 -> 0.43 -> 0.027 -> 2e-4, six iterations of 10-25 ms (with the machine's load),
+where a converged rescue took 0.14-1.3 s and made the step late."""
+
+BUDGET_FRACTION = 0.2
+"""The part of a step's deadline that its further SQP iterations may fill (the closed
+loop's budget: 20 ms of the robot's 100 ms sample). A step whose iterations used it up
+is taken as it is when its last QP solved and it took the violation down at all: the
+iterations go on from there at the next steps, where a converged rescue made the step
+late (0.3-1.1 s). At half the deadline, as before, case 2's step that met the plant's
+slide ran 3 iterations (33-48 ms) and case 3's detection 2-3 (26-45 ms), over the 25 ms
+that a step at N = 80 may take (issue 20)."""
 
 MAX_STEP_ITERATIONS = 20
 """At most this many SQP iterations in one such step, whatever the budget."""
 
-REPLAN_ITERATIONS = 0
+REPLAN_ITERATIONS = 2
 """After an environment event, the ``rti`` policy's step is a real-time iteration on the
 changed model (labelled ``replanned``; its feedback linearizes the changed model, and it
-iterates on within its budget as any real-time step does), and the preparation after it
-may run this many SQP iterations on the changed model before it linearizes. Measured on
-case 3 (benchmarks/README.md): 3 such iterations made the closed-loop cost 1.33 times
-the ideal loop's, none 1.13 times (a converged replan 1.13 times): they re-plan the
-interval whose control has already gone to the plant, so the next measurement is further
-from their prediction."""
+iterates on within its budget as any real-time step does), and the preparations of the
+next :data:`REPLAN_STEPS` steps run this many SQP iterations each before they linearize,
+with the interval whose control went out pinned to what the plant was sent (so that they
+plan the rest from where the plant goes, not from a control it never got). Measured on
+case 3 (benchmarks/README.md): without the delay the closed-loop cost fell from 1.021 to
+1.012 times the converged loop's; with the measured delay it stayed at 1.033-1.041 (none:
+1.037-1.038), the preparations taking up to 36 ms of the 100 ms sample. (Before the
+pinning, 3 such iterations in one preparation made it 1.33 times: they re-planned the
+interval already sent.)"""
+
+REPLAN_STEPS = 10
+"""The preparations after an environment event that run :data:`REPLAN_ITERATIONS`."""
+
+SMALL_VIOLATION = 0.05
+"""A phased real-time step whose one iteration leaves the rows violated by at most this
+much (and at most its backend's ``step_violation``) is taken as it is, even where it did
+not take the violation down by a tenth (the test of
+:func:`~wmr_ocp.switched.backends.casadi_plugins.budgeted_step`): the next step iterates
+on from it. The first step after a converged plan does that on the robot (case 1: 1.6e-2
+-> 3.7e-2, where its second iteration reached 1.1e-3): with the second iteration in the
+step it took 24-39 ms, and under the measured delay the plant held the plan's first
+control that long, which alone cost 5 % of the closed-loop cost (a 30 ms delay at that
+step and none elsewhere: 2579.0 against 2456.7); taken as it is, the loop costs 1.6-2.0
+% more than the ideal one at delays of 8-13 ms. Steps that start from a linearization
+too far from the new solution (the robot entering an unknown patch) leave 0.06-0.44 and
+still iterate (benchmarks/README.md)."""
 
 STEP_SOLVES = ("converged", "real_time", "rescued", "replanned")
 """How a step was solved (the ``solve`` column of ``steps.csv``)."""
@@ -239,7 +276,8 @@ class StepPolicy:
         """Solve step ``j`` (after a plan exists); ``event``: the model changed since the
         last step (an environment event); ``budget_s``: the time a phased real-time step
         may go on iterating when its first iteration made the violation worse (None:
-        :data:`ITERATION_BUDGET_S`; the closed loop gives half its deadline)."""
+        :data:`ITERATION_BUDGET_S`; the closed loop gives :data:`BUDGET_FRACTION` of its
+        deadline)."""
         self._budget_s = ITERATION_BUDGET_S if budget_s is None else budget_s
         return self._step(m, j, event)
 
@@ -249,13 +287,21 @@ class StepPolicy:
         :class:`~wmr_ocp.switched.backends.sqp_backend.StructuredSqpBackend`)."""
         return callable(getattr(self.step_backend, "prepare_step", None))
 
+    @property
+    def iterates_next(self) -> bool:
+        """Whether the next preparation runs SQP iterations (after a replan): the closed
+        loop then pins the interval whose control went out to what the plant was sent,
+        so that they plan the rest from where that control takes the plant."""
+        return bool(self._replan_left and REPLAN_ITERATIONS > 0 and self.phased)
+
     def prepare_next(self, m) -> None:
         """The preparation phase of the next step, if the step backend has one: at the
         iterate the last step left, with the latest multipliers. The closed loop calls it
         after a step's control went to the plant: in real time it runs while the plant
         runs the interval, before the next measurement, so it is not part of a step's
-        ``solve_time_s``; :attr:`prepare_s` keeps its times. After an environment event
-        it first runs :data:`REPLAN_ITERATIONS` SQP iterations on the changed model.
+        ``solve_time_s``; :attr:`prepare_s` keeps its times. In the
+        :data:`REPLAN_STEPS` preparations after an environment event it first runs
+        :data:`REPLAN_ITERATIONS` SQP iterations on the changed model.
 
         Every policy with a step backend also hands it the latest multipliers here (its
         translation too, on its first use): after a first plan from the plan cache that
@@ -267,7 +313,8 @@ class StepPolicy:
         self._hand_over(m, be)
         if not self.phased:
             return
-        extra, self._replan_left = (REPLAN_ITERATIONS, 0) if self._replan_left else (0, 0)
+        extra = REPLAN_ITERATIONS if self._replan_left else 0
+        self._replan_left = max(self._replan_left - 1, 0)
         self.prepare_s.append(be.prepare_step(m, iterations=extra))
 
     def _step(self, m, j: int, event: bool) -> StepSolve:
@@ -278,7 +325,7 @@ class StepPolicy:
         if event and self.real_time and self.phased:
             # A real-time replan: the feedback linearizes the changed model itself (the
             # preparation was of the old one), and the next preparation iterates on it.
-            self._replan_left = 1
+            self._replan_left = REPLAN_STEPS
             solved = self._real_time(m, j)
             how = "replanned" if solved.how == "real_time" else solved.how
             return StepSolve(solved.result, how)
@@ -299,7 +346,14 @@ class StepPolicy:
         overhead = time.perf_counter() - t0
         res = fast.solve(m)
         if not res.success and self.phased and res.status != "QP_Failed":
-            res = self._more_iterations(m, fast, res, self._budget_s - overhead)
+            if _small(res, getattr(fast, "step_violation", math.inf)):
+                res.normalized = "acceptable"
+                res.message = (
+                    f"{res.message}; taken as it is (at most {SMALL_VIOLATION:g} violated): "
+                    "the next step iterates on"
+                )
+            else:
+                res = self._more_iterations(m, fast, res, self._budget_s - overhead)
         res.wall_time_s += overhead
         if res.success:
             return StepSolve(res, "real_time" if self.real_time else "converged")
@@ -343,14 +397,36 @@ class StepPolicy:
                     f"{iterations} SQP iterations (the first: {first.message}); {res.message}"
                 )
                 return res
-            if res.status == "QP_Failed" or spent + res.wall_time_s > budget_s:
+            if res.status == "QP_Failed":
                 break
-            if iterations >= MAX_STEP_ITERATIONS:  # (a budget without end)
+            if spent + res.wall_time_s > budget_s or iterations >= MAX_STEP_ITERATIONS:
+                down = after is not None and before is not None and after < before
+                down = down and after <= getattr(fast, "step_violation", math.inf)
+                if down and math.isfinite(res.objective if res.objective is not None else math.nan):
+                    # The budget is spent, the violation on its way down: the next steps
+                    # go on iterating from here (a rescue would make this one late).
+                    res.normalized = "acceptable"
+                    res.wall_time_s, res.iterations = spent, iterations
+                    res.message = (
+                        f"{iterations} SQP iterations in the step's budget ({1e3 * budget_s:.0f}"
+                        f" ms; the first: {first.message}); constraint violation "
+                        f"{before:.2e} -> {after:.2e}, the next steps iterate on"
+                    )
+                    return res
                 break
             last = res
         first.wall_time_s = spent  # the step took them all
         first.message = f"{first.message}; {iterations} SQP iterations: {last.message}"
         return first
+
+
+def _small(res: SolveResult, limit: float) -> bool:
+    """Whether a real-time step's rows are left violated by at most :data:`SMALL_VIOLATION`
+    and the backend's own ``step_violation`` limit (and its objective is a number)."""
+    after = res.metrics.get("violation_after")
+    objective = res.objective if res.objective is not None else math.nan
+    ok = after is not None and after <= min(SMALL_VIOLATION, limit)
+    return ok and math.isfinite(objective)
 
 
 def _step_config(solver: SolverConfig, extra: dict, capped: bool = False) -> SolverConfig:
