@@ -38,7 +38,8 @@ def test_plan_cache_hits_on_the_second_run_and_fresh_plan_recomputes(plans, caps
     out = plans / "c"
     assert main(["run", str(MODELS / "case1.toml"), *RUN, "--fresh-plan", "--out", str(out)]) == 0
     fresh = json.loads((out / "summary.json").read_text())
-    assert fresh["plan_cached"] is False and fresh["starts"][0]["kind"] == "linear"
+    assert fresh["plan_cached"] is False
+    assert [s["kind"] for s in fresh["starts"]] == [s["kind"] for s in first["starts"]]
 
 
 def test_plan_cache_misses_on_changed_data(plans):

@@ -67,7 +67,7 @@ def _start_solves(start: str) -> float:
         return 1.0 + PENALTY_SOLVES
     if strategy.kind == "grid":  # the coarser grids together cost about one solve
         return 2.0
-    if strategy.kind == "auto":  # measured: 1-2 cold solves, 4 on coarse grids
+    if strategy.kind == "auto":  # measured: 1.6-2.8 cold solves (by iterations)
         return 2.0
     return 1.0
 

@@ -29,10 +29,12 @@ better starts and keep the best local optimum found:
   when a ``rebuild`` function and ``workers > 1`` are given.
 
 * ``auto`` (or ``auto:K``; the default): the starts that paid on the robot's cases,
-  chosen by the grid's size: on grids of at most 16 intervals ``linear`` and the
-  ``sequence`` draws of ``multistart:K``, on finer grids the ``penalty`` start; then a
-  cold re-solve of the best point (:mod:`~.auto` says what was measured).
-  Its starts run one after the other on the model itself.
+  chosen by the grid's size: on grids of at most 16 intervals the last ``sequence``
+  draw of ``multistart:K`` and a coarse start (the solution on ``N // 4`` intervals put
+  on the grid, with ``rebuild``), each followed by a cold re-solve of its end point
+  unless it ended more than 5 % above the best; on finer grids the ``penalty`` start
+  and a cold re-solve of it (:mod:`~.auto` says what was measured). Its starts run one
+  after the other on the model itself.
 
 Each start is recorded as a :class:`StartRecord` (kind, seed, status, objective, time),
 and the best one's values are left in the model.
@@ -113,8 +115,9 @@ def solve(
     rebuild
         ``rebuild(N)``: a new discretized model of the same declaration on ``N``
         intervals. Needed by ``grid``, and by parallel starts (each worker builds its
-        own); it must be picklable for those (a module-level function or a
-        ``functools.partial`` of one).
+        own; it must be picklable for those: a module-level function or a
+        ``functools.partial`` of one); ``auto`` builds its coarse start with it
+        (without it, that start is ``linear``).
     workers
         Parallel worker processes for ``multistart`` (1: one after the other on ``m``).
     on_start
@@ -143,7 +146,9 @@ def solve(
             m, backend, formulation, weights, strategy, rebuild, on_start
         )
     elif strategy.kind == "auto":
-        res, stages, records = run_auto(m, backend, formulation, weights, strategy, on_start)
+        res, stages, records = run_auto(
+            m, backend, formulation, weights, strategy, on_start, rebuild
+        )
     elif strategy.kind == "multistart" and workers > 1 and strategy.starts > 1:
         res, stages, records = run_parallel(
             m, backend, formulation, weights, strategy, rebuild, workers, on_start

@@ -101,7 +101,8 @@ class StartRecord:
     kind : str
         ``linear``, ``penalty``, ``sequence`` (a random switched schedule), ``random``
         (random weights), ``random+penalty``, ``restart`` (a cold solve from the best
-        point) or ``grid`` (a level of the grid continuation).
+        point) or ``grid`` (a level of the grid continuation, or ``auto``'s coarse
+        start: its solve on the coarse grid, then the solve on the problem's grid).
     seed : list of int or None
         The seed sequence of a random draw (``numpy.random.default_rng(seed)``).
     N : int
