@@ -1,20 +1,27 @@
 """Hard real time in the closed loop: the converged loop beside the real-time loop.
 
-For each case (1-3, N = 80 by default) three loops run from the same first plan (the start
-strategy, computed before the robot moves: ``initial_plan_s``, counted apart):
+For each case (1-3, N = 80 by default) four loops run from the same first plan (the start
+strategy, ``auto`` by default, computed before the robot moves: ``initial_plan_s``,
+counted apart; shared through the plan cache):
 
 * **converged, delay none**: every step IPOPT to convergence, warm-started, applied at
   ``t_j`` as if it took no time, and without a deadline (the ideal loop, the reference);
 * **the real-time loop without delay or deadline**: what its one QP per step costs
   against the converged steps, apart from what the delay costs;
-* **the real-time loop, delay measured** (``--policy``, ``rti`` by default): the plant
-  goes on with the previous control for each step's measured compute time. ``rti`` is
+* **the real-time loop, delay measured** (``--policy``, ``rti`` by default; the default
+  loop of ``wmr-ocp run``): the plant goes on with the previous control for each step's
+  measured compute time. The delay is compensated: each step is measured ``lead`` before
+  its sample instant (the largest compute time of the last 5 steps) and solves from the
+  state its model predicts at the instant (:mod:`wmr_ocp.switched.loop.predict`), so
+  that a step ready within its lead applies its control from the instant. ``rti`` is
   one SQP iteration per step whose QP HPIPM solves on the stage-ordered NLP with the
   midpoint copies condensed out of its stages (:mod:`wmr_ocp.switched.backends.sqp_backend`),
   in two phases: the linearization and the condensed QP's matrices are made after each
   step, while the plant runs its interval (the preparation, ``prep``), and a step is only
   the feedback (the measurement into the bounds, the QP, the step). A step that misses
-  its deadline (the sample, 0.1 s) applies the previous plan and is counted ``late``.
+  its deadline (the sample, 0.1 s) applies the previous plan and is counted ``late``;
+* **the same, not compensated**: measured at the sample instant, the previous control
+  held for each step's whole compute time (what the compensation buys).
 
 Why HPIPM on the condensed stages, with its ``robust`` preset and the Hessian clipped
 stage by stage (measured, benchmarks/bench_qp.py and benchmarks/README.md): on the QPs
@@ -39,7 +46,7 @@ load (``os.getloadavg``) is printed with the figures: the times are noisy, the r
 less so.
 
 Run: python benchmarks/bench_mpc.py [--cases case1 case2 case3] [--N 160 400]
-     [--policy rti] [--start multistart:8] [--start-n linear]
+     [--policy rti] [--start auto] [--start-n linear]
 """
 
 from __future__ import annotations
@@ -56,11 +63,14 @@ from wmr_ocp import load_scenario
 from wmr_ocp.hilare.mpc import run_mpc, run_summary
 from wmr_ocp.switched.backends import solver_config
 from wmr_ocp.switched.loop import make_policy
+from wmr_ocp.switched.solving.starts import DEFAULT_START
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def loop(sc, policy: str, delay: str, start: str, deadline: float | None = None) -> dict:
+def loop(
+    sc, policy: str, delay: str, start: str, deadline: float | None = None, compensate=True
+) -> dict:
     """One closed loop of scenario ``sc``: its figures."""
     solver = solver_config("ipopt", warm_start=True, local_files=False)
     made = make_policy(policy, solver)
@@ -78,7 +88,11 @@ def loop(sc, policy: str, delay: str, start: str, deadline: float | None = None)
 
     made.step = step
     t0 = time.perf_counter()
-    run = run_mpc(sc, solver, policy=made, start=start, delay=delay, deadline=deadline)
+    # Every loop of a case from the same first plan (the plan cache).
+    run = run_mpc(
+        sc, solver, policy=made, start=start, delay=delay, deadline=deadline,
+        plan_cache="use", compensate_delay=compensate,
+    )  # fmt: skip
     s = run_summary(run, sc)
     after = np.array([r["solve_time_s"] for r in run.steps[1:]])
     prep = np.array(made.prepare_s or [0.0])
@@ -100,6 +114,8 @@ def loop(sc, policy: str, delay: str, start: str, deadline: float | None = None)
         "replanned": s["replanned_steps"],
         "late": s["late_steps"],
         "late_at": [r["step"] for r in run.steps if r["late"]],
+        "lead": float(np.median([r["lead_s"] for r in run.steps[1:]])),
+        "held": float(np.mean([r["delay_s"] for r in run.steps[1:]])),
         "notes": notes,
     }
 
@@ -112,7 +128,9 @@ def line(name: str, r: dict) -> str:
         f"  {'':22s} prep max {1e3 * r['prep_max']:5.1f} median "
         f"{1e3 * r['prep_median']:5.1f} ms  cost {r['cost']:8.1f}  position error "
         f"{r['position_error']:.4f}  failed {r['failed']} rescued {r['rescued']} replanned "
-        f"{r['replanned']} late {r['late']}  (first plan {r['initial']:.1f} s)"
+        f"{r['replanned']} late {r['late']}  (first plan {r['initial']:.1f} s)\n"
+        f"  {'':22s} lead median {1e3 * r['lead']:5.1f} ms, control held {1e3 * r['held']:5.1f} "
+        "ms a step on average"
     )
 
 
@@ -121,7 +139,7 @@ def main() -> None:
     ap.add_argument("--cases", nargs="*", default=["case1", "case2", "case3"])
     ap.add_argument("--N", nargs="*", type=int, default=[], help="case 1 real-time at these N")
     ap.add_argument("--policy", default="rti")
-    ap.add_argument("--start", default="multistart:8")
+    ap.add_argument("--start", default=DEFAULT_START)
     ap.add_argument("--start-n", default="linear", help="first plan of the --N runs")
     a = ap.parse_args()
     print(f"load average at the start: {os.getloadavg()}")
@@ -134,10 +152,14 @@ def main() -> None:
         # The same real-time loop without the delay: what the one QP per step costs,
         # apart from what the delay costs.
         undelayed = loop(sc, a.policy, "none", a.start, deadline=math.inf)
+        # ... and with the measured delay uncompensated: the control held for each step's
+        # whole compute time (measured at the sample instant).
+        raw = loop(sc, a.policy, "measured", a.start, compensate=False)
         print(f"{case}: N = {sc.N}, first plan with {a.start}; load {os.getloadavg()[0]:.1f}")
         print(line("converged, delay none", ideal))
         print(line(f"{a.policy}, delay none", undelayed))
         print(line(f"{a.policy}, delay measured", rt))
+        print(line("... not compensated", raw))
         for note in rt["notes"]:
             print(f"    {note[:200]}")
         print(f"    late steps: {rt['late_at']}")
@@ -151,7 +173,9 @@ def main() -> None:
         print(
             f"  {a.policy} without the delay / converged: cost "
             f"{undelayed['cost'] / ideal['cost']:.4f}, position error "
-            f"{undelayed['position_error'] / ideal['position_error']:.3f}",
+            f"{undelayed['position_error'] / ideal['position_error']:.3f}; with the delay not "
+            f"compensated: cost {raw['cost'] / ideal['cost']:.4f}, position error "
+            f"{raw['position_error'] / ideal['position_error']:.3f}",
             flush=True,
         )
     sc1 = load_scenario(ROOT / "models/case1.toml")

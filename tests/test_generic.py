@@ -104,7 +104,7 @@ def test_closed_loop_of_a_users_problem(tmp_path):
     assert list(steps.columns) == [
         "step", "t", "status", "normalized", "iterations", "solve_time_s", "objective",
         "fallback", "solve", "alpha_gear1", "alpha_gear2", "alpha_brake", "u_gear1", "u_gear2",
-        "late", "delay_s",
+        "late", "delay_s", "lead_s",
     ]  # fmt: skip
     traj = pd.read_csv(tmp_path / "trajectory.csv")
     assert traj["t"].max() == pytest.approx(3.0) and "solve_status" in traj

@@ -205,16 +205,22 @@ def test_budget_mode_caps_the_iterations_of_every_step(case1):
 
 
 def test_cli_run_is_real_time_by_default(tmp_path):
-    """``wmr-ocp run`` with IPOPT uses the budget mode unless told otherwise."""
+    """``wmr-ocp run`` with IPOPT uses the real-time iteration under the measured,
+    compensated delay unless told otherwise; the converged mode has no delay."""
     from wmr_ocp.hilare.cli import main
 
     out = tmp_path / "run"
     argv = ["run", str(MODELS / "case1.toml"), "--steps", "3", "--start", "linear"]
     assert main([*argv, "--out", str(out), "--quiet", "--no-plot"]) == 0
     s = json.loads((out / "summary.json").read_text())
-    assert s["mode"] == "budget" and s["failed_steps"] == 0
+    assert s["mode"] == "rti" and s["delay"] == "measured" and s["failed_steps"] == 0
+    steps = pd.read_csv(out / "steps.csv")
+    assert steps["lead_s"].iloc[0] == 0.0 and (steps["lead_s"].iloc[1:] > 0).all()
     assert main([*argv, "--out", str(out), "--quiet", "--no-plot", "--mode", "converged"]) == 0
-    assert json.loads((out / "summary.json").read_text())["mode"] == "converged"
+    s = json.loads((out / "summary.json").read_text())
+    assert s["mode"] == "converged" and s["delay"] == "none"
+    assert main([*argv, "--out", str(out), "--quiet", "--no-plot", "--delay", "none"]) == 0
+    assert json.loads((out / "summary.json").read_text())["delay"] == "none"
 
 
 def test_rti_replans_an_event_in_real_time():

@@ -342,14 +342,14 @@ class SlowBackend(FakeBackend):
         return res
 
 
-def _timed_loop(seconds: dict, delay="none", deadline=None):
+def _timed_loop(seconds: dict, delay="none", deadline=None, compensate=False):
     clock = Clock()
     first = FakeBackend("first", clock)
     fast = SlowBackend("fast", clock, seconds)
     policy = StepPolicy("budget", first, fast, real_time=True)
     loop = ClosedLoop(
         _model(), FakePlant(), policy, start="linear", before_step=clock.hook, delay=delay,
-        deadline=deadline,
+        deadline=deadline, compensate_delay=compensate,
     )  # fmt: skip
     return loop
 
@@ -420,7 +420,7 @@ def test_the_measured_delay_shows_in_the_plants_trajectory():
     policy = StepPolicy("budget", FakeBackend("first", clock), fast, real_time=True)
     loop = ClosedLoop(
         _model(), VectorFieldPlant(_ocp()), policy, start="linear", before_step=clock.hook,
-        delay="measured",
+        delay="measured", compensate_delay=False,
     )  # fmt: skip
     loop.run_steps()
     df = loop.plant.frame()
@@ -441,6 +441,67 @@ def test_the_measured_delay_shows_in_the_plants_trajectory():
     assert (z(5 * h) - z(4 * h)) / h == pytest.approx(0.3, abs=1e-7)  # step 3's plan
 
 
+class MeasuredModeA(ModeABackend):
+    """... which also keeps the initial state each solve was given."""
+
+    def __init__(self, *args) -> None:
+        super().__init__(*args)
+        self.z0: dict[int, float] = {}
+
+    def solve(self, model) -> SolveResult:
+        self.z0[self.clock.j] = float(model.z0["z"].value)
+        return super().solve(model)
+
+
+def test_the_compensated_delay_measures_ahead_and_predicts_the_instant():
+    """With the compensation each step is measured ``lead_s`` before its instant (at
+    first a tenth of the interval, then the largest compute time of the last steps),
+    from a state the controller's model predicts at the instant (here the plant's own
+    field, so exactly the plant's state there); a step ready within its lead applies its
+    control from the instant, a slower one holds the previous control for the rest."""
+    from wmr_ocp.switched.loop import VectorFieldPlant
+    from wmr_ocp.switched.loop.predict import FIRST_LEAD
+
+    clock = Clock()
+    fast = MeasuredModeA("fast", clock, {2: 0.05, 3: 0.03, 4: 0.5})
+    seen = {}
+
+    def hook(j, plant, m):
+        seen[j] = plant.t
+        return clock.hook(j, plant, m)
+
+    policy = StepPolicy("budget", FakeBackend("first", clock), fast, real_time=True)
+    loop = ClosedLoop(
+        _model(), VectorFieldPlant(_ocp()), policy, start="linear", before_step=hook,
+        delay="measured",
+    )  # fmt: skip
+    rows = loop.run_steps().steps
+    h = 1 / 6
+    df = loop.plant.frame()
+
+    def z(t):
+        i = int(np.argmin(np.abs(df["t"].to_numpy() - t)))
+        assert df["t"][i] == pytest.approx(t, abs=1e-12)  # a piece's end: recorded
+        return float(df["z"][i])
+
+    lead = [r["lead_s"] for r in rows]
+    assert lead[0] == 0.0 and lead[1] == pytest.approx(FIRST_LEAD * h)
+    assert lead[2] == pytest.approx(rows[1]["solve_time_s"])  # the largest so far
+    assert lead[3] == pytest.approx(rows[2]["solve_time_s"]) == pytest.approx(0.05, abs=5e-3)
+    for j in range(1, 6):
+        assert seen[j] == pytest.approx(j * h - lead[j], abs=1e-12)  # measured ahead
+        assert fast.z0.get(j, z(j * h)) == pytest.approx(z(j * h), abs=1e-9)  # predicted
+    # Step 2 took more than its lead: the rest is held; step 3 took less: from 3 h.
+    d2 = rows[2]["delay_s"]
+    assert d2 == pytest.approx(rows[2]["solve_time_s"] - lead[2]) and d2 > 0.03
+    t0 = 2 * h
+    assert (z(t0 + d2) - z(t0)) / d2 == pytest.approx(0.1, abs=1e-7)  # step 1's control
+    assert (z(3 * h) - z(t0 + d2)) / (h - d2) == pytest.approx(0.2, abs=1e-7)
+    assert rows[3]["delay_s"] == 0.0
+    assert (z(4 * h) - z(3 * h)) / h == pytest.approx(0.3, abs=1e-7)
+    assert rows[4]["late"] and rows[4]["delay_s"] == 0.0
+
+
 def test_bad_delay_and_deadline_are_refused():
     from wmr_ocp.errors import WmrOcpError
 
@@ -448,3 +509,5 @@ def test_bad_delay_and_deadline_are_refused():
         _timed_loop({}, delay="later")
     with pytest.raises(WmrOcpError, match="deadline must be a number of seconds > 0"):
         _timed_loop({}, deadline=0.0)
+    with pytest.raises(WmrOcpError, match="compensate_delay must be True or False"):
+        _timed_loop({}, delay="measured", compensate="yes")

@@ -262,7 +262,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
     if args.N is not None:  # a faster (or slower) rate: h = T / N
         sc = sc.with_(N=args.N)
-    cfg = run_solver(args)  # real time where the solver allows it
+    cfg = run_solver(args, robot=True)  # real time where the solver allows it
     out = out_dir_flag(args.out, f"out/{sc.name}-run")
     with output_folder(out, "wmr-ocp run", inputs=[args.scenario]):
         return _run_into(args, sc, cfg, start, out)
@@ -364,6 +364,8 @@ def _run_into(args, sc, cfg, start, out) -> int:
             if args.mode != "converged"
             else ""
         )
+        + f", mode {summary['mode']}, delay {summary['delay']}, closed-loop cost "
+        f"{summary['closed_loop_cost']:.1f}"
         + switch_text(summary)
         + f"; wrote {out}/"
     )

@@ -153,8 +153,19 @@ def switch_text(summary: dict) -> str:
     )
 
 
-def run_solver(args: argparse.Namespace):
-    """The solver of ``run`` (warm-started): an NLP solver, checked against ``--mode``."""
+ROBOT_MODE, ROBOT_DELAY = "rti", "measured"
+"""``run``'s defaults on the robot (a scenario file) where the solver has a real-time mode
+(``ipopt``, ``sqp``): the real-time iteration under the measured, compensated delay. It
+met issue 20's bars on cases 1-3 (every step within 25 ms, none late, the closed-loop cost
+within 2 % and the position error within 15 % of the converged ideal loop's;
+benchmarks/README.md). A problem file keeps ``budget`` and no delay: its time need not be
+seconds, and a compute time in seconds would be another system's delay."""
+
+
+def run_solver(args: argparse.Namespace, robot: bool = False):
+    """The solver of ``run`` (warm-started): an NLP solver, checked against ``--mode``;
+    ``--mode`` and ``--delay`` given their defaults (``robot``: :data:`ROBOT_MODE` and
+    :data:`ROBOT_DELAY` where the solver has the real-time modes)."""
     from wmr_ocp.switched.backends import solver_config
     from wmr_ocp.switched.backends.registry import MINLP_SOLVERS
 
@@ -165,16 +176,23 @@ def run_solver(args: argparse.Namespace):
             f"--solver {cfg.name} is a mixed-integer solver; the closed loop solves the "
             "embedded problem at every step: use an NLP solver (ipopt, sqp, ...)"
         )
-    args.mode = mode_flag(args.mode, cfg)
+    args.mode = mode_flag(args.mode, cfg, robot)
+    if getattr(args, "delay", "none") is None:
+        real_time = args.mode != "converged"
+        args.delay = ROBOT_DELAY if robot and real_time else "none"
     return cfg
 
 
-def mode_flag(mode: str | None, cfg) -> str:
-    """``--mode`` checked against the solver (the step policy), or its default: ``budget``
-    where the solver has it (``ipopt``, ``sqp``), else ``converged``."""
+def mode_flag(mode: str | None, cfg, robot: bool = False) -> str:
+    """``--mode`` checked against the solver (the step policy), or its default: where the
+    solver has the real-time modes (``ipopt``, ``sqp``) :data:`ROBOT_MODE` on the robot,
+    ``budget`` for a problem file; else ``converged``."""
     from wmr_ocp.switched.loop import check_policy, default_policy
 
-    mode = mode or default_policy(cfg)
+    if mode is None:
+        mode = default_policy(cfg)
+        if robot and mode != "converged":
+            mode = ROBOT_MODE
     try:
         check_policy(mode, cfg)
     except WmrOcpError as exc:
@@ -375,18 +393,21 @@ def build_parser() -> argparse.ArgumentParser:
         "--mode",
         choices=("budget", "rti", "converged"),
         default=None,
-        help="after a converged first plan: budget, at most 15 warm-started iterations of "
-        "--solver per step (real time; the default with ipopt and sqp); rti, one SQP "
-        "iteration per step; converged, every step to convergence (the default with other "
-        "solvers)",
+        help="after a converged first plan: rti, one SQP iteration per step (the robot's "
+        "default with ipopt and sqp); budget, at most 15 warm-started iterations of --solver "
+        "per step (a problem file's default with ipopt and sqp); converged, every step to "
+        "convergence (the default with other solvers)",
     )
     run.add_argument(
         "--delay",
         choices=("none", "measured", "one-step"),
-        default="none",
-        help="how a step's compute time reaches the plant: none (the ideal, default), "
-        "measured (the previous control runs for the step's compute time), one-step (each "
-        "step plans one sample ahead and its control is applied at the next sample)",
+        default=None,
+        help="how a step's compute time reaches the plant: measured (the previous control "
+        "runs for the step's compute time; each step measured ahead of its sample instant "
+        "by the expected time and solved from the state predicted there; the robot's "
+        "default in a real-time mode), none (the ideal; a problem file's default), "
+        "one-step (each step plans one sample ahead and its control is applied at the "
+        "next sample)",
     )
     run.add_argument(
         "--deadline",

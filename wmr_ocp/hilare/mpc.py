@@ -169,6 +169,7 @@ def run_mpc(
     deadline: float | None = None,
     plan_cache: str = "off",
     max_switches: int | None = None,
+    compensate_delay: bool = True,
 ) -> ClosedLoopRun:
     """Run the shrinking-horizon MPC of scenario ``sc`` against the exact plant.
 
@@ -203,8 +204,9 @@ def run_mpc(
         ``budget`` or ``rti`` (:mod:`wmr_ocp.switched.loop.policies`), or one made
         already by :func:`~wmr_ocp.switched.loop.make_policy` (then ``step_options`` are
         its own).
-    delay, deadline
-        How a step's compute time reaches the plant, and the time a step may take
+    delay, deadline, compensate_delay
+        How a step's compute time reaches the plant, the time a step may take, and
+        whether the ``measured`` delay is compensated
         (:class:`~wmr_ocp.switched.loop.ClosedLoop`).
     plan_cache
         ``"off"``, ``"use"`` or ``"refresh"``: the first plan from and into the plan
@@ -235,4 +237,5 @@ def run_mpc(
         deadline=deadline,
         plan_cache=plan_cache,
         max_switches=max_switches,
+        compensate_delay=compensate_delay,
     )

@@ -78,7 +78,11 @@ DELAYS = ("none", "measured", "one-step")
 * ``none``: the step's control is applied from ``t_j`` exactly, as if it took no time
   (the paper's ideal, and the default);
 * ``measured``: the plant goes on with the previous control for the step's measured
-  compute time, then switches to the step's own (column ``delay_s``);
+  compute time, then switches to the step's own (column ``delay_s``). With
+  ``compensate_delay`` (the default) the step is measured ``lead_s`` before its sample
+  instant (the largest compute time of the last steps) and solves from the state its
+  model predicts at the instant: a step ready within its lead applies its control from
+  ``t_j`` (Diehl's delay compensation, :mod:`~wmr_ocp.switched.loop.predict`);
 * ``one-step``: the step solves for the state one sample ahead (its first interval fixed
   to the control already sent, so the controller's model predicts the state at
   ``t_{j+1}``), and its control is applied at the next sample: a step has a whole sample
@@ -200,10 +204,32 @@ def interval_plan(m: pyo.Block, j: int) -> tuple[np.ndarray, dict[tuple[str, str
     return alpha, {(k, c): float(pyo.value(m.u[k, c, t])) for k, c in m.KU}
 
 
+def _split(pieces: list, cut: float) -> tuple[list, list]:
+    """Pieces ``(mode, t0, t1, controls)`` up to ``cut``, and those after it (a piece
+    across it in two)."""
+    now, rest = [], []
+    for mode, a, b, u in pieces:
+        if b <= cut:
+            now.append((mode, a, b, u))
+        elif a >= cut:
+            rest.append((mode, a, b, u))
+        else:
+            now.append((mode, a, cut, u))
+            rest.append((mode, cut, b, u))
+    return now, rest
+
+
 def _pin(v, x: float) -> None:
     v.setlb(x)
     v.setub(x)
     v.set_value(x)
+
+
+def _predictable(m) -> bool:
+    """Whether the measured delay's prediction has a model: a declaration without regimes
+    (whose fields are the plant's own to predict)."""
+    ocp = getattr(m, "ocp", None)
+    return ocp is not None and getattr(ocp, "regimes", None) is None
 
 
 class ClosedLoop:
@@ -239,6 +265,12 @@ class ClosedLoop:
         Pin the past intervals' variables by equal bounds (False: keep them free).
     delay
         One of :data:`DELAYS`.
+    compensate_delay
+        With the ``measured`` delay: measure each step ahead of its sample instant by
+        the expected compute time and solve from the state predicted at the instant
+        (:mod:`~wmr_ocp.switched.loop.predict`; for a model of a declaration without
+        regimes). False: measure at the instant, the control held for the whole
+        compute time.
     deadline
         The longest compute time of a step after the first [s] (None: the interval's
         length, the sample). A step that misses it is *late*: the previous plan's
@@ -273,6 +305,7 @@ class ClosedLoop:
         deadline: float | None = None,
         plan_cache: str = "off",
         max_switches: int | None = None,
+        compensate_delay: bool = True,
     ) -> None:
         if plan_cache not in PLAN_CACHE:
             raise WmrOcpError(
@@ -297,6 +330,8 @@ class ClosedLoop:
             )
         if delay not in DELAYS:
             raise WmrOcpError(f"delay must be one of {', '.join(DELAYS)}, got {delay!r}")
+        if not isinstance(compensate_delay, bool):
+            raise WmrOcpError(f"compensate_delay must be True or False, got {compensate_delay!r}")
         if deadline is not None and (
             isinstance(deadline, bool) or not (isinstance(deadline, int | float) and deadline > 0)
         ):
@@ -343,6 +378,14 @@ class ClosedLoop:
         self._last_good: list | None = None
         self._pending = None  # one-step delay: the control sent for the next interval
         self._last_piece = None  # measured delay: what the plant runs until the new one
+        # The measured delay's compensation: each measurement `lead` ahead of its sample
+        # instant, the state predicted to it (StatePredictor); the pieces still to run.
+        self._predictor = None
+        if compensate_delay and delay == "measured" and _predictable(m):
+            from wmr_ocp.switched.loop.predict import StatePredictor
+
+            self._predictor = StatePredictor(m)
+        self._lead, self._remainder = 0.0, []
         self._rounder = RunningRounding(len(self.modes))
         self._cia = None
         if realization == "cia":  # (checks max_switches)
@@ -357,10 +400,9 @@ class ClosedLoop:
         """Whether every interval has been applied."""
         return self.j >= self.disc.N
 
-    def _measure(self, j: int) -> None:
-        """The plant's state into the model: ``z0``, the intervals on, the past pinned."""
+    def _measure(self, j: int, z: np.ndarray) -> None:
+        """The state ``z`` into the model: ``z0``, the intervals on, the past pinned."""
         m, times = self.m, self.times
-        z = np.asarray(self.plant.state(), dtype=float)
         for s, v in zip(m.S, z, strict=True):
             m.z0[s].set_value(float(v))
         for i, t in enumerate(times[1:]):
@@ -440,12 +482,22 @@ class ClosedLoop:
             raise WmrOcpError(f"the closed loop has run all {self.disc.N} steps")
         j, m = self.j, self.m
         t_j, t_next = self.times[j], self.times[j + 1]
+        h = t_next - t_j
         hook = self.before_step
         events = list(hook(j, self.plant, m) or ()) if hook is not None else []
         self.run.environment += events
-        self._measure(j)
+        # The step's time runs from its measurement: the state into the model (predicted
+        # to t_j when it was measured ahead of it) and the solve.
+        t0 = time.perf_counter()
+        lead = self._lead
+        z = np.asarray(self.plant.state(), dtype=float)
+        if lead > 0 and self._remainder:
+            z = self._predictor.state(z, self._remainder, self.times[j] - self.times[j - 1])
+        self._measure(j, z)
+        measure_s = time.perf_counter() - t0
         before = self._last_good  # the plan this step's solve may replace
         res, how = self._solve(j, events)
+        step_s = res.wall_time_s + measure_s
         ok = res.success
         if ok:
             self._last_good = [interval_plan(m, i) for i in range(self.disc.N)]
@@ -453,7 +505,7 @@ class ClosedLoop:
         # before the plant starts. A late step's plan is not applied (it came too late
         # for this interval), but it is the plan of the steps after it.
         limit = self._limit(j)
-        late = j > 0 and res.wall_time_s > limit
+        late = j > 0 and step_s > limit
         ready = self._last_good if ok and not late else before
         if self.delay == "one-step" and j > 0:
             alpha, controls = self._pending
@@ -464,36 +516,26 @@ class ClosedLoop:
             last = j + 1 >= self.disc.N or nxt is None
             self._pending = self._fallback if last else nxt[j + 1]
         if self.realization == "sur":
-            alpha = self._rounder.step(alpha, t_next - t_j)
+            alpha = self._rounder.step(alpha, h)
         elif self.realization == "cia":
             alpha = self._cia.step(alpha, self._future(ready, j))
             self.run.realization_s = self._cia.time_s
             self.run.realization_statuses = self._cia.statuses
         delay_s = 0.0
         if self.delay == "measured" and j > 0 and not late:
-            delay_s = min(res.wall_time_s, t_next - t_j)
-        start = t_j + delay_s if delay_s < t_next - t_j else t_j  # all of it: the old one
-        pieces = [
-            (self.modes[k], a, b, {c: v for (kk, c), v in controls.items() if kk == self.modes[k]})
-            for k, a, b in duty_cycle_pieces(alpha, start, t_next)
-        ]
-        if delay_s >= t_next - t_j:
-            pieces = []  # the step's control never reached this interval
-        if delay_s > 0 and self._last_piece is not None:
-            mode, _, _, held = self._last_piece
-            pieces = [(mode, t_j, t_j + delay_s if pieces else t_next, held), *pieces]
-        if not pieces:  # nothing held yet: the step's control from t_j
-            pieces = [
-                (
-                    self.modes[k],
-                    a,
-                    b,
-                    {c: v for (kk, c), v in controls.items() if kk == self.modes[k]},
-                )
-                for k, a, b in duty_cycle_pieces(alpha, t_j, t_next)
-            ]
-        self.plant.apply(pieces)
-        for mode, *_ in pieces:
+            # Measured `lead` before t_j, the control is late by what the step took more.
+            delay_s = min(max(step_s - lead, 0.0), h)
+        pieces = self._pieces(alpha, controls, t_j, t_next, delay_s)
+        # The next measurement, `lead` ahead of its sample instant: the plant runs this
+        # interval's pieces up to it, the rest after it.
+        if self._predictor is not None and j > 0:
+            self._predictor.record(step_s)
+        self._lead = 0.0
+        if self._predictor is not None and j + 1 < self.disc.N:
+            self._lead = self._predictor.lead(self.times[j + 2] - t_next)
+        now, self._remainder = _split([*self._remainder, *pieces], t_next - self._lead)
+        self.plant.apply(now)
+        for mode, *_ in now:
             if self._applied_mode is not None and mode != self._applied_mode:
                 self.run.applied_switches += 1
             self._applied_mode = mode
@@ -511,7 +553,7 @@ class ClosedLoop:
             "status": res.status,
             "normalized": res.normalized,
             "iterations": res.iterations,
-            "solve_time_s": res.wall_time_s,
+            "solve_time_s": step_s,
             "objective": res.objective,
             "fallback": not ok,
             "solve": how,
@@ -519,12 +561,32 @@ class ClosedLoop:
             **{f"{c}_{k}": v for (k, c), v in controls.items()},
             "late": late,
             "delay_s": delay_s,
+            "lead_s": lead,
         }
         self.run.steps.append(row)
         if self.log is not None:
             self.log.write(self.plant, self.run.steps)
         self.j += 1
         return row
+
+    def _pieces(self, alpha, controls: dict, t_j: float, t_next: float, delay_s: float):
+        """Interval ``j``'s pieces: the held control for ``delay_s``, then the step's own
+        (its weights laid out by the duty cycle over the rest)."""
+        h = t_next - t_j
+
+        def own(start):
+            return [
+                (self.modes[k], a, b, {c: v for (kk, c), v in controls.items()
+                                       if kk == self.modes[k]})
+                for k, a, b in duty_cycle_pieces(alpha, start, t_next)
+            ]  # fmt: skip
+
+        if delay_s <= 0 or self._last_piece is None:
+            return own(t_j)
+        mode, _, _, held = self._last_piece
+        if delay_s >= h:  # the step's control never reached this interval
+            return [(mode, t_j, t_next, held)]
+        return [(mode, t_j, t_j + delay_s, held), *own(t_j + delay_s)]
 
     def _future(self, ready, j: int) -> list:
         """The plan's weights after interval ``j`` (within the window), for the ``cia``

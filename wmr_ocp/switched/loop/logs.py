@@ -35,10 +35,12 @@ BASE_COLUMNS = (
 ``<control>_<mode>`` (the applied controls) and :data:`TIMING_COLUMNS` follow. ``solve``
 says how the step was solved (:data:`~wmr_ocp.switched.loop.policies.STEP_SOLVES`)."""
 
-TIMING_COLUMNS = ("late", "delay_s")
+TIMING_COLUMNS = ("late", "delay_s", "lead_s")
 """The last columns of ``steps.csv``: whether the step missed its deadline (the previous
-plan's interval was applied instead of its own), and how long the plant went on with the
-previous control before the step's own reached it (the ``measured`` delay)."""
+plan's interval was applied instead of its own), how long the plant went on with the
+previous control into the interval before the step's own reached it (the ``measured``
+delay), and how long before its sample instant the step was measured (the delay's
+compensation; 0: at the instant)."""
 
 
 def step_columns(modes: Sequence[str], controls: Sequence[tuple[str, str]]) -> list[str]:

@@ -136,6 +136,14 @@ step and none elsewhere: 2579.0 against 2456.7); taken as it is, the loop costs 
 too far from the new solution (the robot entering an unknown patch) leave 0.06-0.44 and
 still iterate (benchmarks/README.md)."""
 
+REPLAN_VIOLATION = 0.5
+"""A replanned step's (after an environment event) one iteration is taken as it is when
+it leaves the rows violated by at most this much (:data:`SMALL_VIOLATION` for the other
+steps): the :data:`REPLAN_STEPS` preparations after it iterate on the changed model.
+On case 3's detection the first iteration left 0.107-0.137 (from 0.111-0.113); iterated
+within the step it took 25-30 ms, taken as it is 14 ms, at the same closed-loop cost
+(1.0134 and 1.0139 times the ideal loop's, benchmarks/README.md)."""
+
 STEP_SOLVES = ("converged", "real_time", "rescued", "replanned")
 """How a step was solved (the ``solve`` column of ``steps.csv``)."""
 
@@ -326,7 +334,7 @@ class StepPolicy:
             # A real-time replan: the feedback linearizes the changed model itself (the
             # preparation was of the old one), and the next preparation iterates on it.
             self._replan_left = REPLAN_STEPS
-            solved = self._real_time(m, j)
+            solved = self._real_time(m, j, replan=True)
             how = "replanned" if solved.how == "real_time" else solved.how
             return StepSolve(solved.result, how)
         if event and self.real_time:  # the last linearization belongs to the old model
@@ -335,10 +343,11 @@ class StepPolicy:
             return StepSolve(be.solve(m), "replanned")
         return self._real_time(m, j)
 
-    def _real_time(self, m, j: int) -> StepSolve:
-        """A step by the step backend, rescued by the first one if it fails. Its time
-        (``wall_time_s``) is the whole step's: the hand-over and the copy of the point and
-        multipliers a rescue would start from are part of the latency too."""
+    def _real_time(self, m, j: int, replan: bool = False) -> StepSolve:
+        """A step by the step backend, rescued by the first one if it fails (``replan``:
+        the step after an environment event). Its time (``wall_time_s``) is the whole
+        step's: the hand-over and the copy of the point and multipliers a rescue would
+        start from are part of the latency too."""
         t0 = time.perf_counter()
         fast = self._for_step(self.step_backend, j)
         self._hand_over(m, fast)
@@ -346,11 +355,12 @@ class StepPolicy:
         overhead = time.perf_counter() - t0
         res = fast.solve(m)
         if not res.success and self.phased and res.status != "QP_Failed":
-            if _small(res, getattr(fast, "step_violation", math.inf)):
+            small = REPLAN_VIOLATION if replan else SMALL_VIOLATION
+            if _small(res, getattr(fast, "step_violation", math.inf), small):
                 res.normalized = "acceptable"
                 res.message = (
-                    f"{res.message}; taken as it is (at most {SMALL_VIOLATION:g} violated): "
-                    "the next step iterates on"
+                    f"{res.message}; taken as it is (at most {small:g} violated): the "
+                    f"{'preparations' if replan else 'next step'} iterate on"
                 )
             else:
                 res = self._more_iterations(m, fast, res, self._budget_s - overhead)
@@ -420,12 +430,13 @@ class StepPolicy:
         return first
 
 
-def _small(res: SolveResult, limit: float) -> bool:
-    """Whether a real-time step's rows are left violated by at most :data:`SMALL_VIOLATION`
-    and the backend's own ``step_violation`` limit (and its objective is a number)."""
+def _small(res: SolveResult, limit: float, small: float = SMALL_VIOLATION) -> bool:
+    """Whether a real-time step's rows are left violated by at most ``small``
+    (:data:`SMALL_VIOLATION`) and the backend's own ``step_violation`` limit (and its
+    objective is a number)."""
     after = res.metrics.get("violation_after")
     objective = res.objective if res.objective is not None else math.nan
-    ok = after is not None and after <= min(SMALL_VIOLATION, limit)
+    ok = after is not None and after <= min(small, limit)
     return ok and math.isfinite(objective)
 
 

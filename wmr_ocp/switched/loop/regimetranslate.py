@@ -90,7 +90,7 @@ def translate_regimes(ocp: SwitchedOCP) -> RegimeFunctions:
         # The switching functions do not take t: one translation serves every time.
         return {"c": switching_values(reg, m, z, "on the exact plant")}
 
-    fields, controls, p, t_at, extra = timed_functions(
+    fields, controls, p, t_at, extra, _ = timed_functions(
         ocp, m, {(k, r): entry(k, r) for k in m.K for r in m.R}, switching
     )
     c_fn = extra["c"]

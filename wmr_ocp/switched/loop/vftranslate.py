@@ -64,6 +64,13 @@ def translate_fields(ocp: SwitchedOCP) -> tuple[dict, dict, np.ndarray, int | No
     UserCodeError
         For a field that changes with ``t`` but cannot be evaluated at any time.
     """
+    return named_fields(ocp)[:4]
+
+
+def named_fields(ocp: SwitchedOCP) -> tuple[dict, dict, np.ndarray, int | None, list[str]]:
+    """As :func:`translate_fields`, with the names of the Params in ``p``: a model of the
+    same declaration has Params of these names, so that a closed loop's prediction reads
+    the values its controller's model has now (a sensor's hook may have set them)."""
     m = check_model(ocp)
 
     def entry(k):
@@ -75,8 +82,8 @@ def translate_fields(ocp: SwitchedOCP) -> tuple[dict, dict, np.ndarray, int | No
         # On the grid, the builder's own expressions are the reference.
         return k, f"mode {k!r}", (lambda t, z, u: [m.f[k, s, t] for s in m.S]), at_param
 
-    functions, controls, p, t_at, _ = timed_functions(ocp, m, {k: entry(k) for k in m.K})
-    return functions, controls, p, t_at
+    functions, controls, p, t_at, _, names = timed_functions(ocp, m, {k: entry(k) for k in m.K})
+    return functions, controls, p, t_at, names
 
 
 def timed_functions(ocp: SwitchedOCP, m, entries: dict, extra=None):
@@ -98,10 +105,11 @@ def timed_functions(ocp: SwitchedOCP, m, entries: dict, extra=None):
 
     Returns
     -------
-    (functions, controls, p, t_at, extra_functions)
+    (functions, controls, p, t_at, extra_functions, p_names)
         The Param's functions if they agree with the grid's at every point of it (the
         time then in ``p[t_at]``, None if none reads it), else the last grid time's if
-        every entry is the same along the grid; ``controls[mode]`` the names of ``u``.
+        every entry is the same along the grid; ``controls[mode]`` the names of ``u``;
+        ``p_names`` the names of the Params (and fixed variables) in ``p``.
 
     Raises
     ------
@@ -160,17 +168,20 @@ def timed_functions(ocp: SwitchedOCP, m, entries: dict, extra=None):
     p_values = np.array([pyo.value(q) for q in graph.parameters], dtype=float)
     t_at = next((i for i, q in enumerate(graph.parameters) if q is m.t_plant), None)
     extra_fns = {label: fns[label, "extra"] for label in extras}
+    names = [q.name for q in graph.parameters]
     samples = _samples(ocp, m, controls)
     if by_param and all(
         _agree(fns[(label, None)], fns[(label, t)], samples[e[0]], p_values, t_at, t)
         for label, e in entries.items()
         for t in times
     ):
-        return {lab: fns[(lab, None)] for lab in entries}, controls, p_values, t_at, extra_fns
+        fields = {lab: fns[(lab, None)] for lab in entries}
+        return fields, controls, p_values, t_at, extra_fns, names
     for label, (k, what, *_) in entries.items():
         if not all(_agree(fns[(label, t)], fns[(label, t1)], samples[k], p_values) for t in times):
             raise _time_error(what, param_error)
-    return {lab: fns[(lab, t1)] for lab in entries}, controls, p_values, None, extra_fns
+    fields = {lab: fns[(lab, t1)] for lab in entries}
+    return fields, controls, p_values, None, extra_fns, names
 
 
 def _samples(ocp: SwitchedOCP, m, controls: dict) -> dict:

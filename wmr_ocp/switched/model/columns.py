@@ -26,7 +26,7 @@ TABLES = {
     "trajectory.csv": ("t", "states", "mode", "weights", "solve_status", "solve_fallback"),
     "steps.csv": (
         *("step", "t", "status", "normalized", "iterations", "solve_time_s", "objective"),
-        *("fallback", "solve", "weights", "controls", "late", "delay_s"),
+        *("fallback", "solve", "weights", "controls", "late", "delay_s", "lead_s"),
     ),
 }
 """Each table's columns in order: a column's own name, or ``states``, ``weights``
