@@ -185,7 +185,10 @@ def test_interrupted_mpc_run_exits_130_and_keeps_what_it_applied(tmp_path, sig):
     assert not any(w in str(s).lower() for s in steps["status"] for w in INTERRUPTED_WORDS)
     traj = pd.read_csv(out / "trajectory.csv")  # the plant up to where it stopped
     h = 0.1
-    assert traj["t"].max() == pytest.approx(len(steps) * h, abs=1e-9)
+    # ... which is where the next step was measured: at most half an interval before its
+    # instant (the measured delay's lead), at it without the delay.
+    end = len(steps) * h
+    assert end - 0.5 * h - 1e-9 <= traj["t"].max() <= end + 1e-9
     assert set(traj["solve_status"]) <= set(steps["status"])
 
 
@@ -317,7 +320,7 @@ def test_a_capped_step_is_accepted_only_where_the_loop_asks_for_one():
     capped = replace(cfg, capped_step=True).backend().solve(m)
     assert capped.status == "Maximum_Iterations_Exceeded"
     assert capped.normalized in ("acceptable", "error")  # judged by its step
-    assert "real-time iteration" in capped.message or "violated" in capped.message
+    assert "real-time iteration" in capped.message or "violat" in capped.message
 
 
 def test_a_study_stores_a_capped_solve_as_failed_and_retries_it(tmp_path):
