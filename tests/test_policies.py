@@ -502,6 +502,62 @@ def test_the_compensated_delay_measures_ahead_and_predicts_the_instant():
     assert rows[4]["late"] and rows[4]["delay_s"] == 0.0
 
 
+def test_the_next_measurement_waits_for_the_computer():
+    """A step slower than the next lead (here step 1: 0.12 s of the 1/6 s interval, not
+    late without a deadline) delays the next measurement until it and its preparation
+    are done: one computer measures when it is free."""
+    from wmr_ocp.switched.loop import VectorFieldPlant
+
+    clock = Clock()
+    fast = MeasuredModeA("fast", clock, {1: 0.12})
+    seen = {}
+
+    def hook(j, plant, m):
+        seen[j] = plant.t
+        return clock.hook(j, plant, m)
+
+    policy = StepPolicy("budget", FakeBackend("first", clock), fast, real_time=True)
+    loop = ClosedLoop(
+        _model(), VectorFieldPlant(_ocp()), policy, start="linear", before_step=hook,
+        delay="measured", deadline=math.inf,
+    )  # fmt: skip
+    rows = loop.run_steps().steps
+    h = 1 / 6
+    done = h - rows[1]["lead_s"] + rows[1]["solve_time_s"]  # step 1's control went out
+    assert seen[2] >= done - 1e-12 and rows[2]["lead_s"] == pytest.approx(2 * h - seen[2])
+    assert rows[1]["delay_s"] == pytest.approx(rows[1]["solve_time_s"] - rows[1]["lead_s"])
+
+
+def test_a_stopped_run_settles_the_plant_on_its_last_instant():
+    """run_steps(n) ends with the plant at t_n (the rest of the last interval run), and
+    the next step is measured there; the summary says the delay was compensated."""
+    from wmr_ocp.switched.loop import VectorFieldPlant
+
+    clock = Clock()
+    fast = MeasuredModeA("fast", clock, {})
+    policy = StepPolicy("budget", FakeBackend("first", clock), fast, real_time=True)
+    loop = ClosedLoop(
+        _model(), VectorFieldPlant(_ocp()), policy, start="linear", before_step=clock.hook,
+        delay="measured",
+    )  # fmt: skip
+    loop.run_steps(3)
+    assert loop.plant.t == pytest.approx(3 / 6, abs=1e-12)
+    rows = loop.run_steps().steps
+    assert rows[3]["lead_s"] == 0.0 and rows[4]["lead_s"] > 0
+    assert loop.plant.t == pytest.approx(1.0, abs=1e-12)
+    assert loop.run.summary()["delay_compensated"] is True
+    plain = _timed_loop({}, delay="measured")
+    assert plain.run_steps().summary()["delay_compensated"] is False
+
+
+def test_a_small_violation_that_grew_from_a_tiny_one_iterates():
+    """A one-iteration step that took 1e-5 to 0.04 (below SMALL_VIOLATION, but 4000
+    times where it started) is not taken as it is: it iterates on."""
+    loop, _first, _fast = _phased_loop({2: [(1e-5, 0.04), (0.04, 1e-6)]})
+    rows = loop.run_steps().steps
+    assert rows[2]["solve"] == "real_time" and rows[2]["iterations"] == 2
+
+
 def test_bad_delay_and_deadline_are_refused():
     from wmr_ocp.errors import WmrOcpError
 

@@ -291,7 +291,8 @@ def _run_into(args, sc, cfg, start, out) -> int:
         bar.update(1)
         args.kept = (
             f"kept {out}/steps.csv and {out}/trajectory.csv ({row['step'] + 1} steps, "
-            f"t = {row['t'] + sc.h:.1f} s); the interrupted step was not applied"
+            f"the plant up to t = {row['t'] + sc.h:.2f} s at most: under the measured delay it "
+            "stops where the next step is measured); the interrupted step was not applied"
         )
 
     t0 = time.perf_counter()
@@ -365,9 +366,7 @@ def _run_into(args, sc, cfg, start, out) -> int:
             else ""
         )
         + f", mode {summary['mode']}, delay {summary['delay']}, closed-loop cost "
-        f"{summary['closed_loop_cost']:.1f}"
-        + switch_text(summary)
-        + f"; wrote {out}/"
+        f"{summary['closed_loop_cost']:.1f}" + switch_text(summary) + f"; wrote {out}/"
     )
     # Every step fell back (no plan was ever usable): the run is not a result.
     return 1 if summary["failed_steps"] == summary["steps"] else 0

@@ -119,6 +119,10 @@ class ClosedLoopRun:
         The model's exact time grid (step ``j`` runs on ``[grid[j], grid[j + 1]]``).
     delay : str
         How the steps' compute time reached the plant (:data:`DELAYS`).
+    delay_compensated : bool
+        The ``measured`` delay was compensated (each step measured ahead of its instant,
+        the state predicted there); False where it was asked for but the declaration has
+        regimes or a field the prediction cannot evaluate at any time.
     plan_cached : bool
         The first plan was a stored one (:mod:`~wmr_ocp.switched.loop.plancache`).
     realization : str
@@ -146,6 +150,7 @@ class ClosedLoopRun:
     policy: str = "converged"
     grid: tuple[float, ...] = ()
     delay: str = "none"
+    delay_compensated: bool = False
     plan_cached: bool = False
     realization: str = "duty_cycle"
     max_switches: int | None = None
@@ -182,6 +187,7 @@ class ClosedLoopRun:
             "p95_step_s": float(np.percentile(times[1:], 95)) if len(times) > 1 else None,
             "max_step_after_first_s": float(np.max(times[1:])) if len(times) > 1 else None,
             "delay": self.delay,
+            "delay_compensated": self.delay_compensated,
             "late_steps": int(sum(bool(r["late"]) for r in rows)),
             "steps_after_first_s": float(np.sum(times[1:])),
             "translations": self.translations,
@@ -382,9 +388,14 @@ class ClosedLoop:
         # instant, the state predicted to it (StatePredictor); the pieces still to run.
         self._predictor = None
         if compensate_delay and delay == "measured" and _predictable(m):
+            from wmr_ocp.errors import UserCodeError
             from wmr_ocp.switched.loop.predict import StatePredictor
 
-            self._predictor = StatePredictor(m)
+            try:
+                self._predictor = StatePredictor(m)
+            except UserCodeError:  # a field the plant's time cannot be given to
+                self._predictor = None
+        self.run.delay_compensated = self._predictor is not None
         self._lead, self._remainder = 0.0, []
         self._rounder = RunningRounding(len(self.modes))
         self._cia = None
@@ -492,7 +503,9 @@ class ClosedLoop:
         lead = self._lead
         z = np.asarray(self.plant.state(), dtype=float)
         if lead > 0 and self._remainder:
-            z = self._predictor.state(z, self._remainder, self.times[j] - self.times[j - 1])
+            zp = self._predictor.state(z, self._remainder, self.times[j] - self.times[j - 1])
+            # (a prediction that overflowed is no prediction: the measured state serves)
+            z = zp if np.all(np.isfinite(zp)) else z
         self._measure(j, z)
         measure_s = time.perf_counter() - t0
         before = self._last_good  # the plan this step's solve may replace
@@ -526,27 +539,20 @@ class ClosedLoop:
             # Measured `lead` before t_j, the control is late by what the step took more.
             delay_s = min(max(step_s - lead, 0.0), h)
         pieces = self._pieces(alpha, controls, t_j, t_next, delay_s)
-        # The next measurement, `lead` ahead of its sample instant: the plant runs this
-        # interval's pieces up to it, the rest after it.
-        if self._predictor is not None and j > 0:
-            self._predictor.record(step_s)
-        self._lead = 0.0
-        if self._predictor is not None and j + 1 < self.disc.N:
-            self._lead = self._predictor.lead(self.times[j + 2] - t_next)
-        now, self._remainder = _split([*self._remainder, *pieces], t_next - self._lead)
-        self.plant.apply(now)
-        for mode, *_ in now:
-            if self._applied_mode is not None and mode != self._applied_mode:
-                self.run.applied_switches += 1
-            self._applied_mode = mode
-        self._last_piece = pieces[-1]
+        prepare_s = 0.0
         if j + 1 < self.disc.N:
             # After the control went out, as in real time while the plant runs: the
             # policy's preparation of the next step (a real-time iteration's). Iterations
-            # there plan from what the plant got in this interval, not from the plan.
+            # there plan from what the plant was sent, not from the plan.
             if self.policy.iterates_next:
                 self._pin_interval(j, alpha, controls)
+                if self.delay == "one-step" and self._pending is not None:
+                    self._pin_interval(j + 1, *self._pending)  # sent for the next one
+            t_prep = time.perf_counter()
             self.policy.prepare_next(m)
+            prepare_s = time.perf_counter() - t_prep
+        self._settle_next(j, lead, step_s, prepare_s, pieces)
+        self._last_piece = pieces[-1]
         row = {
             "step": j,
             "t": t_j,
@@ -568,6 +574,43 @@ class ClosedLoop:
             self.log.write(self.plant, self.run.steps)
         self.j += 1
         return row
+
+    def _settle_next(self, j, lead, step_s, prepare_s, pieces) -> None:
+        """Run the plant up to the next step's measurement: ``lead`` (the predictor's)
+        before the next instant, but not before this step and its preparation are done
+        (one computer: it measures when it is free); the rest of the pieces after it."""
+        t_j, t_next = self.times[j], self.times[j + 1]
+        if self._predictor is not None and j > 0:
+            self._predictor.record(step_s)
+        cut = t_next
+        if self._predictor is not None and j + 1 < self.disc.N:
+            want = t_next - self._predictor.lead(self.times[j + 2] - t_next)
+            # The first plan, and the step backend's set-up after it (its translation on
+            # first use), are made before the plant starts: their time does not count.
+            free = t_j - lead + step_s + prepare_s if j > 0 else t_j
+            cut = min(max(want, free), t_next)
+        self._lead = t_next - cut
+        now, self._remainder = _split([*self._remainder, *pieces], cut)
+        self._apply(now)
+
+    def _apply(self, pieces: list) -> None:
+        """Run pieces on the plant, counting the switches of the applied mode."""
+        if not pieces:
+            return
+        self.plant.apply(pieces)
+        for mode, *_ in pieces:
+            if self._applied_mode is not None and mode != self._applied_mode:
+                self.run.applied_switches += 1
+            self._applied_mode = mode
+
+    def settle(self) -> None:
+        """Run the rest of the last step's interval now (the measured delay's loop stops
+        the plant where the next step is measured, up to half an interval before its
+        instant): the plant is then at the instant, and the next step is measured there.
+        :meth:`run_steps` does this when it has run its steps."""
+        rest, self._remainder = self._remainder, []
+        self._lead = 0.0
+        self._apply(rest)
 
     def _pieces(self, alpha, controls: dict, t_j: float, t_next: float, delay_s: float):
         """Interval ``j``'s pieces: the held control for ``delay_s``, then the step's own
@@ -636,6 +679,7 @@ class ClosedLoop:
                 # files end at the last finished step. The interrupt (or fault) is said.
                 self.log.close(self.plant, self.run.steps, quiet=True)
             raise
+        self.settle()  # the plant to the end of the last interval run
         if self.log is not None:
             self.log.close(self.plant, self.run.steps)
         self.run.wall_time_s += time.perf_counter() - t0

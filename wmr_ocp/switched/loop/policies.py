@@ -136,6 +136,12 @@ step and none elsewhere: 2579.0 against 2456.7); taken as it is, the loop costs 
 too far from the new solution (the robot entering an unknown patch) leave 0.06-0.44 and
 still iterate (benchmarks/README.md)."""
 
+SMALL_GROWTH = 3.0
+"""... and only where it left at most this many times the violation it started from (or
+1e-4): on the robot such a step took it up 2.3 times (the first step after the plan,
+1.6e-2 -> 3.7e-2) and 1.1-1.3 times (case 3's detection, 0.11 -> 0.12-0.14); a step that
+takes 1e-5 to 0.04 is not a small one and iterates on."""
+
 REPLAN_VIOLATION = 0.5
 """A replanned step's (after an environment event) one iteration is taken as it is when
 it leaves the rows violated by at most this much (:data:`SMALL_VIOLATION` for the other
@@ -283,7 +289,8 @@ class StepPolicy:
     def step(self, m, j: int, event: bool, budget_s: float | None = None) -> StepSolve:
         """Solve step ``j`` (after a plan exists); ``event``: the model changed since the
         last step (an environment event); ``budget_s``: the time a phased real-time step
-        may go on iterating when its first iteration made the violation worse (None:
+        may go on iterating when its first iteration did not take the violation down by a
+        tenth and left more than :data:`SMALL_VIOLATION` (None:
         :data:`ITERATION_BUDGET_S`; the closed loop gives :data:`BUDGET_FRACTION` of its
         deadline)."""
         self._budget_s = ITERATION_BUDGET_S if budget_s is None else budget_s
@@ -359,8 +366,8 @@ class StepPolicy:
             if _small(res, getattr(fast, "step_violation", math.inf), small):
                 res.normalized = "acceptable"
                 res.message = (
-                    f"{res.message}; taken as it is (at most {small:g} violated): the "
-                    f"{'preparations' if replan else 'next step'} iterate on"
+                    f"{res.message}; taken as it is (at most {small:g} violated): "
+                    f"{'the preparations iterate' if replan else 'the next step iterates'} on"
                 )
             else:
                 res = self._more_iterations(m, fast, res, self._budget_s - overhead)
@@ -392,7 +399,11 @@ class StepPolicy:
         patch), each linearized where the last ended, in the same step, while another
         one fits in ``budget_s`` (one at least). They are a good step once one is good
         and together they took the violation down from where the first started, as
-        :func:`~wmr_ocp.switched.backends.casadi_plugins.budgeted_step` asks of one."""
+        :func:`~wmr_ocp.switched.backends.casadi_plugins.budgeted_step` asks of one. When
+        the budget (or :data:`MAX_STEP_ITERATIONS`) is spent, the last one is taken if
+        its QP solved, it left the violation below where the step started (and within
+        the backend's ``step_violation``) and its objective is a number: the next steps
+        iterate on from it; otherwise the step has failed (and is rescued)."""
         before = first.metrics.get("violation_before")
         spent, iterations, last = first.wall_time_s, first.iterations or 0, first
         while True:
@@ -417,10 +428,15 @@ class StepPolicy:
                     # go on iterating from here (a rescue would make this one late).
                     res.normalized = "acceptable"
                     res.wall_time_s, res.iterations = spent, iterations
+                    spent_on = (
+                        f"the {MAX_STEP_ITERATIONS} a step may take"
+                        if iterations >= MAX_STEP_ITERATIONS
+                        else "all the step's budget allowed"
+                    )
                     res.message = (
-                        f"{iterations} SQP iterations in the step's budget ({1e3 * budget_s:.0f}"
-                        f" ms; the first: {first.message}); constraint violation "
-                        f"{before:.2e} -> {after:.2e}, the next steps iterate on"
+                        f"{iterations} SQP iterations, {spent_on} (the first: "
+                        f"{first.message}); constraint violation {before:.2e} -> "
+                        f"{after:.2e}, the next steps iterate on"
                     )
                     return res
                 break
@@ -432,11 +448,14 @@ class StepPolicy:
 
 def _small(res: SolveResult, limit: float, small: float = SMALL_VIOLATION) -> bool:
     """Whether a real-time step's rows are left violated by at most ``small``
-    (:data:`SMALL_VIOLATION`) and the backend's own ``step_violation`` limit (and its
-    objective is a number)."""
-    after = res.metrics.get("violation_after")
+    (:data:`SMALL_VIOLATION`) and the backend's own ``step_violation`` limit, and at most
+    :data:`SMALL_GROWTH` times where the step started (a step that blew a tiny violation
+    up is not small), with an objective that is a number."""
+    before, after = res.metrics.get("violation_before"), res.metrics.get("violation_after")
+    if after is None or before is None:
+        return False
     objective = res.objective if res.objective is not None else math.nan
-    ok = after is not None and after <= min(small, limit)
+    ok = after <= min(small, limit) and after <= max(SMALL_GROWTH * before, 1e-4)
     return ok and math.isfinite(objective)
 
 
