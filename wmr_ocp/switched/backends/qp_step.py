@@ -305,9 +305,10 @@ class StepFunctions:
                 return True
         return False
 
-    def step(self, lin: Linearization, point: dict) -> Step:
+    def step(self, lin: Linearization, point: dict, max_iter_ls: int | None = None) -> Step:
         """The feedback phase: the QP at ``lin`` with the bounds of ``point``, then the
-        step (see the module's text).
+        step (see the module's text; ``max_iter_ls``: the backtracking trials of this
+        step, None: the options').
 
         Parameters
         ----------
@@ -330,7 +331,7 @@ class StepFunctions:
             return Step(lin.x, lin.lam_x, lin.lam_g, float("nan"), point["g0"], 0.0, False,
                         sol.status, sol.iterations, qp_s, 0)  # fmt: skip
         lam_qp = np.concatenate([sol.lam_x, sol.lam_g])
-        t, f, g, trials = self._line_search(lin, point, sol.dx, lam_qp)
+        t, f, g, trials = self._line_search(lin, point, sol.dx, lam_qp, max_iter_ls)
         return Step(
             x=np.clip(lin.x + t * sol.dx, lbx, ubx),
             lam_x=(1 - t) * lin.lam_x + t * sol.lam_x,
@@ -345,14 +346,17 @@ class StepFunctions:
             line_search=trials,
         )
 
-    def _line_search(self, lin, point, dx, lam_qp) -> tuple[float, float, np.ndarray, int]:
+    def _line_search(
+        self, lin, point, dx, lam_qp, max_iter_ls=None
+    ) -> tuple[float, float, np.ndarray, int]:
         """sqpmethod's backtracking on ``f + sigma * L1 infeasibility`` from the point
         ``x0`` (its last trial is taken whatever the merit says); the trial points are
         kept inside the bounds, so that a pinned variable lands on its value."""
         p, lbx, ubx = point["p"], point["lbx"], point["ubx"]
         lbg, ubg = point["lbg"], point["ubg"]
         o = self.options
-        if o.max_iter_ls <= 0:
+        trials = o.max_iter_ls if max_iter_ls is None else max_iter_ls
+        if trials <= 0:
             f, g = self.values(np.clip(lin.x + dx, lbx, ubx), p)
             return 1.0, f, g, 1
         x0, g0 = point["x0"], point["g0"]
@@ -364,11 +368,11 @@ class StepFunctions:
         merit = f0 + sigma * infeas
         slope = float(np.dot(dx, lin.grad_f)) - sigma * infeas
         t = 1.0
-        for trial in range(1, o.max_iter_ls + 1):
+        for trial in range(1, trials + 1):
             x = np.clip(lin.x + t * dx, lbx, ubx)
             f, g = self.values(x, p)
             cand = f + sigma * (sum_violation(x, lbx, ubx) + sum_violation(g, lbg, ubg))
-            if (np.isfinite(cand) and cand <= merit + t * o.c1 * slope) or trial == o.max_iter_ls:
+            if (np.isfinite(cand) and cand <= merit + t * o.c1 * slope) or trial == trials:
                 return t, f, g, trial
             t *= o.beta
         raise AssertionError("unreachable")  # pragma: no cover

@@ -52,6 +52,16 @@ if TYPE_CHECKING:
     from wmr_ocp.switched.backends.registry import SolverConfig
 
 
+FURTHER_BACKTRACKING = 3
+"""Backtracking trials of :meth:`StructuredSqpBackend.iterate` (sqpmethod's default): the
+further iterations of a hard real-time step. With full steps those of case 2's step
+where the plant slid off the plan took the violation up (0.33 -> 0.58) until a converged
+rescue made the step late; backtracking, they bring it down within the step's budget.
+The first iteration of every step stays a full step (the real-time iteration): with
+backtracking there too, the steps of the fishing problem stopped at 0.64 of the step and
+left 1e-4 times more violation than they found (3.9e-7 -> 3.6e-3)."""
+
+
 def max_violation(g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> float:
     """The largest amount by which the rows ``g`` lie outside their bounds."""
     return float(np.max(np.maximum(lbg - g, 0.0) + np.maximum(g - ubg, 0.0), initial=0.0))
@@ -221,7 +231,16 @@ class StructuredSqpBackend(CasadiBackend):
         """
         return self._iterate(model, self.max_iter, self.min_iter)
 
-    def _iterate(self, model: pyo.Block, max_iter: int, min_iter: int) -> SolveResult:
+    def iterate(self, model: pyo.Block) -> SolveResult:
+        """As :meth:`solve`, its steps backtracking on sqpmethod's merit function
+        (:data:`FURTHER_BACKTRACKING` trials) whatever the options say: the further
+        iterations of a real-time step whose first, a full step, did not bring the
+        violation down."""
+        return self._iterate(model, self.max_iter, self.min_iter, FURTHER_BACKTRACKING)
+
+    def _iterate(
+        self, model: pyo.Block, max_iter: int, min_iter: int, max_iter_ls: int | None = None
+    ) -> SolveResult:
         t_start = time.perf_counter()
         entry, translate_s, compile_s = self._prepare(model)
         tr = entry.tr
@@ -254,7 +273,7 @@ class StructuredSqpBackend(CasadiBackend):
             same = np.array_equal(lin.x, point["x0"]) and np.array_equal(lin.p, point["p"])
             if it == 0 and same:
                 point["f0"] = lin.f  # else the line search evaluates it
-            step = fun.step(lin, point)
+            step = fun.step(lin, point, max_iter_ls)
             steps.append(step)
             if not step.qp_success:
                 status = "QP_Failed"

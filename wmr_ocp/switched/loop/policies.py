@@ -63,7 +63,7 @@ RTI_QP = {
         "hpipm_mode": "robust",
         "qp_tol": 1e-6,
         "qp_max_iter": 100,
-        "max_iter_ls": 3,
+        "max_iter_ls": 0,
         "convexify_strategy": "project-reduced",
         "convexify_margin": 1e-4,
     },
@@ -72,19 +72,19 @@ RTI_QP = {
 """The ``rti`` policy's QP solvers (``rti:NAME``; ``rti`` alone is ``rti:hpipm``) and their
 ``sqp`` options beside :data:`RTI_OPTIONS`: HPIPM with preparation and feedback phases
 (:mod:`~wmr_ocp.switched.backends.sqp_backend`), or CasADi's ``sqpmethod`` with OSQP,
-one shot per step. With HPIPM each iteration backtracks on sqpmethod's merit function
-(up to 3 trials, one evaluation of the rows each, about 0.1 ms): with full steps the
-iterations of a hard step (the plant sliding out of the plan) took the violation up
-(0.33 -> 0.58) until a converged rescue made the step late; with the backtracking they
-bring it down within the step's budget (cases 1-3: 0 late, 0 rescued, the slowest step
-13-17 ms against 14-750 ms, the closed-loop cost the same to 0.5 %;
-benchmarks/README.md). With HPIPM the Hessian is convexified stage by stage on the
-condensed QP (``project-reduced``), not by CasADi's whole-Hessian shift: that shift
-grows with the largest curvature anywhere (the regularized friction laws' near zero
-slip, times their multipliers), so the QP's multipliers grew about tenfold per step in
-the loop, the QPs needed ever more iterations and every 6-10 steps one failed (case 1);
-stage by stage they stay at their converged size and each QP takes about 7 iterations.
-benchmarks/README.md has the measured choice of solver and preset."""
+one shot per step. With HPIPM a step's first iteration is a full step (the real-time
+iteration); its further ones backtrack on sqpmethod's merit function
+(:meth:`~wmr_ocp.switched.backends.sqp_backend.StructuredSqpBackend.iterate`; up to 3
+trials, one evaluation of the rows each, about 0.1 ms): with full steps the iterations
+of a hard step (the plant sliding out of the plan) took the violation up (0.33 -> 0.58)
+until a converged rescue made the step late (benchmarks/README.md). With HPIPM the
+Hessian is convexified stage by stage on the condensed QP (``project-reduced``), not by
+CasADi's whole-Hessian shift: that shift grows with the largest curvature anywhere (the
+regularized friction laws' near zero slip, times their multipliers), so the QP's
+multipliers grew about tenfold per step in the loop, the QPs needed ever more iterations
+and every 6-10 steps one failed (case 1); stage by stage they stay at their converged
+size and each QP takes about 7 iterations. benchmarks/README.md has the measured choice
+of solver and preset."""
 
 ITERATION_BUDGET_S = 0.05
 """The time a phased real-time step may go on iterating when its first iteration did not
@@ -406,8 +406,9 @@ class StepPolicy:
         iterate on from it; otherwise the step has failed (and is rescued)."""
         before = first.metrics.get("violation_before")
         spent, iterations, last = first.wall_time_s, first.iterations or 0, first
+        more = getattr(fast, "iterate", fast.solve)  # (backtracking, where it can)
         while True:
-            res = fast.solve(m)
+            res = more(m)
             spent += res.wall_time_s
             iterations += res.iterations or 0
             after = res.metrics.get("violation_after")
