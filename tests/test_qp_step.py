@@ -110,6 +110,26 @@ def test_feedback_from_the_preparation_equals_the_step_made_at_once():
     np.testing.assert_allclose(out[True], out[False], rtol=0, atol=1e-10)
 
 
+def test_a_further_iteration_backtracks_where_the_first_is_a_full_step(monkeypatch):
+    """``solve`` (a real-time step's first iteration) takes the options' full step,
+    ``iterate`` (its further ones) backtracks on the merit function: 3 trials."""
+    asked = []
+    plain = StepFunctions.step
+
+    def step(self, lin, point, max_iter_ls=None):
+        asked.append(max_iter_ls)
+        return plain(self, lin, point, max_iter_ls)
+
+    monkeypatch.setattr(StepFunctions, "step", step)
+    m = _case1()
+    be, _, _ = _linearized(m)
+    first = be.solve(m)
+    more = be.iterate(m)
+    assert asked == [None, 3]
+    assert first.metrics["step_length"] == 1.0 and 0 < more.metrics["step_length"] <= 1.0
+    assert np.isfinite(more.objective)
+
+
 @pytest.mark.parametrize("convexify", ["regularize", "project-reduced"])
 def test_sqp_with_hpipm_converges_to_the_known_optimum(convexify):
     """Not only one step: sqp with qpsol = hpipm iterates to sqpmethod's convergence test
