@@ -453,17 +453,14 @@ class MeasuredModeA(ModeABackend):
         return super().solve(model)
 
 
-def test_the_compensated_delay_measures_ahead_and_predicts_the_instant():
-    """With the compensation each step is measured ``lead_s`` before its instant (at
-    first a tenth of the interval, then the largest compute time of the last steps),
-    from a state the controller's model predicts at the instant (here the plant's own
-    field, so exactly the plant's state there); a step ready within its lead applies its
-    control from the instant, a slower one holds the previous control for the rest."""
+def _plant_loop(seconds: dict, **options):
+    """A loop of MeasuredModeA steps on a plant that integrates dz/dt = u, under the
+    measured delay: the loop, its fast backend, and the plant's time at each step's
+    measurement."""
     from wmr_ocp.switched.loop import VectorFieldPlant
-    from wmr_ocp.switched.loop.predict import FIRST_LEAD
 
     clock = Clock()
-    fast = MeasuredModeA("fast", clock, {2: 0.05, 3: 0.03, 4: 0.5})
+    fast = MeasuredModeA("fast", clock, seconds)
     seen = {}
 
     def hook(j, plant, m):
@@ -473,8 +470,20 @@ def test_the_compensated_delay_measures_ahead_and_predicts_the_instant():
     policy = StepPolicy("budget", FakeBackend("first", clock), fast, real_time=True)
     loop = ClosedLoop(
         _model(), VectorFieldPlant(_ocp()), policy, start="linear", before_step=hook,
-        delay="measured",
+        delay="measured", **options,
     )  # fmt: skip
+    return loop, fast, seen
+
+
+def test_the_compensated_delay_measures_ahead_and_predicts_the_instant():
+    """With the compensation each step is measured ``lead_s`` before its instant (at
+    first a tenth of the interval, then the largest compute time of the last steps),
+    from a state the controller's model predicts at the instant (here the plant's own
+    field, so exactly the plant's state there); a step ready within its lead applies its
+    control from the instant, a slower one holds the previous control for the rest."""
+    from wmr_ocp.switched.loop.predict import FIRST_LEAD
+
+    loop, fast, seen = _plant_loop({2: 0.05, 3: 0.03, 4: 0.5})
     rows = loop.run_steps().steps
     h = 1 / 6
     df = loop.plant.frame()
@@ -506,21 +515,7 @@ def test_the_next_measurement_waits_for_the_computer():
     """A step slower than the next lead (here step 1: 0.12 s of the 1/6 s interval, not
     late without a deadline) delays the next measurement until it and its preparation
     are done: one computer measures when it is free."""
-    from wmr_ocp.switched.loop import VectorFieldPlant
-
-    clock = Clock()
-    fast = MeasuredModeA("fast", clock, {1: 0.12})
-    seen = {}
-
-    def hook(j, plant, m):
-        seen[j] = plant.t
-        return clock.hook(j, plant, m)
-
-    policy = StepPolicy("budget", FakeBackend("first", clock), fast, real_time=True)
-    loop = ClosedLoop(
-        _model(), VectorFieldPlant(_ocp()), policy, start="linear", before_step=hook,
-        delay="measured", deadline=math.inf,
-    )  # fmt: skip
+    loop, _, seen = _plant_loop({1: 0.12}, deadline=math.inf)
     rows = loop.run_steps().steps
     h = 1 / 6
     done = h - rows[1]["lead_s"] + rows[1]["solve_time_s"]  # step 1's control went out
@@ -531,15 +526,7 @@ def test_the_next_measurement_waits_for_the_computer():
 def test_a_stopped_run_settles_the_plant_on_its_last_instant():
     """run_steps(n) ends with the plant at t_n (the rest of the last interval run), and
     the next step is measured there; the summary says the delay was compensated."""
-    from wmr_ocp.switched.loop import VectorFieldPlant
-
-    clock = Clock()
-    fast = MeasuredModeA("fast", clock, {})
-    policy = StepPolicy("budget", FakeBackend("first", clock), fast, real_time=True)
-    loop = ClosedLoop(
-        _model(), VectorFieldPlant(_ocp()), policy, start="linear", before_step=clock.hook,
-        delay="measured",
-    )  # fmt: skip
+    loop, _, _ = _plant_loop({})
     loop.run_steps(3)
     assert loop.plant.t == pytest.approx(3 / 6, abs=1e-12)
     rows = loop.run_steps().steps
