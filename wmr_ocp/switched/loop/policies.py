@@ -114,8 +114,9 @@ next :data:`REPLAN_STEPS` steps run this many SQP iterations each before they li
 with the interval whose control went out pinned to what the plant was sent (so that they
 plan the rest from where the plant goes, not from a control it never got). Measured on
 case 3 (benchmarks/README.md): without the delay the closed-loop cost fell from 1.021 to
-1.012 times the converged loop's; with the measured delay it stayed at 1.033-1.041 (none:
-1.037-1.038), the preparations taking up to 36 ms of the 100 ms sample. (Before the
+1.012 times the converged loop's; with the measured delay, before its compensation, it
+stayed at 1.033-1.041 (none: 1.037-1.038); the preparations take up to 36 ms of the
+100 ms sample. (Before the
 pinning, 3 such iterations in one preparation made it 1.33 times: they re-planned the
 interval already sent.)"""
 
@@ -131,10 +132,10 @@ on from it. The first step after a converged plan does that on the robot (case 1
 -> 3.7e-2, where its second iteration reached 1.1e-3): with the second iteration in the
 step it took 24-39 ms, and under the measured delay the plant held the plan's first
 control that long, which alone cost 5 % of the closed-loop cost (a 30 ms delay at that
-step and none elsewhere: 2579.0 against 2456.7); taken as it is, the loop costs 1.6-2.0
-% more than the ideal one at delays of 8-13 ms. Steps that start from a linearization
-too far from the new solution (the robot entering an unknown patch) leave 0.06-0.44 and
-still iterate (benchmarks/README.md)."""
+step and none elsewhere: 2579.0 against 2456.7); taken as it is, the loop cost 1.6-2.0 %
+more than the ideal one at delays of 8-13 ms (before the delay's compensation). Steps
+that start from a linearization too far from the new solution (the robot entering an
+unknown patch) leave 0.06-0.44 and still iterate (benchmarks/README.md)."""
 
 SMALL_GROWTH = 3.0
 """... and only where it left at most this many times the violation it started from (or
