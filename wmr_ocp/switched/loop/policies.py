@@ -137,11 +137,13 @@ more than the ideal one at delays of 8-13 ms (before the delay's compensation). 
 that start from a linearization too far from the new solution (the robot entering an
 unknown patch) leave 0.06-0.44 and still iterate (benchmarks/README.md)."""
 
-SMALL_GROWTH = 3.0
+SMALL_GROWTH = 10.0
 """... and only where it left at most this many times the violation it started from (or
-1e-4): on the robot such a step took it up 2.3 times (the first step after the plan,
-1.6e-2 -> 3.7e-2) and 1.1-1.3 times (case 3's detection, 0.11 -> 0.12-0.14); a step that
-takes 1e-5 to 0.04 is not a small one and iterates on."""
+1e-4): on the robot such steps took it up 2.3 times (the first step after the plan,
+1.6e-2 -> 3.7e-2), 4.6 times (case 3 in the patch, 8.7e-3 -> 4.0e-2; at a limit of 3
+it was rescued in one run of three, 0.4-0.6 s, late) and 1.1-1.3 times (case 3's
+detection, 0.11 -> 0.12-0.14); a step that takes 1e-5 to 0.04 (4000 times) is not a
+small one and iterates on."""
 
 REPLAN_VIOLATION = 0.5
 """A replanned step's (after an environment event) one iteration is taken as it is when
@@ -403,8 +405,10 @@ class StepPolicy:
         :func:`~wmr_ocp.switched.backends.casadi_plugins.budgeted_step` asks of one. When
         the budget (or :data:`MAX_STEP_ITERATIONS`) is spent, the last one is taken if
         its QP solved, it left the violation below where the step started (and within
-        the backend's ``step_violation``) and its objective is a number: the next steps
-        iterate on from it; otherwise the step has failed (and is rescued)."""
+        the backend's ``step_violation``) or small by the test of a first iteration
+        (:data:`SMALL_VIOLATION`, :data:`SMALL_GROWTH`, against the step's start), and
+        its objective is a number: the next steps iterate on from it; otherwise the step
+        has failed (and is rescued)."""
         before = first.metrics.get("violation_before")
         spent, iterations, last = first.wall_time_s, first.iterations or 0, first
         more = getattr(fast, "iterate", fast.solve)  # (backtracking, where it can)
@@ -420,12 +424,18 @@ class StepPolicy:
                     f"{iterations} SQP iterations (the first: {first.message}); {res.message}"
                 )
                 return res
+            last = res
             if res.status == "QP_Failed":
                 break
             if spent + res.wall_time_s > budget_s or iterations >= MAX_STEP_ITERATIONS:
+                limit = getattr(fast, "step_violation", math.inf)
                 down = after is not None and before is not None and after < before
-                down = down and after <= getattr(fast, "step_violation", math.inf)
-                if down and math.isfinite(res.objective if res.objective is not None else math.nan):
+                down = down and after <= limit
+                # (or small, by the test of a first iteration, against the step's start)
+                res.metrics["violation_before"] = before
+                down = down or _small(res, limit)
+                objective = res.objective if res.objective is not None else math.nan
+                if down and math.isfinite(objective):
                     # The budget is spent, the violation on its way down: the next steps
                     # go on iterating from here (a rescue would make this one late).
                     res.normalized = "acceptable"
@@ -442,7 +452,6 @@ class StepPolicy:
                     )
                     return res
                 break
-            last = res
         first.wall_time_s = spent  # the step took them all
         first.message = f"{first.message}; {iterations} SQP iterations: {last.message}"
         return first
