@@ -477,7 +477,7 @@ def _plant_loop(seconds: dict, **options):
 
 def test_the_compensated_delay_measures_ahead_and_predicts_the_instant():
     """With the compensation each step is measured ``lead_s`` before its instant (at
-    first a tenth of the interval, then the largest compute time of the last steps),
+    first a quarter of the interval, then the largest compute time of the last steps),
     from a state the controller's model predicts at the instant (here the plant's own
     field, so exactly the plant's state there); a step ready within its lead applies its
     control from the instant, a slower one holds the previous control for the rest."""

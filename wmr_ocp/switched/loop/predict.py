@@ -15,7 +15,8 @@ lead applies its control from ``t_j`` exactly. A slower one holds the previous c
 for the rest (its ``delay_s``).
 
 The lead is the largest compute time of the last :data:`LEAD_WINDOW` steps (at most
-:data:`LEAD_LIMIT` of the interval; :data:`FIRST_LEAD` of it before any step has run).
+:data:`LEAD_LIMIT` of the interval; :data:`FIRST_LEAD` of it before any step has run),
+and the next measurement waits until the step and its preparation are done.
 The model is the declaration's vector field
 (:func:`~wmr_ocp.switched.loop.vftranslate.named_fields`) at the Params the controller's
 model has now (a sensor's hook may have changed them), integrated by the classical
@@ -36,9 +37,13 @@ LEAD_WINDOW = 5
 LEAD_LIMIT = 0.5
 """The lead is at most this part of the interval (a slower step holds the rest)."""
 
-FIRST_LEAD = 0.1
+FIRST_LEAD = 0.25
 """The lead of the first step after the plan, as a part of its interval (no step has run
-yet whose time it could be; the robot's real-time steps take 8-15 ms of 100)."""
+yet whose time it could be). That step is the slowest (its first QP), and the one whose
+held control costs most: at a tenth of the interval (10 ms on the robot) it took 12-19
+ms and held the plan's first control 2-9 ms, and case 3's closed-loop cost went from
+2562 to 2625 with that hold (1.006 to 1.031 of the ideal loop's, over 18 runs); at a
+quarter, 2575.1 in 8 runs of 8 (case 1: 2458.7 in 4 of 4, case 2: 2914.5-2914.8)."""
 
 RK_STEP = 0.05
 """The Runge-Kutta steps of the prediction are at most this part of the interval."""
