@@ -170,6 +170,8 @@ def test_interrupted_mpc_run_exits_130_and_keeps_what_it_applied(tmp_path, sig):
         str(out),
         "--quiet",
         "--no-plot",
+        "--mode",
+        "budget",  # (slower steps than the default's: the signal comes mid-run)
         cwd=tmp_path,
     )
     _wait_for(lambda: _rows(out / "steps.csv") >= 3, 120, proc)
@@ -1304,8 +1306,9 @@ def test_an_ignored_sighup_stays_ignored(tmp_path):
     out = tmp_path / "run"
     proc = _cli(
         "run", str(MODELS / "case1.toml"), "--steps", "40", "--start", "linear", "--out",
-        str(out), "--quiet", "--no-plot", cwd=tmp_path, ignored=(signal.SIGHUP,),
-    )  # fmt: skip
+        str(out), "--quiet", "--no-plot", "--mode", "budget", cwd=tmp_path,
+        ignored=(signal.SIGHUP,),
+    )  # fmt: skip (the budget mode's slower steps: the run outlasts the signals)
     _wait_for(lambda: _rows(out / "steps.csv") >= 2, 120, proc)
     proc.send_signal(signal.SIGHUP)
     n = _rows(out / "steps.csv")
@@ -1504,8 +1507,10 @@ def test_signals_in_a_row_stop_a_run_once(tmp_path):
     out = tmp_path / "run"
     proc = _cli(
         "run", str(MODELS / "case1.toml"), "--steps", "40", "--start", "linear", "--out",
-        str(out), "--quiet", "--no-plot", cwd=tmp_path,
+        str(out), "--quiet", "--no-plot", "--mode", "budget", cwd=tmp_path,
     )  # fmt: skip
+    # (the budget mode's steps, 40-90 ms: the default real-time steps, about 10 ms, once
+    # finished the 38 steps left before the signals came, in a CI run)
     _wait_for(lambda: _rows(out / "steps.csv") >= 2, 120, proc)
     for sig in (signal.SIGINT, signal.SIGINT, signal.SIGTERM):
         proc.send_signal(sig)
