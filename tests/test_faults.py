@@ -1304,11 +1304,12 @@ def test_an_ignored_sighup_stays_ignored(tmp_path):
     """Under ``nohup`` (SIGHUP ignored from the start) the terminal going away does not
     stop a run; a SIGTERM still does."""
     out = tmp_path / "run"
+    # (the budget mode's slower steps: the run outlasts the signals)
     proc = _cli(
         "run", str(MODELS / "case1.toml"), "--steps", "40", "--start", "linear", "--out",
         str(out), "--quiet", "--no-plot", "--mode", "budget", cwd=tmp_path,
         ignored=(signal.SIGHUP,),
-    )  # fmt: skip (the budget mode's slower steps: the run outlasts the signals)
+    )  # fmt: skip
     _wait_for(lambda: _rows(out / "steps.csv") >= 2, 120, proc)
     proc.send_signal(signal.SIGHUP)
     n = _rows(out / "steps.csv")
