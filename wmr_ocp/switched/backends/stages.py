@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import time as _time
 from dataclasses import dataclass, fields
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -136,9 +137,15 @@ class StagedTranslation(Translation):
     def load(self, x: np.ndarray) -> None:
         if self.layout is None or self.plain_variables is None:
             return super().load(x)
-        own = ~self.layout.is_copy
-        mine = [self.plain_variables[i] for i in self.layout.x_from[own]]
+        own, mine = self._own
         load_values(mine, np.asarray(x, dtype=float).ravel()[own])
+
+    @cached_property
+    def _own(self) -> tuple[np.ndarray, list]:
+        """Which unknowns are no copies, and their plain variables (made once: every
+        real-time step loads its result through them)."""
+        own = ~self.layout.is_copy
+        return own, [self.plain_variables[i] for i in self.layout.x_from[own]]
 
 
 class _Copy:
