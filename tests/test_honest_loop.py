@@ -136,3 +136,15 @@ def test_a_plant_error_names_the_plant_and_the_step(state, said):
     m = discretize(build_model(rocket(free_time=None, T=4.2)), 6)
     with pytest.raises(WmrOcpError, match=f"the plant \\(_BadPlant\\) .*{said}"):
         run_closed_loop(m, solver_config("ipopt"), _BadPlant(state), start="linear")
+
+
+def test_an_unsolved_model_is_not_read_as_a_solution():
+    """Issue 28: a built model holds start values; from_model says so, and reads the model
+    once a solver has loaded its point into it."""
+    from wmr_ocp.switched import Solution
+
+    m = discretize(build_model(rocket(free_time=None, T=4.2)), 6)
+    with pytest.raises(ValueError, match="no solver has loaded a point"):
+        Solution.from_model(m)
+    res = solver_config("ipopt").backend().solve(m)
+    assert res.success and Solution.from_model(m).objective == pytest.approx(res.objective)

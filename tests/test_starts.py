@@ -132,12 +132,13 @@ def test_auto_is_the_default_and_its_plan_follows_the_grid():
     with pytest.raises(WmrOcpError, match="auto:K"):
         parse_start("auto:0")
     coarse = auto_plan(parse_start("auto", seed=3), COARSE_N)
-    assert coarse == [("sequence", [3, 6]), ("coarse", None)]  # the last draw of ms:8
-    assert auto_plan(parse_start("auto:4"), 4) == [("sequence", [0, 2]), ("linear", None)]
-    assert auto_plan(parse_start("auto:2"), 12) == [("coarse", None)]
+    # The straight line first (auto is never worse than it), the last draw of ms:8.
+    assert coarse == [("linear", None), ("sequence", [3, 6]), ("coarse", None)]
+    assert auto_plan(parse_start("auto:4"), 4) == [("linear", None), ("sequence", [0, 2])]
+    assert auto_plan(parse_start("auto:2"), 12) == [("linear", None), ("coarse", None)]
     # The coarse grid: N // 4 intervals, at least 3 of them.
     assert [coarse_size(n) for n in (4, 11, 12, 16)] == [None, None, 3, 4]
-    assert auto_plan(parse_start("auto"), COARSE_N + 1) == [("penalty", None)]
+    assert auto_plan(parse_start("auto"), COARSE_N + 1) == [("linear", None), ("penalty", None)]
     # With the penalty formulation every start runs the continuation already.
     assert auto_plan(parse_start("auto"), 80, "penalty") == [("linear", None)]
 
@@ -164,18 +165,20 @@ def test_auto_reaches_the_switched_optimum_at_12_intervals(case1):
     """Case 1 at N = 12: the coarse start (N = 3, put on the grid) and its restart reach
     the embedded optimum below MindtPy's switched point (J = 1827.525), which the
     straight line and the random schedules miss (1845.12); without a rebuild function
-    the coarse start is a linear one."""
+    there is no coarse start."""
     be = solver_config("ipopt").backend()
     m = build_wmr_model(case1, N=12)
     rebuild = functools.partial(build_wmr_model, case1, scheme=case1.scheme)
     auto = solve(m, be, "auto", rebuild=rebuild)
     assert auto.result.success and auto.result.objective <= 1827.525
     kinds = [(r.kind, r.N) for r in auto.records]
-    assert kinds == [("sequence", 12), ("restart", 12), ("grid", 3), ("grid", 12), ("restart", 12)]
+    assert kinds[:2] == [("linear", 12), ("restart", 12)]  # the straight line always runs
+    # (the draw ends more than 5 % above the straight line's optimum: no restart of it)
+    assert kinds[2:] == [("sequence", 12), ("grid", 3), ("grid", 12), ("restart", 12)]
     assert auto.records[-1].chosen and auto.records[-1].objective == auto.result.objective
     assert pyo.value(m.obj) == pytest.approx(auto.result.objective)
     plain = solve(build_wmr_model(case1, N=12), be, "auto")
-    assert [r.kind for r in plain.records][2:] == ["linear", "restart"]
+    assert [r.kind for r in plain.records] == ["linear", "restart", "sequence"]
 
 
 @pytest.mark.parametrize("formulation", ["hard", "penalty"])

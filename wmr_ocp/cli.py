@@ -13,6 +13,17 @@ import sys
 # to SIGTERM; with one thread the same solve finishes (measured: ulimit -v 700000).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+# A study stopped early kills its workers (wmr_ocp.pool), and each worker holds the
+# semaphore that Pyomo makes as it is imported (its output-capture lock). Multiprocessing's
+# resource tracker, a process of its own started at the first import of Pyomo, unlinks
+# such semaphores after the command ends, which is right, and prints a "leaked semaphore"
+# warning about them after the one-line interrupt message, which is noise. The warning
+# filter reaches the tracker only through its environment, so it is set before Pyomo loads.
+_TRACKER_QUIET = "ignore:resource_tracker:UserWarning"
+os.environ["PYTHONWARNINGS"] = ",".join(
+    w for w in (os.environ.get("PYTHONWARNINGS"), _TRACKER_QUIET) if w
+)
+
 MIN_ADDRESS_SPACE_MIB = 576
 """The smallest address-space limit the command starts under. Measured on the smallest
 problem file: CasADi, Pyomo, pandas and their libraries map about 560 MiB before the first

@@ -43,6 +43,7 @@ from wmr_ocp.switched.backends.output import bonmin_log_numbers, captured_output
 from wmr_ocp.switched.backends.protocol import Multipliers
 from wmr_ocp.switched.backends.result import SUCCESS, SolveResult, finite_objective
 from wmr_ocp.switched.backends.translate import Translation, structure_signature, translate
+from wmr_ocp.switched.model import mark_loaded
 
 if TYPE_CHECKING:
     from wmr_ocp.switched.backends.registry import SolverConfig
@@ -314,6 +315,7 @@ class CasadiBackend:
         if bad:
             return self._fixed_rows_violated(bad, t_start, times)
         if tr.x.numel() == 0 or np.all(args["lbx"] == args["ubx"]):
+            mark_loaded(model, self.name)
             return self._evaluated(tr, entry, args, t_start, **times)
         solver = self._solver_for(entry, args)
         sol, error, log, solve_s = self._call(solver, args)
@@ -331,6 +333,7 @@ class CasadiBackend:
                 error = error or f"no solution (objective {f:.6g}, non-finite or a sentinel)"
             else:
                 tr.load(x)
+                mark_loaded(model, self.name)
                 objective = f
                 entry.lam_x = np.array(sol["lam_x"]).ravel() / scale
                 entry.lam_g = np.array(sol["lam_g"]).ravel() / scale

@@ -30,6 +30,7 @@ from wmr_ocp.switched.backends.nl_backend import TERMINATION_STATUS, solver_fact
 from wmr_ocp.switched.backends.output import captured_output
 from wmr_ocp.switched.backends.protocol import Stateless
 from wmr_ocp.switched.backends.result import SolveResult, finite_number
+from wmr_ocp.switched.model import mark_loaded
 
 if TYPE_CHECKING:
     from wmr_ocp.switched.backends.registry import SolverConfig
@@ -117,6 +118,7 @@ class ScipBackend(Stateless):
         objective = math.nan
         if res.incumbent_objective is not None:
             res.solution_loader.load_vars()
+            mark_loaded(model, self.name)
             objective = _objective_value(model)
         scip_time = float(res.timing_info.scip_time)
         return SolveResult(
@@ -202,7 +204,10 @@ class MindtPyBackend(Stateless):
         tc = res.solver.termination_condition
         call.check(str(tc))
         upper = finite_number(res.problem.upper_bound)
-        objective = _objective_value(model) if upper is not None else math.nan
+        objective = math.nan
+        if upper is not None:  # MindtPy loads its best point into the model
+            mark_loaded(model, self.name)
+            objective = _objective_value(model)
         iters = finite_number(getattr(res.solver, "iterations", None))
         return SolveResult(
             solver=self.name,

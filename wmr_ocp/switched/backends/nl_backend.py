@@ -19,6 +19,7 @@ from pyomo.opt import TerminationCondition as TC
 from wmr_ocp import interrupts
 from wmr_ocp.switched.backends.protocol import Stateless
 from wmr_ocp.switched.backends.result import SolveResult, finite_number
+from wmr_ocp.switched.model import mark_loaded
 
 if TYPE_CHECKING:
     from wmr_ocp.switched.backends.registry import SolverConfig
@@ -96,6 +97,7 @@ class PyomoBackend(Stateless):
         objective = float("nan")
         if len(res.solution) > 0:
             model.solutions.load_from(res)
+            mark_loaded(model, self.name)
             obj = next(model.component_data_objects(pyo.Objective, active=True))
             objective = float(pyo.value(obj))
         wall = time.perf_counter() - t0

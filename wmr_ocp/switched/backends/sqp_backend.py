@@ -47,6 +47,7 @@ from wmr_ocp.switched.backends.qp_step import Linearization, Step, StepFunctions
 from wmr_ocp.switched.backends.result import SolveResult
 from wmr_ocp.switched.backends.stages import StagedTranslation, pyomo_stages, stage_translation
 from wmr_ocp.switched.backends.translate import Translation, structure_signature
+from wmr_ocp.switched.model import mark_loaded
 
 if TYPE_CHECKING:
     from wmr_ocp.switched.backends.registry import SolverConfig
@@ -325,6 +326,7 @@ class StructuredSqpBackend(CasadiBackend):
         metrics["violation_before"] = max_violation(g0, lbg, ubg)
         metrics["violation_after"] = max_violation(last.g, lbg, ubg) if last else None
         tr.load(x)
+        mark_loaded(model, self.name)
         self._load_duals(model, tr, entry.lam_g if entry.lam_g is not None else None)
         normalized = {"Solve_Succeeded": "optimal"}.get(status, "iteration_limit")
         message = ""

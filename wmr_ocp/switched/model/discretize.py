@@ -105,6 +105,22 @@ class Discretization:
         return [pts[0] for _, _, pts in self.elements]
 
 
+LOADED_BY = "_wmr_loaded_by"
+"""The attribute a backend sets on a model when it loads a solver's point into it (the
+backend's name): :meth:`~wmr_ocp.switched.results.solution.Solution.from_model` refuses a
+model without it, whose values are start values and not a solution."""
+
+
+def mark_loaded(model, solver: str) -> None:
+    """Record that ``solver`` loaded its point into ``model`` (see :data:`LOADED_BY`)."""
+    setattr(model, LOADED_BY, solver)
+
+
+def loaded_by(model) -> str | None:
+    """The backend that last loaded a point into ``model``, or None if none did."""
+    return getattr(model, LOADED_BY, None)
+
+
 def discretization(m: pyo.Block) -> Discretization:
     """The :class:`Discretization` of a model.
 

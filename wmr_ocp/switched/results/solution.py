@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pyomo.environ as pyo
 
-from wmr_ocp.switched.model import discretization, max_defect, terminal_error
+from wmr_ocp.switched.model import discretization, loaded_by, max_defect, terminal_error
 
 
 def bang_bang_fraction(alpha: np.ndarray, tol: float = 0.01) -> float:
@@ -70,7 +70,20 @@ class Solution:
 
     @classmethod
     def from_model(cls, m: pyo.Block) -> Solution:
-        """Read a discretized (and solved) model."""
+        """Read a discretized model that a backend has solved.
+
+        Raises
+        ------
+        ValueError
+            If no backend has loaded a point into ``m``: its values are start values, not
+            a solution.
+        """
+        if loaded_by(m) is None:
+            raise ValueError(
+                "Solution.from_model: no solver has loaded a point into this model, so its "
+                "values are start values, not a solution; solve it first (for example "
+                "solver_config('ipopt').backend().solve(m))"
+            )
         disc = discretization(m)
         first = disc.first_points
         nominal = np.array(disc.grid, dtype=float)
