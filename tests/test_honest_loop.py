@@ -148,3 +148,31 @@ def test_an_unsolved_model_is_not_read_as_a_solution():
         Solution.from_model(m)
     res = solver_config("ipopt").backend().solve(m)
     assert res.success and Solution.from_model(m).objective == pytest.approx(res.objective)
+
+
+TINY = DI2.replace("running_cost=lambda m, k, t, z, u: (", "running_cost=lambda m, k, t, z, u: 1e-9 * (")
+
+
+@pytest.mark.parametrize("start", ["linear", "penalty"])
+def test_a_tiny_objective_gets_its_digits(tmp_path, start):
+    """Issue 28: a cost of order 1e-9 is solved again with the objective scaled (IPOPT's
+    tolerances are absolute), so that every start ends at the same digits; before, the
+    two starts ended 1 % apart and 60 % above the optimum."""
+    path = tmp_path / "tiny.py"
+    path.write_text(TINY.replace("T_END", "2.0").replace('"N": 200', '"N": 40'))
+    out = tmp_path / start
+    argv = ["solve", str(path), "--start", start, "--out", str(out), "--no-plot", "--quiet"]
+    assert main(argv) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["objective"] == pytest.approx(6.6715582e-10, rel=1e-8)
+    assert "objective scaled by 1e+06" in s["message"]
+
+
+def test_consistent_equalities_print_no_casadi_warning(tmp_path, capfd):
+    """Issue 28: the rocket car's rounded schedule has more equality rows than variables
+    (CasADi warns "NLP is overconstrained"); its converged solves say nothing, and a
+    failed one carries the warning in its message instead of on the terminal."""
+    out = tmp_path / "rocket"
+    path = ROOT / "examples" / "rocket_car.py"
+    assert main(["solve", str(path), "--N", "30", "--out", str(out), "--no-plot"]) == 0
+    assert "overconstrained" not in capfd.readouterr().err

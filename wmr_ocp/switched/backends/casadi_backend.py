@@ -15,10 +15,12 @@ violated one makes the result ``infeasible`` with the constraint's name, without
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import time
 import weakref
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import casadi as ca
@@ -39,7 +41,11 @@ from wmr_ocp.switched.backends.casadi_plugins import (
     sqp_options,
     status_table,
 )
-from wmr_ocp.switched.backends.output import bonmin_log_numbers, captured_output
+from wmr_ocp.switched.backends.output import (
+    bonmin_log_numbers,
+    captured_output,
+    held_stderr_lines,
+)
 from wmr_ocp.switched.backends.protocol import Multipliers
 from wmr_ocp.switched.backends.result import SUCCESS, SolveResult, finite_objective
 from wmr_ocp.switched.backends.translate import Translation, structure_signature, translate
@@ -47,6 +53,18 @@ from wmr_ocp.switched.model import mark_loaded
 
 if TYPE_CHECKING:
     from wmr_ocp.switched.backends.registry import SolverConfig
+
+SMALL_OBJECTIVE = 1e-2
+"""A converged IPOPT objective below this in size is solved again with the objective
+scaled to about 1 (:meth:`CasadiBackend._rescale`)."""
+
+MAX_OBJECTIVE_EXPONENT = 6
+"""The largest such factor is ``10**6``: larger ones made the Hessian of a problem with a
+heavy terminal penalty too ill-conditioned for IPOPT's step (Error_In_Step_Computation)."""
+
+OVERCONSTRAINED = "NLP is overconstrained"
+"""CasADi's warning when equality rows outnumber the variables; shown only when the solve
+fails (see :meth:`CasadiBackend._call`)."""
 
 
 class CasadiBackend:
@@ -275,6 +293,7 @@ class CasadiBackend:
         """Run the solver; returns ``(solution or None, error text, log, seconds)``."""
         t0 = time.perf_counter()
         log = ""
+        held: list[str] = []
         with interrupts.solver_call() as call:
             try:
                 if self.plugin == "bonmin":
@@ -284,12 +303,20 @@ class CasadiBackend:
                         sol = solver(**args)
                     log = cap.text
                 else:
-                    sol = solver(**args)
+                    with held_stderr_lines(OVERCONSTRAINED) as held:
+                        sol = solver(**args)
                 error = ""
             except RuntimeError as exc:  # an evaluation error inside the solver
                 sol, error = None, _solver_error(str(exc))
         # An interrupted solve is an interrupt, not a result: nothing is loaded.
         call.check(self._status(solver.stats()))
+        if held and not solver.stats().get("success", False):
+            # CasADi counts the rows with lbg == ubg against the variables. Where the
+            # solve converged the equalities hold together (a redundant row, such as a
+            # fixed final state that the dynamics already imply): the warning is noise.
+            # Where it failed, the warning may be why: it becomes the result's message.
+            said = held[0].split('WARNING("', 1)[-1].split('")', 1)[0]
+            error = error or f"CasADi: {said}"
         if self.plugin == "bonmin" and self.options.get("print_level", 0) > 0:
             print(log, end="")
         return sol, error, log, time.perf_counter() - t0
@@ -360,7 +387,7 @@ class CasadiBackend:
                     f"{viol:.3g} (more than {MAX_VIOLATION:g}); check its tolerance options"
                 )
         found = bonmin_log_numbers(log) if log else {}
-        return SolveResult(
+        res = SolveResult(
             solver=self.name,
             status=status,
             normalized=normalized,
@@ -373,6 +400,62 @@ class CasadiBackend:
             nodes=found.get("nodes"),
             log=log,
             **times,
+        )
+        if self._rescale(res):
+            res = self._scaled_resolve(model, entry, args, res, t_start)
+        return res
+
+    def _rescale(self, res: SolveResult) -> bool:
+        """Whether a converged IPOPT solve is solved again with its objective scaled:
+        IPOPT's tolerances are absolute in the objective's units, so an objective far
+        below 1 (a cost of order 1e-5) stops where its last digits still depend on the
+        start. Not for a capped step (the closed loop's budget), nor where the user set
+        ``obj_scaling_factor``."""
+        return (
+            self.plugin == "ipopt"
+            and not self.budgeted
+            and res.success
+            and 0.0 < abs(res.objective) < SMALL_OBJECTIVE
+            and "obj_scaling_factor" not in self.options
+        )
+
+    def _scaled_resolve(self, model, entry, args, first: SolveResult, t_start) -> SolveResult:
+        """Solve again from the first solve's point with the objective scaled to about 1
+        (a power of ten, one solver object per factor); the better-converged point is
+        kept, and the first one if this solve fails."""
+        factor = 10.0 ** min(MAX_OBJECTIVE_EXPONENT, math.ceil(-math.log10(abs(first.objective))))
+        solver = entry.scaled.get(factor)
+        if solver is None:
+            opts = self._plugin_options(entry.tr, warm=False)
+            opts["ipopt"] = {**opts["ipopt"], "obj_scaling_factor": factor}
+            solver = entry.scaled[factor] = self._nlpsol(
+                f"{self.name}_scaled", self._nlp(entry.tr), opts
+            )
+        again = {k: v for k, v in args.items() if k not in ("lam_x0", "lam_g0")}
+        again["x0"] = np.clip(entry.tr.variable_values(), args["lbx"], args["ubx"])
+        sol, error, _, solve_s = self._call(solver, again)
+        stats = solver.stats()
+        status = self._status(stats)
+        iterations = (first.iterations or 0) + int(stats.get("iter_count") or 0)
+        said = f"objective scaled by {factor:g} (|J| = {abs(first.objective):.3g}) and re-solved"
+        if not stats.get("success", False) or sol is None:
+            first.message = f"{said}: {status} {error}; the first solve's point is kept".strip()
+            first.iterations = iterations
+            first.wall_time_s = time.perf_counter() - t_start
+            return first
+        x = np.array(sol["x"]).ravel()
+        entry.tr.load(x)
+        entry.lam_x = np.array(sol["lam_x"]).ravel()
+        entry.lam_g = np.array(sol["lam_g"]).ravel()
+        self._load_duals(model, entry.tr, entry.lam_g)
+        return dataclasses.replace(
+            first,
+            status=status,
+            objective=entry.tr.sense * float(sol["f"]),
+            wall_time_s=time.perf_counter() - t_start,
+            solve_s=first.solve_s + solve_s,
+            iterations=iterations,
+            message=said,
         )
 
     def _evaluated(self, tr, entry, args, t_start, translate_s, compile_s) -> SolveResult:
@@ -462,6 +545,8 @@ class Structure:
         The last multipliers.
     cold : casadi.Function or None
         A cold solver object on the same translation, for a warm backend's first solve.
+    scaled : dict of float to casadi.Function
+        Cold IPOPT objects with the objective scaled, by factor (small objectives).
     """
 
     tr: Translation
@@ -472,6 +557,7 @@ class Structure:
     lam_x: np.ndarray | None = None
     lam_g: np.ndarray | None = None
     cold: object | None = None
+    scaled: dict = field(default_factory=dict)
 
 
 def _solver_error(text: str) -> str:

@@ -61,6 +61,47 @@ def captured_output() -> Iterator[Captured]:
             out.text = fh.read().decode("utf-8", errors="replace") + py.getvalue()
 
 
+class _HeldLines(io.TextIOBase):
+    """A ``sys.stderr`` that passes every line on except those holding ``pattern``, which
+    it keeps (CasADi writes a warning in pieces, so lines are put together first)."""
+
+    def __init__(self, target, pattern: str) -> None:
+        self.target, self.pattern = target, pattern
+        self.held: list[str] = []
+        self._part = ""
+
+    def write(self, text: str) -> int:
+        self._part += text
+        *lines, self._part = self._part.split("\n")
+        for line in lines:
+            if self.pattern in line:
+                self.held.append(line)
+            else:
+                self.target.write(line + "\n")
+        return len(text)
+
+    def flush(self) -> None:
+        self.target.flush()
+
+    def close_part(self) -> None:
+        """Pass on what was written after the last line break."""
+        if self._part:
+            self.write("\n")
+
+
+@contextlib.contextmanager
+def held_stderr_lines(pattern: str) -> Iterator[list[str]]:
+    """Hold back the lines that CasADi writes to ``sys.stderr`` and that hold ``pattern``,
+    for the duration of a call; yields the list of held lines, for the caller to show
+    them if they matter (every other line goes through at once)."""
+    held = _HeldLines(sys.stderr, pattern)
+    try:
+        with contextlib.redirect_stderr(held):
+            yield held.held
+    finally:
+        held.close_part()
+
+
 def _c_flush() -> None:
     """``fflush(NULL)``: every C stdio stream of the process."""
     with contextlib.suppress(Exception):
