@@ -150,7 +150,7 @@ def test_an_unsolved_model_is_not_read_as_a_solution():
     assert res.success and Solution.from_model(m).objective == pytest.approx(res.objective)
 
 
-TINY = DI2.replace("running_cost=lambda m, k, t, z, u: (", "running_cost=lambda m, k, t, z, u: 1e-9 * (")
+TINY = DI2.replace("u: (1.0 if", "u: 1e-9 * (1.0 if")
 
 
 @pytest.mark.parametrize("start", ["linear", "penalty"])
