@@ -289,6 +289,9 @@ def build_parser() -> argparse.ArgumentParser:
         "the Hilare robot's scenarios (models/*.toml) or any problem declared in a problem "
         "file (a .py file with problem() and META, as in examples/).",
     )
+    from wmr_ocp import __version__
+
+    parser.add_argument("--version", action="version", version=f"wmr-ocp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     sim = sub.add_parser("simulate", help="open-loop run of the robot's exact hybrid plant")
