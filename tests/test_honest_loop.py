@@ -176,3 +176,31 @@ def test_consistent_equalities_print_no_casadi_warning(tmp_path, capfd):
     path = ROOT / "examples" / "rocket_car.py"
     assert main(["solve", str(path), "--N", "30", "--out", str(out), "--no-plot"]) == 0
     assert "overconstrained" not in capfd.readouterr().err
+
+
+def test_a_run_cut_by_a_file_size_limit_ends_both_logs_at_one_step(tmp_path):
+    """Issue 28: when the disk fills up (here a file-size limit) in a closed loop,
+    steps.csv and trajectory.csv end at the same step: a step's row is kept only with
+    its samples."""
+    import resource
+    import subprocess
+    import sys
+
+    def limited():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (40_000, 40_000))
+
+    out = tmp_path / "out"
+    argv = ["run", str(_di2(tmp_path)), "--out", str(out), "--no-plot", "--quiet"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "wmr_ocp", *argv],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        preexec_fn=limited,
+    )
+    assert proc.returncode == 1 and "File too large" in proc.stderr, proc.stderr
+    steps = pd.read_csv(out / "steps.csv")
+    traj = pd.read_csv(out / "trajectory.csv")
+    assert 0 < len(steps) < 200
+    h = 2.0 / 200
+    assert traj["t"].iloc[-1] == pytest.approx(steps["t"].iloc[-1] + h)

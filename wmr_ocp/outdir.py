@@ -303,6 +303,14 @@ class LineLog:
             raise cannot_write(self.path, exc) from None
         self.size += done
 
+    def cut_back(self, size: int) -> None:
+        """Cut the file back to ``size`` bytes (an earlier :attr:`size`): what was written
+        after it is dropped (best effort: on a failing device the cut can fail too)."""
+        with contextlib.suppress(OSError):
+            os.ftruncate(self._fd, size)
+            os.lseek(self._fd, size, os.SEEK_SET)
+            self.size = size
+
     def close(self) -> None:
         """Close the file (idempotent)."""
         if self._fd is not None:

@@ -104,6 +104,7 @@ class RunLog:
         self._steps.write(_csv_line(self.columns))
         self._traj = LineLog(self.out / "trajectory.csv")
         self._rows = 0
+        self.written = 0  # steps whose row and samples are both in the files
 
     def _plant_rows(self, plant, steps: list[dict]):
         """The plant's samples up to the end of the last finished step, and their count."""
@@ -113,19 +114,31 @@ class RunLog:
         return frame.iloc[:upto], upto
 
     def write(self, plant, steps: list[dict]) -> None:
-        """The last step's row, and the plant's samples since the last write."""
+        """The last step's row, and the plant's samples since the last write.
+
+        Both or neither: if the samples cannot be written (a full disk, a file-size
+        limit), the step's row is cut back out of ``steps.csv``, so that the two files
+        end at the same step.
+        """
+        before = self._steps.size
         self._steps.write(_csv_line(steps[-1][c] for c in self.columns))
         frame, upto = self._plant_rows(plant, steps)
         if upto > self._rows:
             chunk = step_frame(frame.iloc[self._rows :], steps, self.modes)
-            self._traj.write(chunk.to_csv(None, header=self._rows == 0, index=False))
+            try:
+                self._traj.write(chunk.to_csv(None, header=self._rows == 0, index=False))
+            except WmrOcpError:
+                self._steps.cut_back(before)
+                raise
             self._rows = upto
+        self.written = len(steps)
 
     def close(self, plant, steps: list[dict], quiet: bool = False) -> None:
         """Close the files; ``trajectory.csv`` written whole (``quiet``: a failure to do
         so is not said, since another error or an interrupt is on its way)."""
         self._steps.close()
         self._traj.close()
+        steps = steps[: self.written]  # those in steps.csv: the files end together
         if not steps:
             return
         with contextlib.suppress(WmrOcpError) if quiet else contextlib.nullcontext():
