@@ -13,7 +13,7 @@ def test_closed_loop_figure_and_gif(robot, case1, tmp_path):
     res = simulate(robot, ground, case1.z0, constant("pb", -3.0, 0.0, 0.6))
     df = res.to_frame()
     fig, ax = plot_closed_loop(df, res.events_frame(), ground, title="test")
-    assert {"path", "switching", "wheel1", "wheel2"} <= set(ax)
+    assert {"path", "switching", "torque", "speed"} <= set(ax)
     assert save_figure(fig, tmp_path / "f.png").stat().st_size > 10_000
     gif = animate_run(df, tmp_path / "a.gif", ground, L=robot.L)
     assert gif.read_bytes()[:3] == b"GIF"

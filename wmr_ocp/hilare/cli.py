@@ -48,7 +48,7 @@ from wmr_ocp.timings import Timings
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from wmr_ocp.hilare.plant import PlantOptions, constant, simulate
     from wmr_ocp.hilare.plots import plot_simulation
-    from wmr_ocp.switched.results.plots import save_figure
+    from wmr_ocp.switched.results.plots import figure_path, save_figure
 
     if is_problem_file(args.scenario):
         raise WmrOcpError(
@@ -92,7 +92,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                 sc.plant_friction,
                 title=f"{sc.name}: open loop, mode {args.mode}, u = ({args.u1:g}, {args.u2:g}) N m",
             )
-            save_figure(fig, out / "simulation.png")
+            save_figure(fig, figure_path(out, "simulation", args.format))
         extra = {"scenario": sc.name, "mode": args.mode, "u1": args.u1, "u2": args.u2}
         res.save(out, extra | {"duration": duration, "wall_time_s": wall})
     print(f"simulated {duration:g} s of {sc.name} in {wall:.3f} s wall; wrote {out}/")
@@ -190,16 +190,16 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
         write_text(out / "summary.json", dumps_json(summary) + "\n")  # the solve finished
     figures = Figures()  # after the data: a figure that cannot be written loses nothing
     if not args.no_plot:
-        with timings.part("figures (plan.png)"):
+        with timings.part(f"figures (plan.{args.format})"):
             from wmr_ocp.hilare.plots import plot_plan
-            from wmr_ocp.switched.results.plots import save_figure
+            from wmr_ocp.switched.results.plots import figure_path, save_figure
 
             title = (
                 f"{sc.name}: planned solution ({cfg.name}, {kind}, N = {disc.N}, "
                 f"{disc.scheme}); J = {res.objective:.5g}"
             )
             figures.write(
-                out / "plan.png",
+                figure_path(out, "plan", args.format),
                 lambda p: save_figure(plot_plan(df, sc.controller.friction, title=title)[0], p),
             )
     figures.check(f"summary.json and solution.csv are in {out}/")
@@ -341,12 +341,12 @@ def _run_into(args, sc, cfg, start, out) -> int:
     if not args.no_plot or args.gif:
         with timings.part("figures (matplotlib included)"):
             from wmr_ocp.hilare.plots import animate_run, plot_closed_loop
-            from wmr_ocp.switched.results.plots import save_figure
+            from wmr_ocp.switched.results.plots import figure_path, save_figure
 
             if not args.no_plot:
                 title = f"{sc.name}: hybrid MPC against the exact plant"
                 figures.write(
-                    out / "closed_loop.png",
+                    figure_path(out, "closed_loop", args.format),
                     lambda p: save_figure(
                         plot_closed_loop(traj, ev, sc.plant_friction, title=title)[0], p
                     ),

@@ -264,6 +264,16 @@ def add_start_arguments(p: argparse.ArgumentParser, parallel: bool) -> None:
         )
 
 
+def add_format_argument(p: argparse.ArgumentParser) -> None:
+    """``--format``: the file format of the figures a command writes."""
+    p.add_argument(
+        "--format",
+        choices=("png", "pdf", "svg"),
+        default="png",
+        help="file format of the figures (default png): plan.pdf, closed_loop.svg, ...",
+    )
+
+
 class Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line, like every other error of wmr-ocp.
 
@@ -309,6 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--sample-dt", type=float, default=0.01, help="sample spacing [s] (<= 0.01)")
     sim.add_argument("--out", default=None, help="output folder (default out/<scenario>-simulate)")
     sim.add_argument("--no-plot", action="store_true", help="skip the figure")
+    add_format_argument(sim)
 
     sol = sub.add_parser("solve", help="solve the open-loop embedded (or mixed-integer) problem")
     sol.add_argument(
@@ -376,6 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
         "comma-separated (0.1,0.01,0.001; default: the declaration's Regimes.eps)",
     )
     sol.add_argument("--no-plot", action="store_true", help="skip the figure")
+    add_format_argument(sol)
     sol.add_argument(
         "--quiet", action="store_true", help="no line per start, no table of where the time went"
     )
@@ -468,6 +480,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--quiet", action="store_true", help="no progress bar, no table of where the time went"
     )
     run.add_argument("--no-plot", action="store_true", help="skip the figures")
+    add_format_argument(run)
 
     stu = sub.add_parser(
         "study",
@@ -493,6 +506,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--retry-failed", action="store_true", help="run again the stored runs that failed"
     )
     stu.add_argument("--no-report", action="store_true", help="skip the figures and report.md")
+    add_format_argument(stu)
     stu.add_argument(
         "--yes",
         action="store_true",

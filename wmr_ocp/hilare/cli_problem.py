@@ -68,6 +68,7 @@ def solve_problem_file(args: argparse.Namespace, strategy) -> int:
             switch_times=args.switch_times,
             on_saved=functools.partial(setattr, args, "kept"),
             regimes=args.regime_changes,
+            fmt=args.format,
         )
     if not args.quiet:  # before the last line, which scripts read
         print(_solve_timings(args.timings, s, time.perf_counter() - t_command).report())
@@ -183,6 +184,7 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
             plot=not args.no_plot,
             on_step=progress,
             plant=plant,
+            fmt=args.format,
         )
         for bar in bars:
             bar.close()

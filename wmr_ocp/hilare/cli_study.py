@@ -23,7 +23,7 @@ def study_command(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from wmr_ocp.hilare.study import load_study, run_study, write_report
-    from wmr_ocp.hilare.study.report import REPORT_FILES
+    from wmr_ocp.hilare.study.report import report_files
     from wmr_ocp.hilare.study.size import study_size
     from wmr_ocp.switched.backends.result import row_failed
     from wmr_ocp.switched.study.runner import STORE, TABLE, check_out_folder
@@ -46,7 +46,7 @@ def study_command(args: argparse.Namespace) -> int:
     )
     if not args.yes and (problem := study_runs_problem(size.runs, f"{estimate}, a rough guess")):
         raise WmrOcpError(f"{study.file}: {problem}")
-    check_out_folder(out, files=() if args.no_report else REPORT_FILES)
+    check_out_folder(out, files=() if args.no_report else report_files(args.format))
     print(
         f"study {study.name}: {size.runs} {'run' if size.runs == 1 else 'runs'} "
         f"({_axes(study, size.left_out)}); {estimate} (a rough guess from N, the start "
@@ -103,7 +103,7 @@ def study_command(args: argparse.Namespace) -> int:
     report = None
     if not args.no_report:
         try:
-            report = write_report(study, outcome.rows, out)
+            report = write_report(study, outcome.rows, out, fmt=args.format)
         except UnwrittenFileError as exc:
             unwritten.append(f"{exc.path} ({exc.reason})")
     table = out / TABLE

@@ -1,5 +1,7 @@
 """Figures. Every function takes stored data (tables, configuration) and returns
-``(fig, axes)``; nothing here touches a live simulator or controller.
+``(fig, axes)``; nothing here touches a live simulator or controller. They are drawn
+under the paper style of :func:`~wmr_ocp.switched.results.plots.paper_figure` (no text
+below 9 pt) and saved as PNG, PDF or SVG by the suffix of the file.
 
 Matplotlib is imported lazily, with the Agg backend, so importing wmr_ocp never needs a
 display.
@@ -15,9 +17,12 @@ import pandas as pd
 from wmr_ocp.hilare.config import MODES
 from wmr_ocp.hilare.friction import FrictionMap
 from wmr_ocp.outdir import atomic
-from wmr_ocp.switched.results.plots import pyplot
+from wmr_ocp.switched.results.plots import MIN_FONT_PT, paper_figure, pyplot
 
 MODE_COLORS = {"pp": "#4c72b0", "pb": "#55a868", "bp": "#c44e52", "bb": "#8172b2"}
+MODE_ALPHA = 0.22
+"""Opacity of the mode bands (and of their legend's patches, so the colours match)."""
+MODE_TITLE = "mode (wheel 1, wheel 2: p propel, b brake)"
 
 
 def draw_friction_map(ax, friction: FrictionMap | None, label: bool = True) -> None:
@@ -37,7 +42,7 @@ def draw_friction_map(ax, friction: FrictionMap | None, label: bool = True) -> N
             ax.annotate(
                 f"{patch.name}\nμs={patch.mu_s:g}, μd={patch.mu_d:g}",
                 (patch.center[0] + patch.r2 * 0.71, patch.center[1] - patch.r2 * 0.71),
-                fontsize=7,
+                fontsize=MIN_FONT_PT,
                 color="#1f78b4",
             )
 
@@ -79,11 +84,12 @@ def plot_path(
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(loc="best")
 
 
 def shade_modes(ax, t: np.ndarray, mode: np.ndarray) -> None:
-    """Colour the background of a time axis by the controlled mode."""
+    """Colour the background of a time axis by the controlled mode (:func:`mode_legend`
+    says which colour is which)."""
     if len(t) == 0:
         return
     start = 0
@@ -93,10 +99,19 @@ def shade_modes(ax, t: np.ndarray, mode: np.ndarray) -> None:
                 t[start],
                 t[min(k, len(t) - 1)],
                 color=MODE_COLORS.get(mode[start], "0.8"),
-                alpha=0.15,
+                alpha=MODE_ALPHA,
                 lw=0,
             )
             start = k
+
+
+def mode_legend(ax, modes=MODES, **kw):
+    """The legend of the mode bands of :func:`shade_modes`: mode name to colour."""
+    from matplotlib.patches import Patch
+
+    handles = [Patch(color=MODE_COLORS[m], alpha=MODE_ALPHA, label=m) for m in modes]
+    kw = {"ncol": len(handles), "loc": "upper right", "title": MODE_TITLE} | kw
+    return ax.legend(handles=handles, **kw)
 
 
 def plot_regimes(ax, df: pd.DataFrame) -> None:
@@ -106,23 +121,22 @@ def plot_regimes(ax, df: pd.DataFrame) -> None:
     for i, off in ((1, 0.0), (2, 1.5)):
         sliding = (df[f"regime{i}"] == "sliding").to_numpy().astype(float)
         ax.step(t, off + sliding, where="post", lw=1.5, label=f"wheel {i}")
-    ax.set_yticks([0, 1, 1.5, 2.5], ["w1 roll", "w1 slide", "w2 roll", "w2 slide"], fontsize=7)
-    from matplotlib.patches import Patch as LegendPatch
-
-    handles = [LegendPatch(color=MODE_COLORS[m], alpha=0.4, label=m) for m in MODES]
-    ax.legend(
-        handles=handles, fontsize=7, ncol=4, loc="upper right", title="mode", title_fontsize=7
-    )
+    ax.set_yticks([0, 1, 1.5, 2.5], ["w1 roll", "w1 slide", "w2 roll", "w2 slide"])
+    ax.set_ylim(-0.2, 3.6)  # room for the legend above the lines
+    mode_legend(ax)
     ax.set_xlabel("t [s]")
 
 
-def mark_events(ax, events: pd.DataFrame | None, kinds=("surface", "environment")) -> None:
-    """Vertical lines at environment events (patch entered, left, detected)."""
+def mark_events(ax, events: pd.DataFrame | None, kinds=("surface", "environment")) -> int:
+    """Vertical lines at environment events (patch entered, left, detected); how many."""
     if events is None or events.empty:
-        return
+        return 0
+    drawn = 0
     for _, e in events.iterrows():
         if e["kind"] in kinds:
             ax.axvline(e["t"], color="m", ls="--", lw=0.8)
+            drawn += 1
+    return drawn
 
 
 def _overview(df: pd.DataFrame, friction: FrictionMap | None, last: str):
@@ -141,14 +155,15 @@ def _overview(df: pd.DataFrame, friction: FrictionMap | None, last: str):
     ax["pose"].set_ylabel("pose [m, rad]")
     for name in ("vx", "vy", "omega", "w1", "w2"):
         ax["velocity"].plot(t, df[name], label=name, ls="--" if name[0] == "w" else "-")
-    ax["velocity"].set_ylabel("velocities")
+    ax["velocity"].set_ylabel("velocities\n[m/s, rad/s]")
     ax["torque"].set_ylabel("torque [N m]")
     for k in ("pose", "velocity"):
         ax[k].grid(alpha=0.3)
-        ax[k].legend(fontsize=7, ncol=5, loc="upper right")
+        ax[k].legend(ncol=5, loc="upper right")
     return fig, ax
 
 
+@paper_figure
 def plot_simulation(
     df: pd.DataFrame,
     events: pd.DataFrame | None = None,
@@ -177,7 +192,7 @@ def plot_simulation(
     ax["torque"].plot(t, df["u1"], label="u1")
     ax["torque"].plot(t, df["u2"], label="u2")
     ax["torque"].grid(alpha=0.3)
-    ax["torque"].legend(fontsize=7, ncol=5, loc="upper right")
+    ax["torque"].legend(ncol=5, loc="upper right")
     plot_regimes(ax["regime"], df)
     for k in ("pose", "velocity", "torque", "regime"):
         mark_events(ax[k], events)
@@ -186,6 +201,7 @@ def plot_simulation(
     return fig, ax
 
 
+@paper_figure
 def plot_plan(df: pd.DataFrame, friction: FrictionMap | None = None, title: str = ""):
     """An open-loop plan (as in ``solution.csv``): path, states, torques and mode weights.
 
@@ -205,17 +221,19 @@ def plot_plan(df: pd.DataFrame, friction: FrictionMap | None = None, title: str 
         colors=[MODE_COLORS[k] for k in MODES],
         alpha=0.8,
     )
-    ax["alpha"].set_ylim(0, 1)
+    ax["alpha"].set_ylim(0, 1.45)  # the legend above the bands, not on them
+    ax["alpha"].set_yticks([0, 0.5, 1])
     ax["alpha"].set_ylabel("mode weight α")
     ax["alpha"].set_xlabel("t [s]")
-    ax["alpha"].legend(fontsize=7, ncol=4, loc="upper right")
+    ax["alpha"].legend(ncol=4, loc="upper right", title=MODE_TITLE, borderaxespad=0.2)
     ax["torque"].grid(alpha=0.3)
-    ax["torque"].legend(fontsize=7, ncol=5, loc="upper right")
+    ax["torque"].legend(ncol=5, loc="upper right")
     if title:
         fig.suptitle(title)
     return fig, ax
 
 
+@paper_figure
 def plot_closed_loop(
     df: pd.DataFrame,
     events: pd.DataFrame | None = None,
@@ -224,22 +242,24 @@ def plot_closed_loop(
 ):
     """A closed-loop run in the spirit of the paper's Figs. 2-4.
 
-    Panels: (a) the path in the plane with the patches, heading marks and the detection
-    point; (b) the switching behaviour (regime of each wheel over the mode shading); (c),
-    (d) per wheel the torque, the wheel speed and the wheel's drive mode, with vertical
-    lines at the environment events.
+    Panels: ``path``, the path in the plane with the patches, heading marks and the
+    detection point; ``switching``, the regime of each wheel over the bands of the
+    controlled mode; ``torque``, the torques u1 and u2 [N m]; ``speed``, the wheel speeds
+    w1 and w2 [rad/s]. The time panels share the mode bands, whose legend (mode name to
+    colour; a mode names each wheel's drive, p propel or b brake) is in ``switching``,
+    and the vertical lines of the environment events.
 
     Returns
     -------
     (fig, axes) where ``axes`` is a dict keyed by panel name.
     """
     plt = pyplot()
-    fig = plt.figure(figsize=(14, 9), constrained_layout=True)
-    gs = fig.add_gridspec(3, 2, width_ratios=[1.0, 1.5])
+    fig = plt.figure(figsize=(13, 8.5), constrained_layout=True)
+    gs = fig.add_gridspec(3, 2, width_ratios=[1.0, 1.5], height_ratios=[1.1, 1.0, 1.0])
     ax = {"path": fig.add_subplot(gs[:, 0])}
     ax["switching"] = fig.add_subplot(gs[0, 1])
-    ax["wheel1"] = fig.add_subplot(gs[1, 1], sharex=ax["switching"])
-    ax["wheel2"] = fig.add_subplot(gs[2, 1], sharex=ax["switching"])
+    ax["torque"] = fig.add_subplot(gs[1, 1], sharex=ax["switching"])
+    ax["speed"] = fig.add_subplot(gs[2, 1], sharex=ax["switching"])
     markers = {}
     if events is not None and not events.empty:
         for _, e in events[events["kind"] == "environment"].iterrows():
@@ -250,23 +270,31 @@ def plot_closed_loop(
             )
     plot_path(ax["path"], df, friction, markers=markers)
     plot_regimes(ax["switching"], df)
-    ax["switching"].set_title("switching behaviour: regimes over the controlled mode", fontsize=9)
+    ax["switching"].set_title("switching behaviour: regimes over the controlled mode")
     t = df["t"].to_numpy()
-    for i in (1, 2):
-        a = ax[f"wheel{i}"]
-        a.plot(t, df[f"u{i}"], label=f"torque u{i} [N m]")
-        a.plot(t, df[f"w{i}"], label=f"wheel speed w{i} [rad/s]", ls="--")
-        braking = np.array([m[i - 1] == "b" for m in df["mode"]], dtype=float)
-        a2 = a.twinx()
-        a2.fill_between(t, 0, braking, step="post", color="#c44e52", alpha=0.15, label="brake on")
-        a2.set_ylim(0, 1.05)
-        a2.set_yticks([0, 1], ["propel", "brake"], fontsize=7)
-        a.set_ylabel(f"wheel {i}")
+    mode = df["mode"].to_numpy()
+    from matplotlib.lines import Line2D
+
+    for name, column, what in (
+        ("torque", "u", "torque [N m]"),
+        ("speed", "w", "wheel speed [rad/s]"),
+    ):
+        a = ax[name]
+        shade_modes(a, t, mode)
+        for i, ls in ((1, "-"), (2, "--")):
+            a.plot(t, df[f"{column}{i}"], ls=ls, lw=1.5, label=f"{column}{i} (wheel {i})")
+        a.set_ylabel(what)
         a.grid(alpha=0.3)
-        a.legend(fontsize=7, loc="upper left")
-        mark_events(a, events)
+        handles, labels = a.get_legend_handles_labels()
+        if mark_events(a, events):
+            handles.append(Line2D([], [], color="m", ls="--", lw=0.8))
+            labels.append("patch event")
+        a.legend(handles, labels, loc="best", ncol=len(handles))
     mark_events(ax["switching"], events)
-    ax["wheel2"].set_xlabel("t [s]")
+    ax["switching"].set_xlabel("")
+    ax["torque"].tick_params(labelbottom=False)
+    ax["switching"].tick_params(labelbottom=False)
+    ax["speed"].set_xlabel("t [s]")
     if title:
         fig.suptitle(title)
     return fig, ax

@@ -30,7 +30,7 @@ from wmr_ocp.hilare.study.table_ii import (
 )
 from wmr_ocp.outdir import write_text
 from wmr_ocp.switched.backends.result import row_failed
-from wmr_ocp.switched.results.plots import save_figure
+from wmr_ocp.switched.results.plots import figure_path, save_figure
 from wmr_ocp.switched.study.figures import (
     config_label,
     plot_study_configs,
@@ -369,15 +369,21 @@ REPORT_FILES = (
     "switches_vs_cost.png",
     "configurations.png",
 )
-"""The files :func:`write_report` may write in the output folder."""
+"""The files :func:`write_report` may write in the output folder (figures as PNG)."""
+
+
+def report_files(fmt: str = "png") -> tuple[str, ...]:
+    """:data:`REPORT_FILES` with the figures in the format ``fmt`` (png, pdf, svg)."""
+    return tuple(n if n.endswith(".md") else f"{Path(n).stem}.{fmt}" for n in REPORT_FILES)
 
 
 def _save(fig, path: Path) -> Path:
     return save_figure(fig, path)  # atomic; a write fault is an UnwrittenFileError
 
 
-def write_report(study: StudySpec, rows: list[dict], out: str | Path) -> Path:
-    """Write the figures and ``report.md`` of a study's rows into ``out``.
+def write_report(study: StudySpec, rows: list[dict], out: str | Path, fmt: str = "png") -> Path:
+    """Write the figures (``<name>.<fmt>``: png, pdf or svg) and ``report.md`` of a study's
+    rows into ``out``.
 
     Figures: ``time_vs_N.png`` (solve time against N, log scale, and objective against
     N per method; when the study has several N), ``switched_gaps.png`` (when it has
@@ -403,16 +409,16 @@ def write_report(study: StudySpec, rows: list[dict], out: str | Path) -> Path:
     figures = []
     if not df.empty and df["N"].nunique() > 1:
         fig, _ = plot_study_scaling(df, title=f"{study.name}: {study.case}")
-        figures.append(_save(fig, out / "time_vs_N.png"))
+        figures.append(_save(fig, figure_path(out, "time_vs_N", fmt)))
     if df["gap"].notna().any():
         fig, _ = plot_study_gaps(df)
-        figures.append(_save(fig, out / "switched_gaps.png"))
+        figures.append(_save(fig, figure_path(out, "switched_gaps", fmt)))
     if (df["formulation"] == "cia").any() and df["switches"].notna().any():
         fig, _ = plot_study_switches(df, title=f"{study.name}: {study.case}")
-        figures.append(_save(fig, out / "switches_vs_cost.png"))
+        figures.append(_save(fig, figure_path(out, "switches_vs_cost", fmt)))
     if not df.empty:
         fig, _ = plot_study_configs(df, title=f"{study.name}: time and iterations per run")
-        figures.append(_save(fig, out / "configurations.png"))
+        figures.append(_save(fig, figure_path(out, "configurations", fmt)))
     total = study_size(study).runs
     robot = study.problem is None
     what = "case" if robot else "problem"

@@ -46,7 +46,7 @@ from wmr_ocp.switched.files.schedule_file import (
 from wmr_ocp.switched.loop import FilippovPlant, VectorFieldPlant, run_closed_loop
 from wmr_ocp.switched.model import discretization, target_error
 from wmr_ocp.switched.results import Solution, plot_solution, save_figure
-from wmr_ocp.switched.results.plots import mark_events
+from wmr_ocp.switched.results.plots import figure_path, mark_events
 from wmr_ocp.switched.results.regimes import regimes_summary
 from wmr_ocp.switched.solving import (
     DEFAULT_PENALTY_WEIGHTS,
@@ -130,8 +130,10 @@ def solve_problem(
     switch_times: bool = False,
     on_saved: Callable[[str], None] | None = None,
     regimes: dict | None = None,
+    fmt: str = "png",
 ) -> dict:
-    """Solve a problem file and write ``summary.json``, ``solution.csv`` and ``plan.png``.
+    """Solve a problem file and write ``summary.json``, ``solution.csv`` and ``plan.png``
+    (``plan.<fmt>``: ``png``, ``pdf`` or ``svg``).
 
     A relaxed solution is then rounded to a switched schedule (``rounding``: ``sur``, or
     ``cia`` with ``max_switches`` and ``min_dwell``), costed, and with ``switch_times``
@@ -260,10 +262,12 @@ def solve_problem(
     figures = Figures()  # after the data: a figure that cannot be written loses nothing
     if plot:
         title = f"{pf.name}: N = {disc.N}, {disc.scheme}, {part['mode_domain']}"
+        unit = "s" if pf.time == "seconds" else None
         figures.write(
-            out / "plan.png",
+            figure_path(out, "plan", fmt),
             lambda p: save_figure(
-                plot_solution(sol, title=f"{title}; J = {res.objective:.6g}")[0], p
+                plot_solution(sol, title=f"{title}; J = {res.objective:.6g}", time_unit=unit)[0],
+                p,
             ),
         )
     figures.check(f"summary.json and solution.csv are in {out}/")
@@ -305,14 +309,16 @@ def run_problem(
     on_step=None,
     plant: VectorFieldPlant | None = None,
     plan_cache: str = "off",
+    fmt: str = "png",
 ) -> dict:
     """The closed loop of a problem file against its own vector field (``plant``, by
     default :func:`problem_plant`), its steps solved by the step ``policy``, the weights
     realized by ``realization`` (``cia``: with at most ``max_switches`` switches); writes
-    ``steps.csv``, ``trajectory.csv``, ``summary.json`` and ``closed_loop.png``.
-    ``plan_cache``: the first plan from and into the plan cache
-    (:class:`~wmr_ocp.switched.loop.ClosedLoop`). ``time_base``: what the problem's time
-    is (``abstract`` or ``seconds``; by default the file's ``META["time"]``)."""
+    ``steps.csv``, ``trajectory.csv``, ``summary.json`` and ``closed_loop.png``
+    (``closed_loop.<fmt>``: ``png``, ``pdf`` or ``svg``). ``plan_cache``: the first plan
+    from and into the plan cache (:class:`~wmr_ocp.switched.loop.ClosedLoop`).
+    ``time_base``: what the problem's time is (``abstract`` or ``seconds``; by default the
+    file's ``META["time"]``)."""
     ocp = pf.declaration()
     plant = problem_plant(pf) if plant is None else plant
     m = pf.build(N)
@@ -378,10 +384,11 @@ def run_problem(
     if plot:
         # What was applied (each step's weights and controls, the plant's states), not
         # the last plan, whose past intervals are pinned and say nothing of the run.
-        title = f"{pf.name}: closed loop, the applied schedule and the plant (dotted)"
+        title = f"{pf.name}: closed loop, the plant and the applied weights and controls"
+        unit = "s" if (time_base or pf.time) == "seconds" else None
         figures.write(
-            out / "closed_loop.png",
-            lambda p: save_figure(_closed_loop_figure(applied, title, frame, plant), p),
+            figure_path(out, "closed_loop", fmt),
+            lambda p: save_figure(_closed_loop_figure(applied, title, frame, plant, unit), p),
         )
     figures.check(f"the run's data and summary.json are in {out}/")
     return summary
@@ -447,9 +454,9 @@ def applied_cost(pf: ProblemFile, N: int, applied: Solution) -> float:
     return float(pyo.value(m.obj))
 
 
-def _closed_loop_figure(applied: Solution, title: str, frame, plant):
+def _closed_loop_figure(applied: Solution, title: str, frame, plant, time_unit=None):
     """The closed loop's figure, with the exact plant's regime events marked."""
-    fig, axes = plot_solution(applied, title=title, closed_loop=frame)
+    fig, axes = plot_solution(applied, title=title, closed_loop=frame, time_unit=time_unit)
     if isinstance(plant, FilippovPlant):
         mark_events(axes, plant.events_frame().to_dict(orient="records"))
     return fig
