@@ -34,16 +34,18 @@ from pathlib import Path
 
 from wmr_ocp.errors import UnwrittenFileError, WmrOcpError
 
+FIGURE_FORMATS = ("png", "pdf", "svg")
+"""The formats of ``--format``: a figure is written as ``<name>.<format>``."""
+
 OUTPUT_FILES = (
     "summary.json",
     "solution.csv",
-    "plan.png",
+    "schedule.csv",
     "steps.csv",
     "trajectory.csv",
     "events.csv",
-    "closed_loop.png",
     "closed_loop.gif",
-    "simulation.png",
+    *(f"{name}.{fmt}" for name in ("plan", "closed_loop", "simulation") for fmt in FIGURE_FORMATS),
 )
 """The files the commands write into their folder (a study's folder has its own)."""
 

@@ -301,24 +301,26 @@ def _run_into(args, sc, cfg, start, out) -> int:
         )
 
     t0 = time.perf_counter()
-    run = run_mpc(
-        sc,
-        cfg,
-        out_dir=out,
-        # "stop after this many steps": more than N intervals runs them all, as for a
-        # problem file (and as the bar counts).
-        steps=args.steps if args.steps is None else min(args.steps, sc.N),
-        on_step=progress,
-        window=args.window,
-        realization=args.realization,
-        start=start,
-        policy=args.mode,
-        delay=args.delay,
-        deadline=args.deadline,
-        plan_cache="refresh" if args.fresh_plan else "use",
-        max_switches=args.max_switches,
-    )
-    bar.close()
+    try:
+        run = run_mpc(
+            sc,
+            cfg,
+            out_dir=out,
+            # "stop after this many steps": more than N intervals runs them all, as for a
+            # problem file (and as the bar counts).
+            steps=args.steps if args.steps is None else min(args.steps, sc.N),
+            on_step=progress,
+            window=args.window,
+            realization=args.realization,
+            start=start,
+            policy=args.mode,
+            delay=args.delay,
+            deadline=args.deadline,
+            plan_cache="refresh" if args.fresh_plan else "use",
+            max_switches=args.max_switches,
+        )
+    finally:  # closed before an error's line, which must be the last one
+        bar.close()
     loop_s = time.perf_counter() - t0
     timings.add("build, backends", loop_s - run.wall_time_s)
     timings.add("closed loop", run.wall_time_s)

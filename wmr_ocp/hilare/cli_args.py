@@ -15,7 +15,7 @@ from pathlib import Path
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.hilare.config import MODES
 from wmr_ocp.limits import MAX_STUDY_RUNS, intervals_problem, workers_problem
-from wmr_ocp.outdir import broken_link
+from wmr_ocp.outdir import FIGURE_FORMATS, broken_link
 
 
 def finite_flag(flag: str, value: float, unit: str = "") -> float:
@@ -268,7 +268,7 @@ def add_format_argument(p: argparse.ArgumentParser) -> None:
     """``--format``: the file format of the figures a command writes."""
     p.add_argument(
         "--format",
-        choices=("png", "pdf", "svg"),
+        choices=FIGURE_FORMATS,
         default="png",
         help="file format of the figures (default png): plan.pdf, closed_loop.svg, ...",
     )

@@ -166,28 +166,30 @@ def run_problem_file(args: argparse.Namespace, start) -> int:
             bars[0].update(1)
             args.kept = f"kept {out}/steps.csv and {out}/trajectory.csv ({row['step'] + 1} steps)"
 
-        s = run_problem(
-            pf,
-            cfg,
-            out,
-            N=N,
-            steps=args.steps if args.steps is None else min(args.steps, N),
-            window=args.window,
-            realization=args.realization,
-            strategy=start,
-            policy=args.mode,
-            delay=args.delay,
-            deadline=args.deadline,
-            time_base=args.time,
-            plan_cache="refresh" if args.fresh_plan else "use",
-            max_switches=args.max_switches,
-            plot=not args.no_plot,
-            on_step=progress,
-            plant=plant,
-            fmt=args.format,
-        )
-        for bar in bars:
-            bar.close()
+        try:
+            s = run_problem(
+                pf,
+                cfg,
+                out,
+                N=N,
+                steps=args.steps if args.steps is None else min(args.steps, N),
+                window=args.window,
+                realization=args.realization,
+                strategy=start,
+                policy=args.mode,
+                delay=args.delay,
+                deadline=args.deadline,
+                time_base=args.time,
+                plan_cache="refresh" if args.fresh_plan else "use",
+                max_switches=args.max_switches,
+                plot=not args.no_plot,
+                on_step=progress,
+                plant=plant,
+                fmt=args.format,
+            )
+        finally:  # closed before an error's line, which must be the last one
+            for bar in bars:
+                bar.close()
     if not args.quiet:  # before the last line, which scripts read
         print(_run_timings(args.timings, s, time.perf_counter() - t_command).report())
     err = "" if s["final_error"] is None else f"final error {s['final_error']:.4g}, "

@@ -16,10 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wmr_ocp.outdir import atomic
-
-FIGURE_FORMATS = ("png", "pdf", "svg")
-"""The formats of ``--format``: a figure is written as ``<name>.<format>``."""
+from wmr_ocp.outdir import FIGURE_FORMATS, atomic
 
 MIN_FONT_PT = 9.0
 """The smallest text of a figure [pt]: tick labels, legends, titles, axis labels."""
