@@ -1,5 +1,6 @@
-"""The README's tutorial runs as written: every ``python`` block of its Tutorial section,
-in order, in one namespace (a block may use what an earlier one defined)."""
+"""The tutorial runs as written: every ``python`` block of ``docs/tutorial.md``, in order,
+in one namespace (a block may use what an earlier one defined). The README stays short
+and its links lead somewhere, and its own example runs."""
 
 from __future__ import annotations
 
@@ -10,11 +11,15 @@ import pytest
 
 from .conftest import ROOT
 
+README_MAX_LINES = 150
+
+
+def _python_blocks(text: str) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", text, flags=re.S)
+
 
 def _tutorial_blocks() -> list[str]:
-    text = (ROOT / "README.md").read_text()
-    section = text.split("\n## Tutorial", 1)[1].split("\n## ", 1)[0]
-    return re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    return _python_blocks((ROOT / "docs" / "tutorial.md").read_text())
 
 
 def test_the_tutorial_has_its_parts():
@@ -25,11 +30,41 @@ def test_the_tutorial_imports_only_the_front_doors():
     """The tutorial (and the gallery's script) import the toolkit from ``wmr_ocp.switched``
     and, for the robot, ``wmr_ocp.hilare``: what a user reads is what the package exports."""
     texts = [*_tutorial_blocks(), (ROOT / "examples" / "gallery.py").read_text()]
+    texts += _python_blocks((ROOT / "README.md").read_text())
     texts += [p.read_text() for p in (ROOT / "examples").glob("*.py")]
     found = set()
     for text in texts:
         found |= set(re.findall(r"^\s*(?:from|import) (wmr_ocp[\w.]*)", text, flags=re.M))
     assert found <= {"wmr_ocp.switched", "wmr_ocp.hilare"}, found
+
+
+def test_the_readme_is_short():
+    lines = (ROOT / "README.md").read_text().splitlines()
+    assert len(lines) <= README_MAX_LINES, f"README.md has {len(lines)} lines"
+
+
+def test_the_readme_links_lead_to_files():
+    """Every relative link of the README (``[text](path)``, an anchor after ``#`` aside)
+    names a file or folder of the repository."""
+    text = (ROOT / "README.md").read_text()
+    targets = re.findall(r"\]\(([^)\s]+)\)", text)
+    relative = [t for t in targets if not re.match(r"[a-z][a-z0-9+.-]*:", t) and t[0] != "#"]
+    assert relative, "the README links to the docs"
+    missing = [t for t in relative if not (ROOT / t.split("#", 1)[0]).exists()]
+    assert not missing, missing
+
+
+@pytest.mark.slow
+def test_the_readme_example_runs(tmp_path, capsys):
+    (block,) = _python_blocks((ROOT / "README.md").read_text())
+    cwd = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        exec(compile(block, "README example", "exec"), {})
+    finally:
+        os.chdir(cwd)
+    said = [ln for ln in capsys.readouterr().out.splitlines() if ln.strip()]
+    assert said[-1].startswith("Solve_Succeeded"), said
 
 
 @pytest.mark.slow
@@ -41,7 +76,7 @@ def test_tutorial_blocks_run(tmp_path, capsys):
     namespace: dict = {}
     try:
         for i, code in enumerate(blocks, start=1):
-            exec(compile(code, f"README tutorial block {i}", "exec"), namespace)
+            exec(compile(code, f"docs/tutorial.md block {i}", "exec"), namespace)
     finally:
         os.chdir(cwd)
     said = [ln for ln in capsys.readouterr().out.splitlines() if ln.strip()]
