@@ -201,7 +201,8 @@ def test_a_soft_target_outside_the_bounds_is_allowed():
 
 def test_output_columns_are_the_ones_the_check_knows(tmp_path):
     """The check's tables are those a solve and a closed loop write (solution.csv,
-    trajectory.csv, steps.csv), column for column."""
+    trajectory.csv, steps.csv, schedule.csv), column for column."""
+    from wmr_ocp.switched.files.schedule_file import merged, write_schedule
     from wmr_ocp.switched.loop.closed_loop import run_closed_loop
     from wmr_ocp.switched.loop.plants import VectorFieldPlant
     from wmr_ocp.switched.model.columns import TABLES, control_column, weight_column
@@ -212,8 +213,12 @@ def test_output_columns_are_the_ones_the_check_knows(tmp_path):
     discretize(m, 2)
     initialize_linear(m)
     backend = solver_config("ipopt", warm_start=True).backend()
-    run_closed_loop(m, backend, VectorFieldPlant(ocp), steps=1, start="linear", out_dir=tmp_path)
+    run = run_closed_loop(
+        m, backend, VectorFieldPlant(ocp), steps=1, start="linear", out_dir=tmp_path
+    )
+    write_schedule(tmp_path / "schedule.csv", merged(run.pieces), list(m.KU))
     made = {
+        "schedule.csv": list(pd.read_csv(tmp_path / "schedule.csv").columns),
         "solution.csv": list(Solution.from_model(m).to_dataframe().columns),
         "trajectory.csv": list(pd.read_csv(tmp_path / "trajectory.csv").columns),
         "steps.csv": list(pd.read_csv(tmp_path / "steps.csv").columns),

@@ -737,14 +737,23 @@ def _replace_row(out: Path, text: str) -> str:
         ('"done"', "a JSON string"),
         ("null", "a JSON null"),
         ("{not json", "not JSON"),
+        ("{}", "a row whose config_hash is None"),
+        ('{"config_hash": "HASH", "normalized": "optimal"}', "a row without objective"),
+        (
+            '{"config_hash": "HASH", "normalized": "optimal", "objective": 1, "N": "two"}',
+            "a row whose N is 'two'",
+        ),
     ],
-    ids=["array", "number", "string", "null", "not-json"],
+    ids=["array", "number", "string", "null", "not-json", "empty", "no-objective", "N-text"],
 )
 def test_stored_row_that_is_not_an_object_is_run_again(tmp_path, capsys, text, what):
-    """A row ``[]`` used to end in an AttributeError."""
+    """A row ``[]`` used to end in an AttributeError; an object that is not the run's
+    (edited by hand, another version's) was taken as finished."""
     path, out = _study(tmp_path, [2], EMBEDDED, LINEAR), tmp_path / "out"
     assert _cli_study(path, out) == 0
-    h = _replace_row(out, text)
+    with sqlite3.connect(out / "results.sqlite") as db:
+        (h,) = db.execute("SELECT config_hash FROM runs").fetchone()
+    _replace_row(out, text.replace("HASH", h))
     capsys.readouterr()
     assert _cli_study(path, out) == 0
     captured = capsys.readouterr()

@@ -204,3 +204,25 @@ def test_a_run_cut_by_a_file_size_limit_ends_both_logs_at_one_step(tmp_path):
     assert 0 < len(steps) < 200
     h = 2.0 / 200
     assert traj["t"].iloc[-1] == pytest.approx(steps["t"].iloc[-1] + h)
+
+
+def test_an_earlier_file_that_cannot_be_removed_is_one_line(tmp_path, capsys, monkeypatch):
+    """An earlier run's summary.json that cannot be removed (an immutable file) is a
+    fault said in one line, not a TypeError of the error itself."""
+    from pathlib import Path
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text("{}")
+    unlink = Path.unlink
+
+    def refuse(self, missing_ok=False):
+        if self.name == "summary.json":
+            raise PermissionError(1, "Operation not permitted", str(self))
+        return unlink(self, missing_ok=missing_ok)
+
+    monkeypatch.setattr(Path, "unlink", refuse)
+    argv = ["solve", str(_di2(tmp_path)), "--N", "10", "--out", str(out), "--no-plot"]
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("wmr-ocp: error: cannot remove") and "summary.json" in err[-1]

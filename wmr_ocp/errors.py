@@ -69,3 +69,9 @@ class UnwrittenFileError(FaultError):
         self.path = str(path)
         self.reason = reason
         super().__init__(f"cannot write {self.path}: {reason}")
+
+
+class NoSolutionError(FaultError, ValueError):
+    """A model was read as a solution, but no solver has loaded a point into it: its
+    values are start values (a model never solved, or a solve that returned no point).
+    A fault at run time (exit status 1): the input may be fine."""

@@ -32,7 +32,7 @@ import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from wmr_ocp.errors import UnwrittenFileError, WmrOcpError
+from wmr_ocp.errors import FaultError, UnwrittenFileError, WmrOcpError
 
 FIGURE_FORMATS = ("png", "pdf", "svg")
 """The formats of ``--format``: a figure is written as ``<name>.<format>``."""
@@ -232,8 +232,9 @@ def output_folder(out: str | Path, command: str, inputs=()) -> Iterator[Path]:
                         )
                     stale.unlink(missing_ok=True)
                 except OSError as exc:
-                    raise OutputError(
-                        f"cannot remove {stale} of an earlier run: {reason(exc)}"
+                    raise FaultError(
+                        f"cannot remove {stale} of an earlier run ({reason(exc)}); "
+                        "remove it, or give another --out"
                     ) from None
         yield out
 

@@ -172,7 +172,7 @@ def _solve_into(args, strategy, sc, cfg, formulation, out) -> int:
     solve_parts(timings, time.perf_counter() - t0, res, part.get("starts", []), workers)
     prefetch.join()
     with timings.part("metrics and tables"):
-        sol = Solution.from_model(m)  # once: metrics and table
+        sol = Solution.of_solve(m, res)  # once: metrics and table
         res.metrics = sol.metrics
         df = solution_table(m, sc, sol)
     summary = res.to_dict() | {

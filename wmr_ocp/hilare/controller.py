@@ -31,7 +31,7 @@ from wmr_ocp.hilare.friction import Patch
 from wmr_ocp.hilare.plant.schedule import ControlPlan, Segment
 from wmr_ocp.switched.model import Mode, SwitchedOCP, build_model
 from wmr_ocp.switched.model.discretize import discretization, discretize, initialize_linear
-from wmr_ocp.switched.results.solution import Solution
+from wmr_ocp.switched.results.solution import Solution, solved_metrics
 
 
 def detection_slot(d: Detection) -> str:
@@ -215,8 +215,9 @@ def state_bounds(sc: Scenario, margin: float = 0.05) -> dict[str, tuple[float, f
 
 def metrics(m: pyo.ConcreteModel) -> dict:
     """Numbers of a solved model: terminal error, largest defect, bang-bang share, and
-    the number of mode switches (:class:`~wmr_ocp.switched.results.solution.Solution`)."""
-    return Solution.from_model(m).metrics
+    the number of mode switches (:class:`~wmr_ocp.switched.results.solution.Solution`);
+    ``{}`` if no solver has loaded a point into it."""
+    return solved_metrics(m)
 
 
 def solution_table(m: pyo.ConcreteModel, sc: Scenario, sol: Solution | None = None):

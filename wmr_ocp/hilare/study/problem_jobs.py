@@ -19,7 +19,7 @@ from wmr_ocp.hilare.study.schedule_jobs import cia_run, free_time, sur_columns, 
 from wmr_ocp.switched.backends.registry import solver_config
 from wmr_ocp.switched.files.problemfile import build_problem, load_problem
 from wmr_ocp.switched.model.discretize import set_mode_domain
-from wmr_ocp.switched.results.solution import Solution
+from wmr_ocp.switched.results.solution import solved_metrics
 from wmr_ocp.switched.solving import parse_start, solve
 from wmr_ocp.switched.solving.continuation import set_minlp_domain, solve_formulation
 from wmr_ocp.switched.solving.phases import locate_switches
@@ -34,7 +34,7 @@ def _embedded(run, backend=None):
     strategy = parse_start(run.start or "linear", seed=run.seed)
     rebuild = functools.partial(build_problem, run.scenario_file, scheme=run.scheme)
     out = solve(m, backend, strategy, formulation=run.state_equations, rebuild=rebuild)
-    out.result.metrics = Solution.from_model(m).metrics
+    out.result.metrics = solved_metrics(m)
     return m, out, backend
 
 
@@ -82,7 +82,7 @@ def sur(run) -> tuple:
         res, cols = sur_free_time(m, backend, emb)
         return res, extra | cols
     res, moved, switches = round_and_resolve(m, backend, run.state_equations)
-    res.metrics = Solution.from_model(m).metrics
+    res.metrics = solved_metrics(m)
     res.wall_time_s += emb.wall_time_s
     res.message = f"sum-up rounding ({moved} weights moved, {switches} switches). {res.message}"
     return res, extra
@@ -120,7 +120,7 @@ def minlp(run) -> tuple:
     cfg = solver_config(run.solver, run.options, warm_start=warm, local_files=False)
     res = cfg.backend().solve(m)
     if math.isfinite(res.objective):
-        res.metrics = Solution.from_model(m).metrics
+        res.metrics = solved_metrics(m)
         set_mode_domain(m, "embedded")
         again, _ = solve_formulation(m, solver_config("ipopt", local_files=False).backend())
         if again.success:

@@ -44,6 +44,7 @@ from wmr_ocp.switched.files.schedule_file import (
     write_schedule,
 )
 from wmr_ocp.switched.loop import FilippovPlant, VectorFieldPlant, run_closed_loop
+from wmr_ocp.switched.loop.plants import plant_frame
 from wmr_ocp.switched.model import discretization, target_error
 from wmr_ocp.switched.results import Solution, plot_solution, save_figure
 from wmr_ocp.switched.results.plots import figure_path, mark_events
@@ -162,7 +163,7 @@ def solve_problem(
         workers=workers,
         on_start=on_start,
     )
-    sol = Solution.from_model(m)
+    sol = Solution.of_solve(m, res)
     res.metrics = sol.metrics
     located, refused = None, None
     if has_regimes(m) and m.ocp.regimes.formulation == "exact" and not integer and res.success:
@@ -351,7 +352,7 @@ def run_problem(
     summary |= target_record(ocp, z)
     if ocp.free_time is not None:  # the time the plans took, step by step
         summary["final_time"] = float(run.grid[len(run.steps)])
-    frame = plant.frame()
+    frame = plant_frame(plant, "at the end of the run")
     applied = Solution.from_closed_loop(frame, run.steps, run.grid, m.K, m.KU)
     if run.pieces:  # what the plant was sent, as a schedule
         write_schedule(out / "schedule.csv", merged(run.pieces), list(m.KU))

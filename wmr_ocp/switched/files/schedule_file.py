@@ -82,6 +82,12 @@ def write_schedule(path: Path, pieces: list, mode_controls) -> None:
     write_csv(path, pd.DataFrame(rows, columns=["mode", "t_start", "t_end", *cols]))
 
 
+EVALUATION_BUDGET = 100_000
+"""Most vector-field evaluations of the continuous-time check of a schedule (about 5-10 s;
+the gallery's schedules need up to a third of it): past it, ``summary.json`` has the
+check's ``evaluation_error`` instead of a cost."""
+
+
 def evaluate_schedule_continuous(pf, pieces: list) -> dict:
     """The schedule run on the problem's plant and costed (see the module's text).
 
@@ -94,6 +100,8 @@ def evaluate_schedule_continuous(pf, pieces: list) -> dict:
     from wmr_ocp.switched.files.commands import problem_plant
 
     plant = problem_plant(pf)
+    # A check beside the result: it must end in seconds, or say that it could not.
+    plant.evaluations_left = EVALUATION_BUDGET
     with pf.in_file():
         plant.apply(pieces)
     frame = plant.frame()

@@ -44,7 +44,7 @@ from wmr_ocp.switched.backends.registry import SolverConfig
 from wmr_ocp.switched.backends.result import SolveResult
 from wmr_ocp.switched.loop.logs import RunLog, step_columns
 from wmr_ocp.switched.loop.plancache import load_plan, plan_key, save_plan
-from wmr_ocp.switched.loop.plants import Plant
+from wmr_ocp.switched.loop.plants import Plant, plant_call
 from wmr_ocp.switched.loop.policies import BUDGET_FRACTION, StepPolicy, make_policy
 from wmr_ocp.switched.model import discretization, set_formulation
 from wmr_ocp.switched.model.points import clip_to_bounds
@@ -649,8 +649,12 @@ class ClosedLoop:
         """The plant's state at step ``j``, checked: one finite number per state (a
         plant's error named with the plant and the step, not a Pyomo or zip() one)."""
         name = type(self.plant).__name__
+        with plant_call(self.plant, "state", f"at step {j}"):
+            raw = self.plant.state()
+        if np.iscomplexobj(raw):
+            raise WmrOcpError(f"the plant ({name}) gave a complex state at step {j}: {raw!r}")
         try:
-            z = np.asarray(self.plant.state(), dtype=float).ravel()
+            z = np.asarray(raw, dtype=float).ravel()
         except (TypeError, ValueError) as exc:
             raise WmrOcpError(
                 f"the plant ({name}) gave a state that is not numbers at step {j}: {exc}"
@@ -685,13 +689,15 @@ class ClosedLoop:
             cut = min(max(want, free), t_next)
         self._lead = t_next - cut
         now, self._remainder = _split([*self._remainder, *pieces], cut)
-        self._apply(now)
+        self._apply(now, j)
 
-    def _apply(self, pieces: list) -> None:
-        """Run pieces on the plant, counting the switches of the applied mode."""
+    def _apply(self, pieces: list, j: int) -> None:
+        """Run pieces on the plant (in step ``j``), counting the switches of the applied
+        mode."""
         if not pieces:
             return
-        self.plant.apply(pieces)
+        with plant_call(self.plant, "apply", f"at step {j} (from t = {pieces[0][1]:g})"):
+            self.plant.apply(pieces)
         self.run.pieces.extend(pieces)
         for mode, *_ in pieces:
             if self._applied_mode is not None and mode != self._applied_mode:
@@ -705,7 +711,7 @@ class ClosedLoop:
         :meth:`run_steps` does this when it has run its steps."""
         rest, self._remainder = self._remainder, []
         self._lead = 0.0
-        self._apply(rest)
+        self._apply(rest, len(self.run.steps) - 1)
 
     def _pieces(self, alpha, controls: dict, t_j: float, t_next: float, delay_s: float):
         """Interval ``j``'s pieces: the held control for ``delay_s``, then the step's own

@@ -182,15 +182,18 @@ class FilippovPlant(PiecewisePlant):
     def _run(self, mode: str, t1: float, u: np.ndarray) -> None:
         # One budget of evaluations for the piece's segments, a clear line where the
         # state overflows, and the interrupt read (as the plant without regimes).
-        guard = PieceGuard(None, mode, self.t, t1)
+        guard = self._guard(None, mode, self.t, t1)
         logged = len(self.events)
-        for _ in range(MAX_EVENTS):
-            if self._pending:
-                self._decide(mode, u, self.t, None)
-            if self.t >= t1:
-                return
-            guard.interrupt.check()
-            self._segment(mode, t1, u, guard)
+        try:
+            for _ in range(MAX_EVENTS):
+                if self._pending:
+                    self._decide(mode, u, self.t, None)
+                if self.t >= t1:
+                    return
+                guard.interrupt.check()
+                self._segment(mode, t1, u, guard)
+        finally:
+            self._spent(guard)
         raise WmrOcpError(
             f"more than {MAX_EVENTS} events ({len(self.events) - logged} of them regime "
             f"changes) in the piece of mode {mode!r} before t = {t1:g}, the last at "

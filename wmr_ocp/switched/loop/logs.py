@@ -19,6 +19,7 @@ import numpy as np
 
 from wmr_ocp.errors import WmrOcpError
 from wmr_ocp.outdir import LineLog, write_csv
+from wmr_ocp.switched.loop.plants import plant_frame
 
 BASE_COLUMNS = (
     "step",
@@ -108,7 +109,7 @@ class RunLog:
 
     def _plant_rows(self, plant, steps: list[dict]):
         """The plant's samples up to the end of the last finished step, and their count."""
-        frame = plant.frame()
+        frame = plant_frame(plant, f"after step {steps[-1]['step']}")
         t_end = float(self.grid[steps[-1]["step"] + 1])
         upto = int((frame["t"].to_numpy() <= t_end + 4 * np.spacing(t_end)).sum())
         return frame.iloc[:upto], upto

@@ -22,13 +22,14 @@ same size whatever the horizon's scale) and at the end of every piece.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from wmr_ocp import interrupts
-from wmr_ocp.errors import WmrOcpError
+from wmr_ocp.errors import UserCodeError, WmrOcpError
 from wmr_ocp.limits import samples_problem
 from wmr_ocp.switched.loop.vftranslate import translate_fields as _translate
 from wmr_ocp.switched.model.declaration import SwitchedOCP
@@ -65,6 +66,36 @@ SAMPLES_PER_HORIZON = 2000
 """Samples of the default spacing over the declaration's horizon (``T / 2000``)."""
 
 
+@contextlib.contextmanager
+def plant_call(plant, method: str, where: str):
+    """A call of a plant's ``method``: an exception of a plant of the user's (not one of
+    the toolkit's, whose errors are its own bugs) becomes a :class:`UserCodeError` that
+    names the plant, the method and ``where`` (for example "at step 3")."""
+    try:
+        yield
+    except (WmrOcpError, KeyboardInterrupt, MemoryError):
+        raise
+    except Exception as exc:
+        if type(plant).__module__.split(".")[0] == "wmr_ocp":
+            raise
+        raise UserCodeError(
+            f"the plant ({type(plant).__name__}) failed in {method}() {where}: "
+            f"{type(exc).__name__}: {exc}"
+        ) from exc
+
+
+def plant_frame(plant, where: str):
+    """The plant's samples (``frame()``), checked for their time column ``t``."""
+    with plant_call(plant, "frame", where):
+        frame = plant.frame()
+    if "t" not in getattr(frame, "columns", ()):
+        raise UserCodeError(
+            f"the plant ({type(plant).__name__}).frame() {where} has no column 't' (a "
+            "pandas DataFrame of the samples: t and one column per state is needed)"
+        )
+    return frame
+
+
 class PiecewisePlant:
     """What the plants of a declaration share: the state, and pieces run one after the
     other once :func:`check_pieces`, :func:`check_piece` and :func:`check_controls` took
@@ -72,9 +103,22 @@ class PiecewisePlant:
     piece in ``_piece(mode, t0, t1, u)`` (``u``: the mode's controls in the order of
     ``_control_names(mode)``)."""
 
+    evaluations_left: int | None = None
+    """A budget of vector-field evaluations over every piece still to come (None: only
+    the budget of each piece, :data:`MAX_EVALUATIONS`): a check that must end in seconds
+    (the continuous-time evaluation of a schedule) sets one."""
+
     def state(self) -> np.ndarray:
         """The current state, in the declaration's order."""
         return self.z.copy()
+
+    def _guard(self, rhs, mode: str, t0, t1) -> PieceGuard:
+        """The guard of one piece, on what is left of the plant's budget."""
+        return PieceGuard(rhs, mode, t0, t1, self.evaluations_left)
+
+    def _spent(self, guard: PieceGuard) -> None:
+        if self.evaluations_left is not None:
+            self.evaluations_left -= guard.limit - max(guard.left, 0)
 
     def apply(self, pieces) -> None:
         """Run ``(mode, t0, t1, {control: value})`` pieces one after the other.
@@ -203,7 +247,7 @@ class VectorFieldPlant(PiecewisePlant):
         grid = np.linspace(t0, t1, n + 1)
         f = self._f[mode]
         # An overflow ends in a clear line (PieceGuard), not in numpy's warnings.
-        rhs = PieceGuard(lambda t, y, f=f, u=u: f(y, u, self._params(t)), mode, t0, t1)
+        rhs = self._guard(lambda t, y, f=f, u=u: f(y, u, self._params(t)), mode, t0, t1)
         with np.errstate(over="ignore", invalid="ignore"):
             sol = solve_ivp(
                 rhs,
@@ -213,6 +257,7 @@ class VectorFieldPlant(PiecewisePlant):
                 rtol=self.rtol,
                 atol=self.atol,
             )
+        self._spent(rhs)
         if not sol.success:
             raise rhs.failure(sol.message)
         self._t += sol.t[1:].tolist()
@@ -230,10 +275,11 @@ class VectorFieldPlant(PiecewisePlant):
         return df
 
 
-MAX_EVALUATIONS = 1_000_000
-"""Most evaluations of the vector field in one piece (about a minute): an integration
-that needs more is one whose state overflows slowly, or a horizon far longer than the
-dynamics' time scale (T = 1e9 of an oscillator of period 1)."""
+MAX_EVALUATIONS = 200_000
+"""Most evaluations of the vector field in one piece (10-20 s at 50-100 µs each; about
+33,000 steps of RK45): an integration that needs more is one whose state overflows
+slowly, or a horizon far longer than the dynamics' time scale (T = 1e9 of an oscillator
+of period 1)."""
 
 
 def check_pieces(pieces) -> None:
@@ -326,9 +372,11 @@ class PieceGuard:
     interrupt. ``rhs`` may be replaced between the segments of a piece (the exact plant
     of regimes), which share the budget of :data:`MAX_EVALUATIONS`."""
 
-    def __init__(self, rhs, mode: str, t0, t1) -> None:
+    def __init__(self, rhs, mode: str, t0, t1, budget: int | None = None) -> None:
         self.rhs, self.mode, self.t0, self.t1 = rhs, mode, t0, t1
-        self.left = MAX_EVALUATIONS
+        # ``budget``: what is left of the plant's own budget, where it has one.
+        self.limit = MAX_EVALUATIONS if budget is None else min(MAX_EVALUATIONS, budget)
+        self.left = self.limit
         self.nonfinite: float | None = None
         self.last: tuple[float, float] | None = None  # (t, largest |z|) of the last call
         # CasADi runs Python's signal handlers inside its calls and drops the
@@ -340,7 +388,7 @@ class PieceGuard:
         if self.left < 0:
             raise WmrOcpError(
                 f"integrating mode {self.mode!r} on [{self.t0:g}, {self.t1:g}]: more than "
-                f"{MAX_EVALUATIONS} evaluations of the vector field (at t = {t:g}): the "
+                f"{self.limit} evaluations of the vector field (at t = {t:g}): the "
                 "piece is far longer than the dynamics' time scale, or its state overflows "
                 "slowly; rescale time"
             )

@@ -8,7 +8,8 @@ A declaration's names become columns:
   (:meth:`~wmr_ocp.switched.loop.plants.VectorFieldPlant.frame`), then ``alpha_<mode>``,
   ``solve_status`` and ``solve_fallback`` (:func:`~wmr_ocp.switched.loop.closed_loop.step_frame`);
 * ``steps.csv``: :data:`~wmr_ocp.switched.loop.closed_loop.BASE_COLUMNS`, ``alpha_<mode>``,
-  ``<control>_<mode>``.
+  ``<control>_<mode>``;
+* ``schedule.csv``: ``mode``, ``t_start``, ``t_end``, ``<control>_<mode>``.
 
 Two names that make one column of a table would overwrite each other without a word (a
 state ``t`` replaces the time in ``solution.csv``; a state ``mode`` is replaced by mode
@@ -30,6 +31,7 @@ TABLES = {
         *("step", "t", "status", "normalized", "iterations", "solve_time_s", "objective"),
         *("fallback", "solve", "weights", "controls", "late", "delay_s", "lead_s"),
     ),
+    "schedule.csv": ("mode", "t_start", "t_end", "controls"),
 }
 """Each table's columns in order: a column's own name, or ``states``, ``weights``
 (``alpha_<mode>``) and ``controls`` (``<control>_<mode>``) for the declaration's."""

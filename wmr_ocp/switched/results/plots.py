@@ -123,6 +123,12 @@ def applied_only(values: np.ndarray, weight: np.ndarray, threshold: float = 0.5)
     return values
 
 
+def plain(text: str) -> str:
+    """``text`` (a name of the user's) as matplotlib draws it literally: a ``$`` would
+    start mathtext, which fails on names such as ``$\\frac$``."""
+    return str(text).replace("$", r"\$")
+
+
 @paper_figure
 def plot_solution(sol, title: str | None = None, closed_loop=None, time_unit: str | None = None):
     """States, mode weights (stacked) and controls of a :class:`Solution` against time.
@@ -157,10 +163,10 @@ def plot_solution(sol, title: str | None = None, closed_loop=None, time_unit: st
     ax = axes[0]
     for s, v in sol.states.items():
         if closed_loop is not None and s in closed_loop:
-            (line,) = ax.plot(closed_loop["t"], closed_loop[s], label=s)
+            (line,) = ax.plot(closed_loop["t"], closed_loop[s], label=plain(s))
             ax.plot(sol.t, v, "o", ms=3, color=line.get_color())
         else:
-            ax.plot(sol.t, v, label=s)
+            ax.plot(sol.t, v, label=plain(s))
     ax.set_ylabel("states")
     ax.grid(alpha=0.3)
     handles, labels = ax.get_legend_handles_labels()
@@ -180,7 +186,7 @@ def plot_solution(sol, title: str | None = None, closed_loop=None, time_unit: st
             width=np.diff(sol.t),
             bottom=bottom,
             align="edge",
-            label=k,
+            label=plain(k),
             alpha=0.85,
         )
         colors[k] = bars.patches[0].get_facecolor()[:3] if bars.patches else None
@@ -197,7 +203,7 @@ def plot_solution(sol, title: str | None = None, closed_loop=None, time_unit: st
             ax,
             sol.t,
             applied_only(v, weight),
-            label=f"{c} ({k})",
+            label=plain(f"{c} ({k})"),
             color=colors.get(k),
             ls=("-", "--", "-.", ":")[names.index(c) % 4],
         )
@@ -218,7 +224,7 @@ def plot_solution(sol, title: str | None = None, closed_loop=None, time_unit: st
         ax.set_yticks([])
     ax.set_xlabel(f"t [{time_unit}]" if time_unit else "t")
     if title:
-        fig.suptitle(title)
+        fig.suptitle(plain(title))
     legible(fig)
     with warnings.catch_warnings():
         # Mode or state names too long for the margins: the figure is drawn as it is,
@@ -246,7 +252,7 @@ def mark_events(axes, events) -> None:
             line = ax.axvline(row["t"], color="0.4", lw=0.8, ls=styles.get(kind, ":"))
             if kind not in seen and ax is first:
                 handles.append(line)
-                labels.append(f"regime {kind}")
+                labels.append(plain(f"regime {kind}"))
         seen.add(kind)
     if seen:
         first.legend(handles, labels, loc="best", fontsize=MIN_FONT_PT)

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pyomo.environ as pyo
 
+from wmr_ocp.errors import NoSolutionError
 from wmr_ocp.switched.model import discretization, loaded_by, max_defect, terminal_error
 
 
@@ -36,6 +37,13 @@ def count_switches(alpha: np.ndarray) -> int:
     """How often the dominant mode changes from one interval to the next."""
     active = np.argmax(np.asarray(alpha), axis=1)
     return int(np.count_nonzero(np.diff(active)))
+
+
+def solved_metrics(m: pyo.Block) -> dict:
+    """The :attr:`Solution.metrics` of a solved model, or ``{}`` if no solver has loaded
+    a point into it (a failed solve's row then has its status and no metrics of start
+    values)."""
+    return Solution.from_model(m).metrics if loaded_by(m) is not None else {}
 
 
 @dataclass
@@ -74,12 +82,12 @@ class Solution:
 
         Raises
         ------
-        ValueError
+        NoSolutionError
             If no backend has loaded a point into ``m``: its values are start values, not
-            a solution.
+            a solution (a ``ValueError`` too).
         """
         if loaded_by(m) is None:
-            raise ValueError(
+            raise NoSolutionError(
                 "Solution.from_model: no solver has loaded a point into this model, so its "
                 "values are start values, not a solution; solve it first (for example "
                 "solver_config('ipopt').backend().solve(m))"
@@ -104,6 +112,24 @@ class Solution:
             "switches": count_switches(alpha),
         }
         return sol
+
+    @classmethod
+    def of_solve(cls, m: pyo.Block, res) -> Solution:
+        """:meth:`from_model` after the solve that gave ``res``; if that solve returned
+        no point, the error names the solver and its own status instead.
+
+        Raises
+        ------
+        NoSolutionError
+            If no point was loaded into ``m``.
+        """
+        if loaded_by(m) is None:
+            said = f": {res.message}" if res.message else ""
+            raise NoSolutionError(
+                f"{res.solver} returned no point ({res.status}, {res.normalized}{said}); "
+                "there is no solution to write"
+            )
+        return cls.from_model(m)
 
     @classmethod
     def from_closed_loop(cls, plant_frame, steps: list[dict], grid, ocp_modes, controls):

@@ -224,7 +224,12 @@ def run_jobs(
             bad = [h for h, r in stored.items() if row_failed(r)]
             store.delete(bad)
             stored = store.finished()
-        _warn_unusable(store, {h for h, _ in runs}, on_warning)
+        payloads = dict(runs)
+        for h in [h for h in stored if h in payloads]:
+            if why := _row_problem(stored[h], h, payloads[h]):
+                store.unusable[h] = why
+                del stored[h]
+        _warn_unusable(store, set(payloads), on_warning)
         todo = [(h, pl) for h, pl in runs if h not in stored]
         skipped = len(runs) - len(todo)
         if on_start is not None:
@@ -280,6 +285,34 @@ def run_jobs(
     )
 
 
+_NUMBER = (int, float)
+
+
+def _row_problem(row: dict, config_hash: str, payload: dict) -> str | None:
+    """Why a stored object is not the finished run of ``payload``, or None: it must name
+    its own hash, carry a status and an objective (a number or null), and hold the run's
+    settings with the payload's types (a row edited by hand, or of another version)."""
+    if row.get("config_hash") != config_hash:
+        return f"a row whose config_hash is {row.get('config_hash')!r}"
+    missing = [k for k in ("normalized", "objective") if k not in row]
+    if missing:
+        return f"a row without {' and '.join(missing)}"
+    if row["objective"] is not None and not isinstance(row["objective"], _NUMBER):
+        return f"a row whose objective is {row['objective']!r}"
+    for key, want in payload.items():
+        if key not in row or row[key] is None or want is None:
+            continue
+        if isinstance(want, _NUMBER) and not isinstance(want, bool):
+            fits = isinstance(row[key], _NUMBER) and not isinstance(row[key], bool)
+        elif isinstance(want, list | tuple):  # (a tuple is stored as a JSON array)
+            fits = isinstance(row[key], list | tuple)
+        else:
+            fits = isinstance(row[key], type(want))
+        if not fits:
+            return f"a row whose {key} is {row[key]!r}"
+    return None
+
+
 def _warn_unusable(store: RunStore, hashes: set[str], on_warning) -> None:
     """One line on the stored rows of this study that are not finished runs."""
     bad = {h: what for h, what in store.unusable.items() if h in hashes}
@@ -292,8 +325,8 @@ def _warn_unusable(store: RunStore, hashes: set[str], on_warning) -> None:
     else:
         count, verb = f"{len(bad)} stored rows are not finished runs", "they are"
     message = (
-        f"{store.path}: {count} ({' or '.join(what)} where a JSON object belongs; config "
-        f"hash {first}): {verb} run again"
+        f"{store.path}: {count} ({' or '.join(what)} where a JSON object of a run belongs; "
+        f"config hash {first}): {verb} run again"
     )
     if on_warning is None:
         warnings.warn(message, RuntimeWarning, stacklevel=3)
