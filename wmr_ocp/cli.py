@@ -13,16 +13,31 @@ import sys
 # to SIGTERM; with one thread the same solve finishes (measured: ulimit -v 700000).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+
 # A study stopped early kills its workers (wmr_ocp.pool), and each worker holds the
 # semaphore that Pyomo makes as it is imported (its output-capture lock). Multiprocessing's
 # resource tracker, a process of its own started at the first import of Pyomo, unlinks
 # such semaphores after the command ends, which is right, and prints a "leaked semaphore"
 # warning about them after the one-line interrupt message, which is noise. The warning
 # filter reaches the tracker only through its environment, so it is set before Pyomo loads.
+# The tracker is started here, with the filter in its environment only (a filter in the
+# workers' environment would make each import the warnings module at its very start,
+# where a Ctrl-C prints a traceback).
+def _start_quiet_resource_tracker() -> None:
+    from multiprocessing import resource_tracker
+
+    given = os.environ.get("PYTHONWARNINGS")
+    os.environ["PYTHONWARNINGS"] = ",".join(w for w in (given, _TRACKER_QUIET) if w)
+    try:
+        resource_tracker.ensure_running()
+    finally:
+        if given is None:
+            del os.environ["PYTHONWARNINGS"]
+        else:
+            os.environ["PYTHONWARNINGS"] = given
+
+
 _TRACKER_QUIET = "ignore:resource_tracker:UserWarning"
-os.environ["PYTHONWARNINGS"] = ",".join(
-    w for w in (os.environ.get("PYTHONWARNINGS"), _TRACKER_QUIET) if w
-)
 
 MIN_ADDRESS_SPACE_MIB = 576
 """The smallest address-space limit the command starts under. Measured on the smallest
@@ -58,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wmr-ocp: error: {problem}", file=sys.stderr)
         return 1
     try:
+        _start_quiet_resource_tracker()
         # The imports take seconds (Pyomo, CasADi, pandas); a Ctrl-C in them is an
         # interrupt like any other, not a traceback.
         from wmr_ocp.hilare.cli import main as run_command

@@ -7,8 +7,10 @@ Used by the study runner and by parallel multistarts. Workers are started by *sp
   (``prctl(PR_SET_PDEATHSIG)``), and on every system a watcher thread ends a worker
   whose parent is gone (its parent process id changes), so a ``kill -9`` of the main
   process leaves no worker behind;
-* treat SIGINT and SIGTERM as interrupts (:mod:`wmr_ocp.interrupts`), so a Ctrl-C that
-  reaches the whole process group never turns into a "failed" result in a worker;
+* ignore SIGINT (they start with it blocked, so a Ctrl-C that reaches the whole process
+  group during their imports prints nothing), and treat SIGTERM as an interrupt
+  (:mod:`wmr_ocp.interrupts`), so that neither turns into a "failed" result in a worker;
+  a Ctrl-C stops the parent, which kills them;
 * are killed at once when the parent stops early (an interrupt, or an error): their
   unfinished runs are lost, which is right, since nothing unfinished is ever stored.
 """
@@ -52,14 +54,47 @@ def _die_with_parent(parent: int) -> None:
 def worker_init(parent: int) -> None:
     """Initializer of every pool worker (see the module's text)."""
     _die_with_parent(parent)
+    # The worker was started with SIGINT blocked (:func:`_sigint_blocked`): it now
+    # ignores it, which drops a Ctrl-C that came while it imported, and keeps ignoring
+    # it (interrupts.install keeps an ignored signal ignored). A Ctrl-C stops the parent,
+    # which kills its workers; SIGTERM still stops a worker as an interrupt.
+    if hasattr(signal, "pthread_sigmask"):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     interrupts.install()
+
+
+@contextlib.contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """SIGINT blocked in this thread while a worker is started: the worker inherits the
+    mask, so that a Ctrl-C during its start (its imports take seconds) cannot print a
+    traceback from it; one that comes meanwhile reaches this process afterwards."""
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not (
+        threading.main_thread()
+    ):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+class _Pool(ProcessPoolExecutor):
+    """A spawn pool whose workers start with SIGINT blocked (they are started as work is
+    submitted)."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        with _sigint_blocked():
+            return super().submit(fn, *args, **kwargs)
 
 
 @contextlib.contextmanager
 def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
     """A spawn process pool of ``workers`` processes; on any exception or interrupt in
     the block its workers are killed and the exception goes on."""
-    pool = ProcessPoolExecutor(
+    pool = _Pool(
         max_workers=workers,
         mp_context=get_context("spawn"),
         initializer=worker_init,

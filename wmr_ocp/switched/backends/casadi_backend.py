@@ -62,6 +62,9 @@ MAX_OBJECTIVE_EXPONENT = 6
 """The largest such factor is ``10**6``: larger ones made the Hessian of a problem with a
 heavy terminal penalty too ill-conditioned for IPOPT's step (Error_In_Step_Computation)."""
 
+INTERRUPTED = "KeyboardInterruptException"
+"""CasADi's warning when a Ctrl-C stops IPOPT: the interrupt itself is what is said."""
+
 OVERCONSTRAINED = "NLP is overconstrained"
 """CasADi's warning when equality rows outnumber the variables; shown only when the solve
 fails (see :meth:`CasadiBackend._call`)."""
@@ -303,13 +306,14 @@ class CasadiBackend:
                         sol = solver(**args)
                     log = cap.text
                 else:
-                    with held_stderr_lines(OVERCONSTRAINED) as held:
+                    with held_stderr_lines(OVERCONSTRAINED, INTERRUPTED) as held:
                         sol = solver(**args)
                 error = ""
             except RuntimeError as exc:  # an evaluation error inside the solver
                 sol, error = None, _solver_error(str(exc))
         # An interrupted solve is an interrupt, not a result: nothing is loaded.
         call.check(self._status(solver.stats()))
+        held = [line for line in held if INTERRUPTED not in line]  # said by call.check
         if held and not solver.stats().get("success", False):
             # CasADi counts the rows with lbg == ubg against the variables. Where the
             # solve converged the equalities hold together (a redundant row, such as a

@@ -62,11 +62,12 @@ def captured_output() -> Iterator[Captured]:
 
 
 class _HeldLines(io.TextIOBase):
-    """A ``sys.stderr`` that passes every line on except those holding ``pattern``, which
-    it keeps (CasADi writes a warning in pieces, so lines are put together first)."""
+    """A ``sys.stderr`` that passes every line on except those holding one of
+    ``patterns``, which it keeps (CasADi writes a warning in pieces, so lines are put
+    together first)."""
 
-    def __init__(self, target, pattern: str) -> None:
-        self.target, self.pattern = target, pattern
+    def __init__(self, target, patterns: tuple[str, ...]) -> None:
+        self.target, self.patterns = target, patterns
         self.held: list[str] = []
         self._part = ""
 
@@ -74,7 +75,7 @@ class _HeldLines(io.TextIOBase):
         self._part += text
         *lines, self._part = self._part.split("\n")
         for line in lines:
-            if self.pattern in line:
+            if any(p in line for p in self.patterns):
                 self.held.append(line)
             else:
                 self.target.write(line + "\n")
@@ -90,11 +91,11 @@ class _HeldLines(io.TextIOBase):
 
 
 @contextlib.contextmanager
-def held_stderr_lines(pattern: str) -> Iterator[list[str]]:
-    """Hold back the lines that CasADi writes to ``sys.stderr`` and that hold ``pattern``,
-    for the duration of a call; yields the list of held lines, for the caller to show
-    them if they matter (every other line goes through at once)."""
-    held = _HeldLines(sys.stderr, pattern)
+def held_stderr_lines(*patterns: str) -> Iterator[list[str]]:
+    """Hold back the lines that CasADi writes to ``sys.stderr`` and that hold one of
+    ``patterns``, for the duration of a call; yields the list of held lines, for the
+    caller to show them if they matter (every other line goes through at once)."""
+    held = _HeldLines(sys.stderr, patterns)
     try:
         with contextlib.redirect_stderr(held):
             yield held.held

@@ -128,7 +128,7 @@ class RunLog:
             chunk = step_frame(frame.iloc[self._rows :], steps, self.modes)
             try:
                 self._traj.write(chunk.to_csv(None, header=self._rows == 0, index=False))
-            except WmrOcpError:
+            except BaseException:  # a full disk, or an interrupt between the two writes
                 self._steps.cut_back(before)
                 raise
             self._rows = upto
