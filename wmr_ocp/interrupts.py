@@ -70,10 +70,15 @@ def restore(previous: dict) -> None:
         signal.signal(s, h)
 
 
-PYOMO_LOGGERS = ("pyomo.common.numeric_types", "pyomo.core")
-"""Pyomo's loggers that report an exception inside ``value()`` before re-raising it: an
-interrupt there would print ``ERROR: evaluating object as numeric value: ...`` beside the
-command's own line."""
+PYOMO_LOGGERS = (
+    *("pyomo.common.numeric_types", "pyomo.core"),
+    *(f"distributed.{name}" for name in ("nanny", "core", "worker", "scheduler", "client")),
+    *("distributed.utils", "distributed.comm.tcp", "distributed.process"),
+)
+"""Loggers that report an exception while an interrupt unwinds: Pyomo's inside
+``value()`` (``ERROR: evaluating object as numeric value: ...``), and Dask's while a
+local cluster is taken down (``distributed.nanny - ERROR - ... CancelledError``); their
+records are dropped then, beside the command's own line."""
 
 
 def _while_interrupted(record: logging.LogRecord) -> bool:

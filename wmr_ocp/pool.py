@@ -104,9 +104,15 @@ def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
         yield pool
     except BaseException:
         procs = list((getattr(pool, "_processes", None) or {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
         for proc in procs:
             with contextlib.suppress(Exception):
                 proc.kill()
+        # Killed first, then waited for: the pool's manager thread sees its workers gone
+        # and ends. Without the wait, the interpreter's exit wakes that thread through a
+        # pipe already closed ("Exception ignored ... Bad file descriptor").
+        for proc in procs:
+            with contextlib.suppress(Exception):
+                proc.join(timeout=5)
+        pool.shutdown(wait=True, cancel_futures=True)
         raise
     pool.shutdown(wait=True)

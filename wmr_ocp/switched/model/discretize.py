@@ -429,7 +429,10 @@ def max_defect(m: pyo.ConcreteModel) -> float:
 def initialize_linear(m: pyo.ConcreteModel, z_end: dict | None = None) -> None:
     """Set states on a straight line from ``z0`` to ``z_end`` (the target by default; the
     initial value for a free entry), their derivatives to the slope, weights to 1/K and
-    controls to 0 (within bounds)."""
+    controls to 0 (within bounds). The model then holds start values: a solution read
+    from it before the next solve is refused (:func:`loaded_by` is None)."""
+    if loaded_by(m) is not None:
+        delattr(m, LOADED_BY)
     T0, T1 = m.t.first(), m.t.last()
     fixed = set(fixed_states(m.ocp))
     for s in m.S:
