@@ -1,8 +1,10 @@
 """The ``wmr-ocp`` command (its code is the robot's: :mod:`wmr_ocp.hilare.cli`)."""
 
+import contextlib
 import logging
 import os
 import resource
+import signal
 import sys
 
 # One BLAS thread unless the user chose otherwise, set before CasADi loads its bundled
@@ -57,6 +59,24 @@ def _address_space_problem() -> str | None:
     )
 
 
+@contextlib.contextmanager
+def _signals_held():
+    """The stop signals recorded as interrupts (:func:`wmr_ocp.interrupts.install`) and
+    blocked in the block: one that came meanwhile is raised as it ends, as a
+    KeyboardInterrupt, and a second one is recorded, not fatal."""
+    from wmr_ocp import interrupts
+
+    interrupts.install()
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, set(interrupts.SIGNALS))
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def main(argv: list[str] | None = None) -> int:
     """The console script: :func:`wmr_ocp.hilare.cli.main` in a process that ends with
     it (after an interrupt, further signals are ignored while it ends).
@@ -72,13 +92,30 @@ def main(argv: list[str] | None = None) -> int:
     if problem is not None:
         print(f"wmr-ocp: error: {problem}", file=sys.stderr)
         return 1
+    given = sys.argv[1:] if argv is None else argv
     try:
-        _start_quiet_resource_tracker()
-        # The imports take seconds (Pyomo, CasADi, pandas); a Ctrl-C in them is an
-        # interrupt like any other, not a traceback.
-        from wmr_ocp.hilare.cli import main as run_command
+        # The imports take seconds (Pyomo, CasADi, pandas). A Ctrl-C in them is an
+        # interrupt like any other, but one raised inside an import can be swallowed by
+        # the import machinery ("Exception ignored in ... _get_module_lock"), or leave a
+        # library half imported for the cleanup to trip on: the stop signals are held
+        # back while they run, and one that came meanwhile is raised as they end.
+        with _signals_held():
+            _start_quiet_resource_tracker()
+            from wmr_ocp.hilare.cli import main as run_command
+
+            if given and not {"-h", "--help", "--version"} & set(given):
+                import casadi  # noqa: F401
+                import pandas  # noqa: F401
+                import pyomo.environ  # noqa: F401
     except KeyboardInterrupt:
         print("wmr-ocp: interrupted; nothing was written", file=sys.stderr)
+        # A second Ctrl-C while the process ends is ignored, not the default's death
+        # (the interpreter resets Python's handlers as it finalizes, not SIG_IGN).
+        from wmr_ocp import interrupts
+
+        for s in interrupts.SIGNALS:
+            if signal.getsignal(s) != signal.SIG_IGN:
+                signal.signal(s, signal.SIG_IGN)
         return 130
     code = run_command(argv, process_ends=True)
     # Not under a profiler or a coverage tracer: they write their data at the end.
