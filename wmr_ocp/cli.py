@@ -66,7 +66,7 @@ def _signals_held():
     KeyboardInterrupt, and a second one is recorded, not fatal."""
     from wmr_ocp import interrupts
 
-    interrupts.install()
+    previous = interrupts.install()
     if not hasattr(signal, "pthread_sigmask"):
         yield
         return
@@ -75,6 +75,9 @@ def _signals_held():
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
+    # No signal came: the caller's handlers back (the command installs its own; a test
+    # or a notebook that calls main() keeps its own afterwards).
+    interrupts.restore(previous)
 
 
 def main(argv: list[str] | None = None) -> int:
