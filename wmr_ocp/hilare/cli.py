@@ -286,11 +286,16 @@ def _run_into(args, sc, cfg, start, out) -> int:
         desc=f"{sc.name} MPC",
         disable=args.quiet,
     )
+    # The first plan takes seconds before step 0 is counted: said, not a bar at 0.
+    bar.set_postfix_str(f"first plan (start {start}) ...")
 
     def progress(row):
+        # A step that met its tolerance or its budget is "ok": a real-time step's
+        # "acceptable" is its normal end, not a warning.
+        said = "ok" if row["normalized"] in ("optimal", "acceptable") else row["normalized"]
         bar.set_postfix_str(
             f"t={row['t']:.1f}s solve={row['solve_time_s']:.2f}s "
-            f"{row['normalized']}{' FALLBACK' if row['fallback'] else ''}"
+            f"{said}{' FALLBACK' if row['fallback'] else ''}"
             + (f" ({row['solve']})" if row["solve"] in ("rescued", "replanned") else "")
         )
         bar.update(1)
