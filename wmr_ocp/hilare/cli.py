@@ -378,7 +378,14 @@ def _run_into(args, sc, cfg, start, out) -> int:
             else ""
         )
         + f", mode {summary['mode']}, delay {summary['delay']}, closed-loop cost "
-        f"{summary['closed_loop_cost']:.1f}" + switch_text(summary) + f"; wrote {out}/"
+        f"{summary['closed_loop_cost']:.1f}"
+        + (
+            f" (first plan {summary['plan_objective']:.1f}, ratio {summary['cost_ratio']:.4f})"
+            if summary.get("cost_ratio") is not None
+            else ""
+        )
+        + switch_text(summary)
+        + f"; wrote {out}/"
     )
     if late_steps_fail(summary, args.strict_deadlines):
         return 1

@@ -118,6 +118,10 @@ def run_summary(run: ClosedLoopRun, sc: Scenario) -> dict:
     res = run.plant.result()
     zf, target = np.array(res.final_state), np.array(sc.z_f)
     keep = [i for i, s in enumerate(STATE_NAMES) if s not in sc.free]
+    # The cost (20)-(21) of what the plant did (exact torques, slip, terminal error),
+    # beside the first plan's objective, the same cost of the plan.
+    cost = plant_cost(res, run.plant.segments, sc)["objective"]
+    plan = run.steps[0]["objective"] if run.steps else None
     return (
         res.summary()
         | {
@@ -125,8 +129,9 @@ def run_summary(run: ClosedLoopRun, sc: Scenario) -> dict:
             "final_error": float(np.linalg.norm(zf[keep] - target[keep])),
             "position_error": float(np.hypot(zf[0] - target[0], zf[1] - target[1])),
             "simulated_time_s": float(res.t[-1] - res.t[0]),
-            # The cost (20)-(21) of what the plant did: exact torques, slip, terminal error.
-            "closed_loop_cost": plant_cost(res, run.plant.segments, sc)["objective"],
+            "closed_loop_cost": cost,
+            "plan_objective": plan,
+            "cost_ratio": cost / plan if plan else None,
         }
         | run.summary()
         | {
