@@ -906,15 +906,14 @@ def g04_names() -> list[Case]:
 
 def g05_huge() -> list[Case]:
     """Huge T and N under a 3 GiB address space: an end (an error or a result) before the
-    timeout (60 s here: the problem has 10 intervals; 120 s at N = 5000, the limit, which
-    builds and solves in 30-60 s, so a whole closed loop of 5000 steps, about an hour, is
-    not a case)."""
+    timeout (N = 5000, the limit, builds and solves in 30-65 s, so a whole closed loop of
+    5000 steps, about an hour, is not a case)."""
     solved, ran = when_ok(solve_outputs(False)), when_ok(run_outputs)
     named = ("spec_problem.py|T|N",)
 
-    def h(name, line, expect="honest", names=named, check=None, spec=None, setup=None, t=60.0):
+    def h(name, line, expect="honest", names=named, check=None, spec=None, setup=None):
         return Case(f"05-huge-{name}", cmd(line), expect, names, check, spec, setup=setup,
-                    mem_gib=3, timeout=t)  # fmt: skip
+                    mem_gib=3)  # fmt: skip
 
     def study_N(tmp):
         text = Path(TINY_STUDY).read_text().replace("N = [10, 20]", "N = [10000000]")
@@ -925,7 +924,7 @@ def g05_huge() -> list[Case]:
         h("solve-N-1e7", "solve {spec} {out} {q} --N 10000000", "error", ("--N",)),
         h("run-N-1e7", "run {spec} {out} {q} --N 10000000", "error", ("--N",)),
         h("run-N-float", "run {spec} {out} {q} --N 1e7", "error", ("--N",)),
-        h("run-N-5000-steps-2", "run {spec} {out} {q} --N 5000 --steps 2", check=ran, t=120.0),
+        h("run-N-5000-steps-2", "run {spec} {out} {q} --N 5000 --steps 2", check=ran),
         h("solve-T-1e9", "solve {spec} {out} {q}", check=solved, spec={"T": 1e9}),
         h("run-T-1e9", "run {spec} {out} {q}", check=ran, spec={"T": 1e9}),
         h("run-T-1e300", "run {spec} {out} {q}", check=ran, spec={"T": 1e300}),
