@@ -1305,8 +1305,11 @@ def test_an_interrupt_during_the_plants_integration_is_one(monkeypatch):
         return f(*args)
 
     plant._f["a"] = field_with_a_signal
-    with pytest.raises(KeyboardInterrupt):
-        plant.apply([("a", 0.0, 1.0, {})])
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            plant.apply([("a", 0.0, 1.0, {})])
+    finally:
+        interrupts._pending.clear()  # acted on (a command's handled() clears it)
     assert len(calls) == 6
 
 

@@ -114,6 +114,15 @@ def handled(process_ends: bool = False):
                 signal.signal(s, signal.SIG_IGN)
         else:
             restore(previous)
+            _pending.clear()  # acted on: a later command in this process starts afresh
+
+
+def check() -> None:
+    """Raise KeyboardInterrupt if a stop signal came in this command and was not acted
+    on: for code that catches broad exceptions around a library call (a signal raised
+    inside it could come out as another exception)."""
+    if _pending:
+        raise KeyboardInterrupt(signal.Signals(_pending[0]).name)
 
 
 INTERRUPT_STATUSES = ("userinterrupt", "user_requested_stop", "interrupted")
@@ -124,7 +133,6 @@ class solver_call:
     """Marks a compiled solver call; :meth:`check` afterwards raises if it was interrupted."""
 
     def __enter__(self) -> solver_call:
-        self._seen = len(_pending)
         return self
 
     def __exit__(self, *exc) -> None:
@@ -132,8 +140,10 @@ class solver_call:
 
     @property
     def interrupted(self) -> bool:
-        """Whether a SIGINT or SIGTERM arrived during the call."""
-        return len(_pending) > self._seen
+        """Whether a SIGINT or SIGTERM arrived during the call, or before it in this
+        command (one whose KeyboardInterrupt was swallowed on its way, for example
+        raised inside a callback, is not lost: the next check raises it)."""
+        return bool(_pending)
 
     def check(self, solver_status: str = "") -> None:
         """Raise KeyboardInterrupt if the call was interrupted.

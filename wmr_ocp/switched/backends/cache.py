@@ -44,6 +44,8 @@ import numpy as np
 import pyomo
 import pyomo.environ as pyo
 
+from wmr_ocp import interrupts
+
 BUILDER_NAMES = "switched_builder_names"
 """Key of the time set's discretization info that lists the builder's components."""
 
@@ -186,6 +188,7 @@ def load(key: str, model: pyo.Block, signature: tuple):
         data = pickle.loads(path.read_bytes())
         F = ca.Function.deserialize(data["function"])
     except Exception:  # a damaged or foreign file: translate again (and overwrite it)
+        interrupts.check()  # (a Ctrl-C inside CasADi's call comes out as a SystemError)
         return None
     variables = {v.name: v for v in model.component_data_objects(pyo.Var)}
     params = {q.name: q for q in model.component_data_objects(pyo.Param)}

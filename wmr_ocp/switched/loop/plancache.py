@@ -28,6 +28,7 @@ from pathlib import Path
 
 import pyomo.environ as pyo
 
+from wmr_ocp import interrupts
 from wmr_ocp.switched.backends.cache import cache_dir, cache_key, store_quietly
 from wmr_ocp.switched.backends.protocol import Backend
 from wmr_ocp.switched.backends.registry import SolverConfig
@@ -92,6 +93,7 @@ def load_plan(key: str | None) -> StoredPlan | None:
     try:
         plan = pickle.loads(path.read_bytes())
     except Exception:  # missing, damaged or foreign: the plan is solved again
+        interrupts.check()  # (not a Ctrl-C that came out as another exception)
         return None
     return plan if isinstance(plan, StoredPlan) else None
 
