@@ -18,13 +18,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 # A study stopped early kills its workers (wmr_ocp.pool), and each worker holds the
 # semaphore that Pyomo makes as it is imported (its output-capture lock). Multiprocessing's
-# resource tracker, a process of its own started at the first import of Pyomo, unlinks
-# such semaphores after the command ends, which is right, and prints a "leaked semaphore"
-# warning about them after the one-line interrupt message, which is noise. The warning
-# filter reaches the tracker only through its environment, so it is set before Pyomo loads.
-# The tracker is started here, with the filter in its environment only (a filter in the
-# workers' environment would make each import the warnings module at its very start,
-# where a Ctrl-C prints a traceback).
+# resource tracker, a process of its own, unlinks such semaphores after the command ends,
+# which is right, and prints a "leaked semaphore" warning about them after the one-line
+# interrupt message, which is noise. A warning filter reaches the tracker only through its
+# environment: the tracker is started here, before Pyomo would start it, with the filter
+# in its environment only (in the workers' environment it would make each of them import
+# the warnings module at its very start, where a Ctrl-C prints a traceback).
 def _start_quiet_resource_tracker() -> None:
     from multiprocessing import resource_tracker
 
